@@ -1,0 +1,52 @@
+cmake_minimum_required(VERSION 3.25)
+project(hands VERSION 0.1.0 LANGUAGES CXX)
+
+# Everything is C++20; no global -march: ISA-specific kernels set their own flags per file.
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "" FORCE)
+endif()
+
+option(HANDS_WERROR "Treat warnings in project code as errors" ON)
+option(HANDS_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
+option(HANDS_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(HANDS_BUILD_BENCH "Build the Google Benchmark programs" ON)
+
+find_package(mujoco 2.2 REQUIRED)
+find_package(TBB REQUIRED)
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(PNG REQUIRED)
+find_package(Threads REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(OSMESA REQUIRED IMPORTED_TARGET osmesa)
+
+# Warnings (and sanitizers) for project targets only, never for third-party headers.
+add_library(hands_options INTERFACE)
+target_compile_options(hands_options INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wconversion
+  -Wno-sign-conversion $<$<BOOL:${HANDS_WERROR}>:-Werror>)
+if(HANDS_SANITIZE)
+  target_compile_options(hands_options INTERFACE -fsanitize=address,undefined -fno-omit-frame-pointer
+    -fno-sanitize-recover=undefined)
+  target_link_options(hands_options INTERFACE -fsanitize=address,undefined)
+endif()
+
+# Where the MJCF assets live: the build tree uses the source copy directly.
+set(HANDS_ASSET_DIR "${CMAKE_CURRENT_SOURCE_DIR}/envs/assets")
+
+add_subdirectory(core)
+add_subdirectory(envs)
+add_subdirectory(render)
+add_subdirectory(learn)
+add_subdirectory(tools)
+if(HANDS_BUILD_BENCH)
+  find_package(benchmark REQUIRED)
+  add_subdirectory(bench)
+endif()
+if(HANDS_BUILD_TESTS)
+  find_package(GTest REQUIRED)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

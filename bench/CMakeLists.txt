@@ -1,0 +1,8 @@
+# hands_bench(NAME src... LIBS lib...): one Google Benchmark program (JSON with
+# --benchmark_format=json or --benchmark_out=FILE).
+function(hands_bench name)
+  cmake_parse_arguments(B "" "" "SOURCES;LIBS" ${ARGN})
+  add_executable(${name} ${B_SOURCES})
+  target_link_libraries(${name} PRIVATE ${B_LIBS} benchmark::benchmark hands_options)
+  target_compile_definitions(${name} PRIVATE HANDS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+endfunction()

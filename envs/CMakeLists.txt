@@ -1,0 +1,1 @@
+# envs: filled in by its owner
