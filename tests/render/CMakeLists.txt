@@ -1,1 +1,1 @@
-
+hands_test(test_render SOURCES test_render.cpp LIBS hands::render)

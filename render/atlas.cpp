@@ -1,0 +1,280 @@
+#include "render/atlas.hpp"
+
+#include <GL/osmesa.h>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <exception>
+#include <semaphore>
+#include <thread>
+
+#include "core/error.hpp"
+#include "core/files.hpp"
+
+namespace hands::render {
+namespace {
+
+// llvmpipe's largest framebuffer side (and GL_MAX_RENDERBUFFER_SIZE for the FBO).
+constexpr int kMaxSide = 16384;
+constexpr int kMaxSceneGeoms = 2000;
+
+using Clock = std::chrono::steady_clock;
+double since(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+}  // namespace
+
+struct Atlas::Sync {
+  std::counting_semaphore<> done{0};
+};
+
+// One render context on its own thread (an OpenGL context is current per thread), drawing the
+// tiles [first, end). Every context draws into a buffer of the whole atlas, each tile at its own
+// place, so a tile's pixels do not depend on how many contexts share the work.
+struct Atlas::Worker {
+  int first = 0;
+  int end = 0;
+  std::thread thread;
+  std::binary_semaphore start{0};
+  std::unique_ptr<GlContext> gl;
+  mjvScene scene;
+  mjvOption option;
+  mjvPerturb perturb;
+  std::vector<mjvCamera> cams;  // (C)
+  std::vector<uint8_t> rgb;     // kOffscreen read-back band: (band_h, atlas_w, 3), bottom row first
+  int band_y = 0;               // GL row of the band's first row
+  int band_h = 0;
+  double t_scene = 0, t_render = 0, t_finish = 0;
+  std::exception_ptr error;
+};
+
+Atlas::Atlas(const mjModel* model, int num_envs, std::vector<int> cameras, AtlasConfig cfg)
+    : cfg_(cfg), num_envs_(num_envs), cameras_(std::move(cameras)), sync_(std::make_unique<Sync>()) {
+  const int c = int(cameras_.size());
+  if (num_envs < 1) throw Error("render: atlas needs at least one env, got " + std::to_string(num_envs));
+  if (c < 1) throw Error("render: atlas needs at least one camera");
+  for (int cam : cameras_) {
+    if (cam < 0 || cam >= model->ncam) {
+      throw Error("render: camera id " + std::to_string(cam) + " out of range [0, " +
+                  std::to_string(model->ncam) + ")");
+    }
+  }
+  if (cfg_.width < 1 || cfg_.height < 1 || cfg_.width > kMaxSide || cfg_.height > kMaxSide) {
+    throw Error("render: bad tile size " + std::to_string(cfg_.width) + " x " + std::to_string(cfg_.height));
+  }
+  tiles_ = num_envs * c;
+  if (cfg_.contexts < 1 || cfg_.contexts > tiles_) {
+    throw Error("render: contexts must be in [1, " + std::to_string(tiles_) + "], got " +
+                std::to_string(cfg_.contexts));
+  }
+
+  // Grid: as square as fits, then as many columns as the side limit allows.
+  const int max_cols = kMaxSide / cfg_.width;
+  cols_ = std::min(int(std::ceil(std::sqrt(double(tiles_)))), max_cols);
+  rows_ = (tiles_ + cols_ - 1) / cols_;
+  if (rows_ * cfg_.height > kMaxSide) {
+    throw Error("render: " + std::to_string(tiles_) + " tiles of " + std::to_string(cfg_.width) + " x " +
+                std::to_string(cfg_.height) + " do not fit one " + std::to_string(kMaxSide) +
+                "-pixel framebuffer");
+  }
+  const int atlas_w = cols_ * cfg_.width;
+  const int atlas_h = rows_ * cfg_.height;
+  // The offscreen FBO is only used with kOffscreen; keep it one tile otherwise.
+  model_ = cfg_.target == Target::kOffscreen ? copy_render_model(model, atlas_w, atlas_h)
+                                             : copy_render_model(model, cfg_.width, cfg_.height);
+  obs_.assign(size_t(tiles_) * 3 * cfg_.height * cfg_.width, 0);
+
+  // Start the workers one at a time; each makes its context on its own thread.
+  std::binary_semaphore ready{0};
+  for (int k = 0; k < cfg_.contexts; ++k) {
+    auto w = std::make_unique<Worker>();
+    w->first = int(int64_t(tiles_) * k / cfg_.contexts);
+    w->end = int(int64_t(tiles_) * (k + 1) / cfg_.contexts);
+    const int row_first = w->first / cols_;
+    const int row_last = (w->end - 1) / cols_;
+    w->band_y = (rows_ - 1 - row_last) * cfg_.height;
+    w->band_h = (row_last - row_first + 1) * cfg_.height;
+    Worker* wp = w.get();
+    workers_.push_back(std::move(w));
+    wp->thread = std::thread([this, wp, &ready] {
+      try {
+        wp->gl = std::make_unique<GlContext>(model_.get(), cols_ * cfg_.width, rows_ * cfg_.height,
+                                             cfg_.target);
+        mjv_defaultScene(&wp->scene);
+        mjv_makeScene(model_.get(), &wp->scene, kMaxSceneGeoms);
+        apply_scene_flags(&wp->scene);
+        mjv_defaultOption(&wp->option);
+        mjv_defaultPerturb(&wp->perturb);
+        for (int cam : cameras_) {
+          mjvCamera mc;
+          mjv_defaultCamera(&mc);
+          mc.type = mjCAMERA_FIXED;
+          mc.fixedcamid = cam;
+          wp->cams.push_back(mc);
+        }
+        if (cfg_.target == Target::kOffscreen) wp->rgb.assign(size_t(wp->band_h) * cols_ * cfg_.width * 3, 0);
+      } catch (...) {
+        wp->error = std::current_exception();
+      }
+      ready.release();
+      if (!wp->error) run_worker(*wp);
+    });
+    ready.acquire();
+    if (wp->error) {
+      std::exception_ptr e = wp->error;
+      stop_ = true;
+      for (auto& o : workers_) {
+        o->start.release();
+        o->thread.join();
+      }
+      std::rethrow_exception(e);
+    }
+  }
+}
+
+Atlas::~Atlas() {
+  stop_ = true;
+  for (auto& w : workers_) w->start.release();
+  for (auto& w : workers_) w->thread.join();
+}
+
+void Atlas::run_worker(Worker& w) {
+  while (true) {
+    w.start.acquire();
+    if (stop_) break;
+    try {
+      draw_share(w);
+    } catch (...) {
+      w.error = std::current_exception();
+    }
+    sync_->done.release();
+  }
+  // The GL objects belong to this thread's context: free them here.
+  mjv_freeScene(&w.scene);
+  w.gl.reset();
+}
+
+void Atlas::draw_share(Worker& w) {
+  const int c = num_cameras();
+  const mjrContext* con = w.gl->mjr();
+  for (int t = w.first; t < w.end; ++t) {
+    const int e = t / c;
+    const int cam = t % c;
+    auto t0 = Clock::now();
+    if (!cfg_.share_scene || cam == 0 || t == w.first) {
+      mjv_updateScene(model_.get(), datas_[e], &w.option, &w.perturb, &w.cams[cam], mjCAT_ALL, &w.scene);
+    } else {
+      mjv_updateCamera(model_.get(), datas_[e], &w.cams[cam], &w.scene);
+    }
+    auto t1 = Clock::now();
+    const mjrRect viewport{(t % cols_) * cfg_.width, (rows_ - 1 - t / cols_) * cfg_.height, cfg_.width,
+                           cfg_.height};
+    mjr_render(viewport, &w.scene, con);
+    w.t_scene += std::chrono::duration<double>(t1 - t0).count();
+    w.t_render += since(t1);
+  }
+  auto t2 = Clock::now();
+  if (cfg_.target == Target::kWindow) {
+    mjr_finish();
+  } else {
+    const mjrRect band{0, w.band_y, cols_ * cfg_.width, w.band_h};
+    mjr_readPixels(w.rgb.data(), nullptr, band, con);
+  }
+  w.t_finish += since(t2);
+}
+
+void Atlas::detile() {
+  const int tw = cfg_.width;
+  const int th = cfg_.height;
+  const size_t plane = size_t(tw) * th;
+  const size_t atlas_w = size_t(cols_) * tw;
+  const int k = cfg_.contexts;
+  tbb::parallel_for(
+      tbb::blocked_range<int>(0, tiles_, 4),
+      [&](const tbb::blocked_range<int>& r) {
+        for (int t = r.begin(); t < r.end(); ++t) {
+          // Owner of tile t: the share [tiles*k/K, tiles*(k+1)/K) holding it.
+          int owner = int(int64_t(t) * k / tiles_);
+          while (t < workers_[owner]->first) --owner;
+          while (t >= workers_[owner]->end) ++owner;
+          const Worker& w = *workers_[owner];
+          const uint8_t* base;
+          int px;
+          int gl_y0 = (rows_ - 1 - t / cols_) * th;  // GL row of the tile's bottom row
+          if (cfg_.target == Target::kWindow) {
+            base = w.gl->window_pixels();
+            px = 4;
+          } else {
+            base = w.rgb.data();
+            px = 3;
+            gl_y0 -= w.band_y;
+          }
+          const size_t row_bytes = atlas_w * px;
+          const size_t x0 = size_t(t % cols_) * tw * px;
+          uint8_t* dst = obs_.data() + size_t(t) * 3 * plane;
+          for (int y = 0; y < th; ++y) {
+            const uint8_t* src = base + size_t(gl_y0 + th - 1 - y) * row_bytes + x0;
+            uint8_t* d0 = dst + size_t(y) * tw;
+            uint8_t* d1 = d0 + plane;
+            uint8_t* d2 = d1 + plane;
+            for (int x = 0; x < tw; ++x) {
+              d0[x] = src[px * x];
+              d1[x] = src[px * x + 1];
+              d2[x] = src[px * x + 2];
+            }
+          }
+        }
+      },
+      tbb::simple_partitioner());
+}
+
+void Atlas::draw(mjData* const* datas) {
+  auto t0 = Clock::now();
+  datas_ = datas;
+  for (auto& w : workers_) {
+    w->t_scene = w->t_render = w->t_finish = 0;
+    w->start.release();
+  }
+  for (size_t i = 0; i < workers_.size(); ++i) sync_->done.acquire();
+  for (auto& w : workers_) {
+    if (w->error) {
+      std::exception_ptr e = w->error;
+      w->error = nullptr;
+      std::rethrow_exception(e);
+    }
+    times_.scene += w->t_scene;
+    times_.render += w->t_render;
+    times_.finish += w->t_finish;
+  }
+  auto t1 = Clock::now();
+  detile();
+  times_.detile += since(t1);
+  times_.total += since(t0);
+  ++times_.draws;
+}
+
+void write_grid_png(const std::string& path, const uint8_t* obs, int n, int c, int h, int w) {
+  constexpr int kSep = 2;
+  const int gw = c * w + (c - 1) * kSep;
+  const int gh = n * h + (n - 1) * kSep;
+  std::vector<uint8_t> rgb(size_t(gw) * gh * 3, 255);  // (gh, gw, 3)
+  const size_t plane = size_t(h) * w;
+  for (int e = 0; e < n; ++e) {
+    for (int cam = 0; cam < c; ++cam) {
+      const uint8_t* img = obs + (size_t(e) * c + cam) * 3 * plane;
+      for (int y = 0; y < h; ++y) {
+        uint8_t* row = rgb.data() + (size_t(e) * (h + kSep) + y) * gw * 3 + size_t(cam) * (w + kSep) * 3;
+        for (int x = 0; x < w; ++x) {
+          for (int ch = 0; ch < 3; ++ch) row[3 * x + ch] = img[ch * plane + size_t(y) * w + x];
+        }
+      }
+    }
+  }
+  write_png(path, rgb.data(), gw, gh);
+}
+
+}  // namespace hands::render

@@ -1,0 +1,88 @@
+// The tiled atlas renderer: every camera of every env drawn as one tile of one framebuffer per
+// render context, one draw pass and one read-back per context per step, then de-tiled in parallel
+// into the observation array.
+#pragma once
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <mujoco/mujoco.h>
+
+#include "render/context.hpp"
+
+namespace hands::render {
+
+struct AtlasConfig {
+  int width = 84;                   // tile (observation) width
+  int height = 84;                  // tile (observation) height
+  int contexts = 1;                 // render contexts, each on its own thread, each a share of tiles
+  Target target = Target::kWindow;  // draw into OSMesa's own buffer or MuJoCo's offscreen FBO
+  // One mjv_updateScene per env and share of a context; its other cameras only re-aim the scene
+  // camera (mjv_updateCamera). The geoms do not depend on the camera, so images are identical.
+  bool share_scene = true;
+};
+
+// Seconds spent per stage, summed over draw() calls. scene/render/finish are summed over contexts
+// (which run at the same time), so with several contexts they add up to more than `total`.
+struct AtlasTimes {
+  double scene = 0;   // mjv_updateScene / mjv_updateCamera
+  double render = 0;  // mjr_render (llvmpipe vertex work and binning)
+  double finish = 0;  // glFinish or mjr_readPixels (rasterisation and read-back)
+  double detile = 0;  // atlas -> (N, C, 3, H, W)
+  double total = 0;   // wall time of draw()
+  int64_t draws = 0;
+};
+
+class Atlas {
+ public:
+  // cameras: MuJoCo camera ids drawn for every env, in this order (C of them). `model` must outlive
+  // the atlas only during construction (the atlas keeps its own copy).
+  Atlas(const mjModel* model, int num_envs, std::vector<int> cameras, AtlasConfig cfg = {});
+  ~Atlas();
+  Atlas(const Atlas&) = delete;
+  Atlas& operator=(const Atlas&) = delete;
+
+  // Draws every (env, camera) tile from datas[e] (num_envs of them) and fills obs().
+  void draw(mjData* const* datas);
+
+  const uint8_t* obs() const { return obs_.data(); }  // (N, C, 3, H, W), top row first
+  size_t obs_size() const { return obs_.size(); }
+  int num_envs() const { return num_envs_; }
+  int num_cameras() const { return int(cameras_.size()); }
+  int width() const { return cfg_.width; }
+  int height() const { return cfg_.height; }
+  const AtlasConfig& config() const { return cfg_; }
+  int grid_cols() const { return cols_; }
+  int grid_rows() const { return rows_; }
+
+  const AtlasTimes& times() const { return times_; }
+  void reset_times() { times_ = {}; }
+
+ private:
+  struct Worker;
+  void run_worker(Worker& w);
+  void draw_share(Worker& w);
+  void detile();
+
+  AtlasConfig cfg_;
+  int num_envs_;
+  std::vector<int> cameras_;
+  int tiles_;
+  int cols_;
+  int rows_;
+  ModelPtr model_;
+  std::vector<uint8_t> obs_;  // (N, C, 3, H, W)
+  std::vector<std::unique_ptr<Worker>> workers_;
+  mjData* const* datas_ = nullptr;
+  bool stop_ = false;
+  AtlasTimes times_;
+  struct Sync;
+  std::unique_ptr<Sync> sync_;
+};
+
+// A PNG grid of every camera of every env: rows = envs, columns = cameras, with a 2-pixel white
+// separator. obs: (n, c, 3, h, w) top row first.
+void write_grid_png(const std::string& path, const uint8_t* obs, int n, int c, int h, int w);
+
+}  // namespace hands::render

@@ -1,0 +1,37 @@
+// One image at a time: what per-env renderers do today. One mjr_render and one mjr_readPixels per
+// image, in the calling thread, in an offscreen buffer of one image. It is the benchmark baseline
+// and the tests' reference for what one camera alone looks like.
+#pragma once
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include <mujoco/mujoco.h>
+
+#include "render/context.hpp"
+
+namespace hands::render {
+
+class ImageRenderer {
+ public:
+  // Makes its GL context current on the calling thread; call render() on that thread only.
+  ImageRenderer(const mjModel* model, int width, int height);
+  ~ImageRenderer();
+  ImageRenderer(const ImageRenderer&) = delete;
+  ImageRenderer& operator=(const ImageRenderer&) = delete;
+
+  // out: (3, H, W) uint8, top row first.
+  void render(uint8_t* out, mjData* data, int camera);
+
+ private:
+  int width_;
+  int height_;
+  ModelPtr model_;
+  std::unique_ptr<GlContext> gl_;
+  mjvScene scene_;
+  mjvOption option_;
+  mjvPerturb perturb_;
+  std::vector<uint8_t> rgb_;  // (H, W, 3), bottom row first
+};
+
+}  // namespace hands::render
