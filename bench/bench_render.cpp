@@ -1,0 +1,332 @@
+// Rendering benchmark: the tiled atlas against one-image-at-a-time rendering (one mjr_render and
+// one mjr_readPixels per image, one thread), N = 32 envs x 2 cameras at 84 x 84, same scene and
+// settings, in the same run.
+//
+// llvmpipe reads LP_NUM_THREADS once per process, so every benchmark case runs its renderer in a
+// child process forked for it (with its own LP_NUM_THREADS) and driven over a pipe: the parent asks
+// for one step (all N x C images), the child draws it and answers with the seconds it took, which
+// the parent reports as manual time. The parent itself never makes a GL context.
+//
+//   HANDS_SCENE=path.xml   model to draw (default envs/assets/button_press.xml, else the test scene)
+//   HANDS_RENDER_PNG=path  write a PNG grid of the atlas's first step
+//
+//   bench_render --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
+//                --benchmark_out=render.json --benchmark_out_format=json   (one command line)
+#include <benchmark/benchmark.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <map>
+#include <memory>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include <mujoco/mujoco.h>
+
+#include "core/rng.hpp"
+#include "core/timer.hpp"
+#include "render/atlas.hpp"
+#include "render/image_renderer.hpp"
+
+namespace {
+
+using hands::render::Atlas;
+using hands::render::AtlasConfig;
+using hands::render::AtlasTimes;
+using hands::render::Target;
+
+constexpr int kEnvs = 32;
+constexpr int kWidth = 84;
+constexpr int kHeight = 84;
+
+std::string scene_path() {
+  if (const char* p = std::getenv("HANDS_SCENE")) return p;
+  const std::string real = HANDS_SOURCE_DIR "/envs/assets/button_press.xml";
+  if (std::filesystem::exists(real)) return real;
+  return HANDS_SOURCE_DIR "/tests/render/data/scene.xml";
+}
+
+// The scene with kEnvs envs, each a little perturbed from the initial state so the tiles differ.
+struct World {
+  hands::render::ModelPtr model;
+  std::vector<mjData*> datas;  // (kEnvs)
+  std::vector<int> cameras;    // (2): wrist "h" and third-person "3" if present, else ids 0, 1
+
+  World() {
+    const std::string path = scene_path();
+    char err[1000] = "";
+    model.reset(mj_loadXML(path.c_str(), nullptr, err, sizeof(err)));
+    if (!model) throw std::runtime_error("load " + path + ": " + err);
+    for (int e = 0; e < kEnvs; ++e) {
+      mjData* d = mj_makeData(model.get());
+      hands::Rng rng(2024, uint64_t(e));
+      for (int i = 0; i < model->nq; ++i) d->qpos[i] += rng.uniform(-0.05, 0.05);
+      mj_forward(model.get(), d);
+      datas.push_back(d);
+    }
+    const int h = mj_name2id(model.get(), mjOBJ_CAMERA, "h");
+    const int t = mj_name2id(model.get(), mjOBJ_CAMERA, "3");
+    cameras = (h >= 0 && t >= 0) ? std::vector<int>{h, t} : std::vector<int>{0, 1};
+    if (model->ncam < 2) throw std::runtime_error(path + ": needs two cameras");
+  }
+  ~World() {
+    for (mjData* d : datas) mj_deleteData(d);
+  }
+};
+
+// What a child renders: the atlas with a config, or the one-at-a-time baseline.
+struct Case {
+  bool atlas = true;
+  int lp_threads = 0;
+  AtlasConfig cfg;
+};
+
+// Messages from parent to child.
+enum : char { kStep = 's', kResetTimes = 'r', kTimes = 't', kQuit = 'q' };
+
+void write_all(int fd, const void* p, size_t n) {
+  const char* c = static_cast<const char*>(p);
+  while (n > 0) {
+    const ssize_t k = ::write(fd, c, n);
+    if (k <= 0) throw std::runtime_error("pipe write failed");
+    c += k;
+    n -= size_t(k);
+  }
+}
+bool read_all(int fd, void* p, size_t n) {
+  char* c = static_cast<char*>(p);
+  while (n > 0) {
+    const ssize_t k = ::read(fd, c, n);
+    if (k <= 0) return false;
+    c += k;
+    n -= size_t(k);
+  }
+  return true;
+}
+
+// The child: build the renderer, then serve steps until told to quit.
+[[noreturn]] void child_main(const Case& cs, int in, int out) {
+  int status = 0;
+  try {
+    hands::render::set_llvmpipe_threads(cs.lp_threads);
+    World world;
+    const int c = int(world.cameras.size());
+    std::unique_ptr<Atlas> atlas;
+    std::unique_ptr<hands::render::ImageRenderer> single;
+    std::vector<uint8_t> obs(size_t(kEnvs) * c * 3 * kHeight * kWidth);  // (N, C, 3, H, W)
+    if (cs.atlas) {
+      atlas = std::make_unique<Atlas>(world.model.get(), kEnvs, world.cameras, cs.cfg);
+    } else {
+      single = std::make_unique<hands::render::ImageRenderer>(world.model.get(), kWidth, kHeight);
+    }
+    auto step = [&] {
+      if (atlas) {
+        atlas->draw(world.datas.data());
+      } else {
+        for (int e = 0; e < kEnvs; ++e) {
+          for (int k = 0; k < c; ++k) {
+            single->render(obs.data() + (size_t(e) * c + k) * 3 * kHeight * kWidth, world.datas[e],
+                           world.cameras[k]);
+          }
+        }
+      }
+    };
+    step();  // warm-up: llvmpipe compiles its shaders on first use
+    if (atlas) {
+      if (const char* png = std::getenv("HANDS_RENDER_PNG")) {
+        hands::render::write_grid_png(png, atlas->obs(), kEnvs, c, kHeight, kWidth);
+      }
+    }
+    const char ok = 1;
+    write_all(out, &ok, 1);
+    char cmd;
+    while (read_all(in, &cmd, 1) && cmd != kQuit) {
+      if (cmd == kStep) {
+        hands::Stopwatch sw;
+        step();
+        const double s = sw.seconds();
+        write_all(out, &s, sizeof(s));
+      } else if (cmd == kResetTimes) {
+        if (atlas) atlas->reset_times();
+      } else if (cmd == kTimes) {
+        const AtlasTimes t = atlas ? atlas->times() : AtlasTimes{};
+        write_all(out, &t, sizeof(t));
+      }
+    }
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "bench_render child: %s\n", e.what());
+    status = 1;
+  }
+  std::_Exit(status);
+}
+
+// A forked child serving one Case.
+class Child {
+ public:
+  explicit Child(const Case& cs) {
+    int to_child[2], from_child[2];
+    if (::pipe(to_child) != 0 || ::pipe(from_child) != 0) throw std::runtime_error("pipe failed");
+    std::fflush(nullptr);
+    pid_ = ::fork();
+    if (pid_ < 0) throw std::runtime_error("fork failed");
+    if (pid_ == 0) {
+      ::close(to_child[1]);
+      ::close(from_child[0]);
+      child_main(cs, to_child[0], from_child[1]);
+    }
+    ::close(to_child[0]);
+    ::close(from_child[1]);
+    to_ = to_child[1];
+    from_ = from_child[0];
+    char ok = 0;
+    ready_ = read_all(from_, &ok, 1) && ok == 1;
+  }
+  ~Child() {
+    const char q = kQuit;
+    if (ready_) write_all(to_, &q, 1);
+    ::close(to_);
+    ::close(from_);
+    int status = 0;
+    ::waitpid(pid_, &status, 0);
+  }
+  bool ready() const { return ready_; }
+  double step() {
+    const char s = kStep;
+    write_all(to_, &s, 1);
+    double t = 0;
+    if (!read_all(from_, &t, sizeof(t))) throw std::runtime_error("child died");
+    return t;
+  }
+  void reset_times() {
+    const char r = kResetTimes;
+    write_all(to_, &r, 1);
+  }
+  AtlasTimes times() {
+    const char t = kTimes;
+    write_all(to_, &t, 1);
+    AtlasTimes out;
+    if (!read_all(from_, &out, sizeof(out))) throw std::runtime_error("child died");
+    return out;
+  }
+
+ private:
+  pid_t pid_ = -1;
+  int to_ = -1;
+  int from_ = -1;
+  bool ready_ = false;
+};
+
+// images/s of every repetition, by case name, for the ratio summary.
+std::map<std::string, std::vector<double>>& rates() {
+  static std::map<std::string, std::vector<double>> r;
+  return r;
+}
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  const size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+void run_case(benchmark::State& state, const Case& cs, const std::string& name) {
+  Child child(cs);
+  if (!child.ready()) {
+    state.SkipWithError("renderer child failed to start (see stderr)");
+    return;
+  }
+  child.reset_times();
+  double seconds = 0;
+  for (auto _ : state) {
+    const double t = child.step();
+    seconds += t;
+    state.SetIterationTime(t);
+  }
+  const double images = double(kEnvs) * 2 * double(state.iterations());
+  const double rate = images / seconds;
+  rates()[name].push_back(rate);
+  state.counters["images_per_s"] = rate;
+  state.counters["lp_threads"] = cs.lp_threads;
+  if (cs.atlas) {
+    const AtlasTimes t = child.times();
+    const double per = 1e6 / double(std::max<int64_t>(t.draws, 1));
+    state.counters["contexts"] = cs.cfg.contexts;
+    state.counters["scene_us"] = t.scene * per;
+    state.counters["render_us"] = t.render * per;
+    state.counters["finish_us"] = t.finish * per;
+    state.counters["detile_us"] = t.detile * per;
+    state.counters["step_us"] = t.total * per;
+  }
+}
+
+// The ratio of every atlas case to the best baseline (medians over repetitions so far).
+void BM_Ratio(benchmark::State& state) {
+  double best = 0;
+  std::string best_name;
+  for (const auto& [name, v] : rates()) {
+    if (name.rfind("baseline", 0) == 0 && median(v) > best) {
+      best = median(v);
+      best_name = name;
+    }
+  }
+  for (auto _ : state) benchmark::DoNotOptimize(best);
+  if (best == 0) {
+    state.SkipWithError("no baseline results (run without a filter)");
+    return;
+  }
+  state.counters["best_baseline_images_per_s"] = best;
+  for (const auto& [name, v] : rates()) {
+    if (name.rfind("atlas", 0) == 0) state.counters["ratio_" + name] = median(v) / best;
+  }
+  state.SetLabel("best baseline: " + best_name);
+}
+
+void register_all() {
+  std::vector<std::pair<std::string, Case>> cases;
+  for (int lp : {0, 1, 2}) {
+    Case b;
+    b.atlas = false;
+    b.lp_threads = lp;
+    cases.emplace_back("baseline/lp:" + std::to_string(lp), b);
+  }
+  for (int lp : {0, 1, 2}) {
+    for (int contexts : {1, 2}) {
+      Case a;
+      a.lp_threads = lp;
+      a.cfg.contexts = contexts;
+      cases.emplace_back("atlas/window/contexts:" + std::to_string(contexts) + "/lp:" + std::to_string(lp), a);
+    }
+  }
+  for (int contexts : {1, 2}) {
+    Case a;
+    a.cfg.target = Target::kOffscreen;
+    a.cfg.contexts = contexts;
+    cases.emplace_back("atlas/fbo/contexts:" + std::to_string(contexts) + "/lp:0", a);
+  }
+  {
+    Case a;
+    a.cfg.share_scene = false;
+    cases.emplace_back("atlas/window_unshared/contexts:1/lp:0", a);
+  }
+  for (const auto& [name, cs] : cases) {
+    benchmark::RegisterBenchmark(name.c_str(), [cs = cs, name = name](benchmark::State& s) { run_case(s, cs, name); })
+        ->UseManualTime()
+        ->Unit(benchmark::kMillisecond);
+  }
+  benchmark::RegisterBenchmark("ratio", BM_Ratio)->Iterations(1)->Repetitions(1);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  register_all();
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}
