@@ -1,1 +1,5 @@
-# envs: filled in by its owner
+add_library(hands_envs task.cpp batch.cpp tasks/registry.cpp tasks/button_press.cpp)
+add_library(hands::envs ALIAS hands_envs)
+target_include_directories(hands_envs PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(hands_envs PUBLIC hands::core mujoco::mujoco TBB::tbb PRIVATE hands_options)
+target_compile_definitions(hands_envs PRIVATE HANDS_ASSET_DIR="${HANDS_ASSET_DIR}")

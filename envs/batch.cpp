@@ -1,0 +1,230 @@
+#include "envs/batch.hpp"
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <mutex>
+
+#include "core/error.hpp"
+#include "core/timer.hpp"
+
+namespace hands::envs {
+
+namespace {
+
+constexpr double kActionScale = 0.01;  // metres of mocap travel per unit action per env step
+constexpr double kYawScale = 0.05;     // radians of mocap yaw per unit action per env step
+
+std::atomic<int64_t> g_warnings{0};
+
+// MuJoCo's default handler prints and appends to MUJOCO_LOG.TXT in the working directory; a
+// batch counts instead and reacts per env (see Batch::unstable).
+void count_warning(const char*) { g_warnings.fetch_add(1); }
+
+void install_warning_handler() {
+  static std::once_flag once;
+  std::call_once(once, [] { mju_user_warning = count_warning; });
+}
+
+void set_yaw_quat(mjtNum* quat, double yaw) {
+  quat[0] = std::cos(0.5 * yaw);
+  quat[1] = 0;
+  quat[2] = 0;
+  quat[3] = std::sin(0.5 * yaw);
+}
+
+}  // namespace
+
+int64_t mujoco_warning_count() { return g_warnings.load(); }
+
+Batch::Batch(BatchConfig config) : config_(std::move(config)) {
+  install_warning_handler();
+  if (config_.num_envs < 1) throw ArgError("envs", "need at least one env");
+  if (config_.action_repeat < 1) throw ArgError("action_repeat", "must be >= 1");
+  if (config_.frame_skip < 1) throw ArgError("frame_skip", "must be >= 1");
+  n_ = config_.num_envs;
+  task_ = make_task(config_.task);
+  if (config_.episode_steps <= 0) config_.episode_steps = task_->info().episode_steps;
+  if (!config_.fixed_layouts.empty() && static_cast<int>(config_.fixed_layouts.size()) < n_) {
+    throw ArgError("envs", "more envs than fixed layouts (" +
+                               std::to_string(config_.fixed_layouts.size()) + ")");
+  }
+  model_ = load_model(task_->info());
+  robot_.bind(model_);
+  task_->bind(model_);
+  compute_home();
+
+  data_.resize(n_);
+  for (int i = 0; i < n_; ++i) {
+    data_[i] = mj_makeData(model_);
+    if (!data_[i]) throw Error("mj_makeData failed");
+  }
+  const int p = proprio_dim();
+  rng_.resize(n_);
+  for (int i = 0; i < n_; ++i) rng_[i].reseed(config_.seed, static_cast<uint64_t>(config_.first_env + i));
+  layout_.resize(n_);
+  memo_.resize(n_);
+  yaw_.assign(n_, 0.0);
+  proprio_.assign(static_cast<size_t>(n_) * p, 0.f);
+  reward_.assign(n_, 0.f);
+  success_.assign(n_, 0);
+  ep_success_.assign(n_, 0);
+  done_.assign(n_, 0);
+  first_.assign(n_, 0);
+  ep_step_.assign(n_, 0);
+  reset_all();
+}
+
+Batch::~Batch() {
+  for (mjData* d : data_) mj_deleteData(d);
+  if (model_) mj_deleteModel(model_);
+}
+
+// The arm's posture with the hand at hand_init: settle the weld from the joints' spring
+// reference once, so every reset starts from the same converged pose.
+void Batch::compute_home() {
+  mjData* d = mj_makeData(model_);
+  const TaskInfo& info = task_->info();
+  for (int j = 0; j < 9; ++j) d->qpos[robot_.arm_qpos[j]] = model_->qpos_spring[robot_.arm_qpos[j]];
+  for (int k = 0; k < 3; ++k) d->mocap_pos[3 * robot_.mocap + k] = info.hand_init[k];
+  set_yaw_quat(d->mocap_quat + 4 * robot_.mocap, info.hand_init_yaw);
+  d->ctrl[robot_.finger_ctrl[0]] = -1;
+  d->ctrl[robot_.finger_ctrl[1]] = -1;
+  for (int s = 0; s < 4000; ++s) mj_step(model_, d);
+  for (int j = 0; j < 9; ++j) home_qpos_[j] = d->qpos[robot_.arm_qpos[j]];
+  const bool bad = unstable(d);
+  mj_deleteData(d);
+  if (bad) throw Error(info.name + ": the arm did not settle at hand_init");
+}
+
+bool Batch::unstable(const mjData* d) const {
+  return d->warning[mjWARN_BADQACC].number > 0 || d->warning[mjWARN_BADQPOS].number > 0 ||
+         d->warning[mjWARN_BADQVEL].number > 0 || d->warning[mjWARN_BADCTRL].number > 0 ||
+         d->warning[mjWARN_CNSTRFULL].number > 0 || d->warning[mjWARN_CONTACTFULL].number > 0;
+}
+
+void Batch::reset_all() {
+  tbb::parallel_for(0, n_, [&](int i) { reset_env(i); });
+}
+
+void Batch::reset_env(int i) {
+  const TaskInfo& info = task_->info();
+  mjData* d = data_[i];
+  for (int attempt = 0;; ++attempt) {
+    layout_[i] = config_.fixed_layouts.empty() ? task_->sample_layout(rng_[i], config_.split)
+                                               : config_.fixed_layouts[i];
+    mj_resetData(model_, d);
+    for (int j = 0; j < 9; ++j) d->qpos[robot_.arm_qpos[j]] = home_qpos_[j];
+    task_->place(model_, d, layout_[i]);
+    yaw_[i] = info.hand_init_yaw;
+    set_yaw_quat(d->mocap_quat + 4 * robot_.mocap, yaw_[i]);
+    for (int k = 0; k < 3; ++k) d->mocap_pos[3 * robot_.mocap + k] = info.hand_init[k];
+    d->ctrl[robot_.finger_ctrl[0]] = -1;
+    d->ctrl[robot_.finger_ctrl[1]] = -1;
+    for (int s = 0; s < config_.reset_hold_steps * config_.frame_skip; ++s) mj_step(model_, d);
+    mj_forward(model_, d);
+    if (!unstable(d)) break;
+    instabilities_.fetch_add(1);
+    if (attempt == 10) throw Error(info.name + ": env " + std::to_string(i) + " unstable at reset");
+  }
+  task_->begin_episode(model_, d, robot_, memo_[i]);
+  ep_step_[i] = 0;
+  first_[i] = 1;
+  done_[i] = 0;
+  reward_[i] = 0.f;
+  success_[i] = task_->success(model_, d, robot_) ? 1 : 0;
+  ep_success_[i] = success_[i];
+  write_proprio(i);
+}
+
+void Batch::step_env(int i, const float* action_in) {
+  const TaskInfo& info = task_->info();
+  const int a_dim = info.action_dim;
+  mjData* d = data_[i];
+  float a[8];
+  for (int k = 0; k < a_dim; ++k) a[k] = std::clamp(action_in[k], -1.0f, 1.0f);
+  mjtNum* mocap = d->mocap_pos + 3 * robot_.mocap;
+  float reward = 0.f;
+  bool success = false;
+  for (int r = 0; r < config_.action_repeat; ++r) {
+    for (int k = 0; k < 3; ++k) {
+      mocap[k] = std::clamp(mocap[k] + kActionScale * a[k], info.hand_low[k], info.hand_high[k]);
+    }
+    if (a_dim == 5) {
+      yaw_[i] = std::clamp(yaw_[i] + kYawScale * a[3], -M_PI, M_PI);
+      set_yaw_quat(d->mocap_quat + 4 * robot_.mocap, yaw_[i]);
+    }
+    d->ctrl[robot_.finger_ctrl[0]] = a[a_dim - 1];
+    d->ctrl[robot_.finger_ctrl[1]] = a[a_dim - 1];
+    for (int s = 0; s < config_.frame_skip; ++s) mj_step(model_, d);
+    if (unstable(d)) {
+      // MuJoCo already reset this mjData; start a clean episode and count it.
+      instabilities_.fetch_add(1);
+      reset_env(i);
+      return;
+    }
+    reward += task_->reward(model_, d, robot_, memo_[i]);
+    success = success || task_->success(model_, d, robot_);
+  }
+  reward_[i] = reward;
+  success_[i] = success ? 1 : 0;
+  ep_success_[i] = ep_success_[i] || success ? 1 : 0;
+  first_[i] = 0;
+  ep_step_[i] += 1;
+  done_[i] = ep_step_[i] >= config_.episode_steps ? 1 : 0;
+  write_proprio(i);
+}
+
+void Batch::write_proprio(int i) {
+  const mjData* d = data_[i];
+  float* p = proprio_.data() + static_cast<size_t>(i) * proprio_dim();
+  const Vec3 tcp = robot_.tcp(d);
+  p[0] = static_cast<float>(tcp[0]);
+  p[1] = static_cast<float>(tcp[1]);
+  p[2] = static_cast<float>(tcp[2]);
+  p[3] = static_cast<float>(robot_.opening(d));
+  if (proprio_dim() >= 8) {
+    const mjtNum* q = d->xquat + 4 * robot_.hand_body;
+    for (int k = 0; k < 4; ++k) p[4 + k] = static_cast<float>(q[k]);
+  }
+}
+
+void Batch::step(const float* actions) {
+  Stopwatch watch;
+  const int a_dim = action_dim();
+  for (int i = 0; i < n_; ++i) {
+    for (int k = 0; k < a_dim; ++k) {
+      const float v = actions[static_cast<size_t>(i) * a_dim + k];
+      if (!std::isfinite(v)) {
+        throw Error("action of env " + std::to_string(i) + ", component " + std::to_string(k) +
+                    " is " + (std::isnan(v) ? "NaN" : "infinite"));
+      }
+    }
+  }
+  times_.validate += watch.seconds();
+  watch.reset();
+  // One env per task: an env's step is never split, and no result depends on the partition.
+  tbb::parallel_for(tbb::blocked_range<int>(0, n_, 1), [&](const tbb::blocked_range<int>& r) {
+    for (int i = r.begin(); i < r.end(); ++i) {
+      if (done_[i]) {
+        reset_env(i);
+      } else {
+        step_env(i, actions + static_cast<size_t>(i) * a_dim);
+      }
+    }
+  });
+  times_.physics += watch.seconds();
+  times_.steps += 1;
+}
+
+void Batch::expert_actions(float* actions) {
+  const int a_dim = action_dim();
+  for (int i = 0; i < n_; ++i) {
+    task_->expert(model_, data_[i], robot_, memo_[i], actions + static_cast<size_t>(i) * a_dim);
+  }
+}
+
+}  // namespace hands::envs

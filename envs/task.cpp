@@ -1,0 +1,114 @@
+#include "envs/task.hpp"
+
+#include <cstdlib>
+#include <filesystem>
+
+#include "core/error.hpp"
+#include "envs/reward.hpp"
+
+namespace hands::envs {
+
+const char* to_string(Observability o) {
+  switch (o) {
+    case Observability::High: return "high";
+    case Observability::Moderate: return "moderate";
+    case Observability::Low: return "low";
+  }
+  return "?";
+}
+
+const char* to_string(Split s) { return s == Split::Train ? "train" : "test"; }
+
+Vec3 Box3::sample(Rng& rng) const {
+  return {rng.uniform(lo[0], hi[0]), rng.uniform(lo[1], hi[1]), rng.uniform(lo[2], hi[2])};
+}
+
+namespace {
+int require_id(const mjModel* m, mjtObj type, const char* name) {
+  const int id = mj_name2id(m, type, name);
+  if (id < 0) throw Error(std::string("model has no '") + name + "'");
+  return id;
+}
+}  // namespace
+
+void Robot::bind(const mjModel* m) {
+  hand_body = require_id(m, mjOBJ_BODY, "hand");
+  const int mocap_body = require_id(m, mjOBJ_BODY, "mocap");
+  mocap = m->body_mocapid[mocap_body];
+  right_tip = require_id(m, mjOBJ_SITE, "right_fingertip");
+  left_tip = require_id(m, mjOBJ_SITE, "left_fingertip");
+  const char* joints[9] = {"right_j0", "right_j1", "right_j2", "right_j3", "right_j4",
+                           "right_j5", "right_j6", "r_close",  "l_close"};
+  for (int i = 0; i < 9; ++i) arm_qpos[i] = m->jnt_qposadr[require_id(m, mjOBJ_JOINT, joints[i])];
+  finger_ctrl[0] = require_id(m, mjOBJ_ACTUATOR, "r_close");
+  finger_ctrl[1] = require_id(m, mjOBJ_ACTUATOR, "l_close");
+}
+
+Vec3 Robot::hand(const mjData* d) const {
+  const mjtNum* p = d->xpos + 3 * hand_body;
+  return {p[0], p[1], p[2]};
+}
+
+Vec3 Robot::tcp(const mjData* d) const {
+  const mjtNum* r = d->site_xpos + 3 * right_tip;
+  const mjtNum* l = d->site_xpos + 3 * left_tip;
+  return {0.5 * (r[0] + l[0]), 0.5 * (r[1] + l[1]), 0.5 * (r[2] + l[2])};
+}
+
+double Robot::opening(const mjData* d) const {
+  const mjtNum* r = d->site_xpos + 3 * right_tip;
+  const mjtNum* l = d->site_xpos + 3 * left_tip;
+  return std::clamp(distance({r[0], r[1], r[2]}, {l[0], l[1], l[2]}) / 0.1, 0.0, 1.0);
+}
+
+Layout Task::sample_layout(Rng& rng, Split split) const {
+  Layout layout;
+  const auto& objs = info_.objects;
+  if (split == Split::Train) {
+    for (size_t i = 0; i < objs.size(); ++i) layout.pos[i] = objs[i].narrow.sample(rng);
+    return layout;
+  }
+  // Test: resample the whole layout until no object lies in its narrow box.
+  for (int attempt = 0; attempt < 100000; ++attempt) {
+    bool any_inside = false;
+    for (size_t i = 0; i < objs.size(); ++i) {
+      layout.pos[i] = objs[i].wide.sample(rng);
+      any_inside = any_inside || objs[i].narrow.contains_xy(layout.pos[i]);
+    }
+    if (!any_inside) return layout;
+  }
+  throw Error(info_.name + ": could not draw a test layout outside the narrow boxes");
+}
+
+bool Task::in_narrow(const Layout& layout) const {
+  for (size_t i = 0; i < info_.objects.size(); ++i) {
+    if (!info_.objects[i].narrow.contains_xy(layout.pos[i])) return false;
+  }
+  return true;
+}
+
+std::string asset_dir() {
+  if (const char* env = std::getenv("HANDS_ASSETS")) return env;
+  return HANDS_ASSET_DIR;
+}
+
+mjModel* load_model(const TaskInfo& info) {
+  const std::string path = (std::filesystem::path(asset_dir()) / info.asset).string();
+  char error[1024] = {0};
+  mjModel* m = mj_loadXML(path.c_str(), nullptr, error, sizeof(error));
+  if (!m) throw Error(path + ": " + error);
+  return m;
+}
+
+std::vector<Layout> fixed_layouts(const Task& task, Split split, int count) {
+  // A stream id of its own keeps these apart from every env's stream.
+  constexpr uint64_t kFixedLayoutStream = 0x4c41594f5554ull;  // "LAYOUT"
+  std::vector<Layout> out;
+  for (int i = 0; i < count; ++i) {
+    Rng rng(static_cast<uint64_t>(i), kFixedLayoutStream);
+    out.push_back(task.sample_layout(rng, split));
+  }
+  return out;
+}
+
+}  // namespace hands::envs

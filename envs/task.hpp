@@ -1,0 +1,115 @@
+// A task: what the world holds, how its layouts are drawn (train = "narrow", test = "wide" minus
+// "narrow"), its dense reward in [0, 10], its success test and a scripted expert acting on
+// privileged state. A Task is immutable after bind(); everything that changes lives in mjData and
+// in the per-env EpisodeMemo the batch owns.
+#pragma once
+#include <mujoco/mujoco.h>
+
+#include <array>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "core/rng.hpp"
+
+namespace hands::envs {
+
+using Vec3 = std::array<double, 3>;
+
+enum class Split { Train, Test };
+enum class Observability { High, Moderate, Low };
+const char* to_string(Observability o);
+const char* to_string(Split s);
+
+struct Box3 {
+  Vec3 lo, hi;
+  bool contains_xy(const Vec3& p) const {
+    return p[0] >= lo[0] && p[0] <= hi[0] && p[1] >= lo[1] && p[1] <= hi[1];
+  }
+  Vec3 sample(Rng& rng) const;
+};
+
+// One object's train and test boxes, as FACTS.md section 3 tabulates them.
+struct ObjectBoxes {
+  std::string name;
+  Box3 narrow, wide;
+};
+
+struct TaskInfo {
+  std::string name;         // e.g. "button-press"
+  std::string asset;        // MJCF file in envs/assets, e.g. "button_press.xml"
+  Observability observability = Observability::High;
+  Vec3 hand_init{0, 0.6, 0.2};
+  Vec3 hand_low{-0.5, 0.40, 0.05}, hand_high{0.5, 1.0, 0.5};
+  int action_dim = 4;       // 3 position deltas (+ yaw) + gripper
+  int proprio_dim = 4;      // tcp (3) + gripper opening (1) (+ hand quaternion)
+  int episode_steps = 250;  // agent steps per episode
+  double hand_init_yaw = 0; // radians about world z at reset (rotation variant a)
+  std::vector<ObjectBoxes> objects;
+  std::string notes;        // coin flips, locks and minimum distances, for `hands tasks`
+};
+
+// Where the objects go in one episode: up to four positions and one discrete choice.
+struct Layout {
+  std::array<Vec3, 4> pos{};
+  int flip = 0;
+};
+
+// Per-episode values a reward or expert keeps (initial distances, expert phase).
+struct EpisodeMemo {
+  std::array<double, 8> v{};
+  int phase = 0;
+};
+
+// Handles of the robot every scene shares (arm.xml).
+struct Robot {
+  int hand_body = -1, mocap = -1, right_tip = -1, left_tip = -1;
+  int arm_qpos[9] = {};  // 7 arm joints + 2 fingers
+  int finger_ctrl[2] = {};
+
+  void bind(const mjModel* m);
+  Vec3 hand(const mjData* d) const;
+  Vec3 tcp(const mjData* d) const;  // midpoint of the fingertips
+  double opening(const mjData* d) const;  // clip(|right - left| / 0.1, 0, 1), 1 = open
+};
+
+class Task {
+ public:
+  explicit Task(TaskInfo info) : info_(std::move(info)) {}
+  virtual ~Task() = default;
+  const TaskInfo& info() const { return info_; }
+
+  // Looks up the task's object ids in a freshly loaded model.
+  virtual void bind(const mjModel* m) = 0;
+  // Draws one layout; Test layouts are drawn from the wide boxes until no object lies in its
+  // narrow box.
+  virtual Layout sample_layout(Rng& rng, Split split) const;
+  // True if every object of the layout lies in its narrow box (x and y).
+  virtual bool in_narrow(const Layout& layout) const;
+  // Writes the layout into the state (mocap poses of fixtures, free-joint poses of loose objects).
+  virtual void place(const mjModel* m, mjData* d, const Layout& layout) const = 0;
+  // Called once the reset settled: records the initial distances the reward's margins use.
+  virtual void begin_episode(const mjModel* m, const mjData* d, const Robot& robot,
+                             EpisodeMemo& memo) const = 0;
+  virtual float reward(const mjModel* m, const mjData* d, const Robot& robot,
+                       const EpisodeMemo& memo) const = 0;
+  virtual bool success(const mjModel* m, const mjData* d, const Robot& robot) const = 0;
+  // The scripted expert: one action (action_dim values in [-1, 1]) from privileged state.
+  virtual void expert(const mjModel* m, const mjData* d, const Robot& robot, EpisodeMemo& memo,
+                      float* action) const = 0;
+
+ protected:
+  TaskInfo info_;
+};
+
+std::unique_ptr<Task> make_task(const std::string& name);
+std::vector<std::string> task_names();
+
+// Loads the task's MJCF from the asset directory (HANDS_ASSETS overrides the built-in path).
+mjModel* load_model(const TaskInfo& info);
+std::string asset_dir();
+
+// The fixed evaluation layouts: layout i is drawn with seed i (i = 0..count-1).
+std::vector<Layout> fixed_layouts(const Task& task, Split split, int count = 20);
+
+}  // namespace hands::envs
