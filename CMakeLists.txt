@@ -16,6 +16,16 @@ option(HANDS_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(HANDS_BUILD_BENCH "Build the Google Benchmark programs" ON)
 
 find_package(mujoco 2.2 REQUIRED)
+# Debian's mujoco config lists /usr/include/libqhull_r/, which exists only with libqhull-dev, and
+# CMake refuses imported targets with missing include paths: keep the paths that exist.
+get_target_property(_mujoco_inc mujoco::mujoco INTERFACE_INCLUDE_DIRECTORIES)
+set(_mujoco_inc_ok "")
+foreach(_dir IN LISTS _mujoco_inc)
+  if(EXISTS "${_dir}")
+    list(APPEND _mujoco_inc_ok "${_dir}")
+  endif()
+endforeach()
+set_target_properties(mujoco::mujoco PROPERTIES INTERFACE_INCLUDE_DIRECTORIES "${_mujoco_inc_ok}")
 find_package(TBB REQUIRED)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(PNG REQUIRED)

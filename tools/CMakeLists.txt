@@ -1,1 +1,8 @@
+add_library(hands_tools_lib STATIC cameras.cpp common.cpp commands.cpp cmd_run.cpp cmd_render.cpp
+  cmd_tasks.cpp cmd_expert.cpp)
+target_include_directories(hands_tools_lib PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(hands_tools_lib PUBLIC hands::envs hands::render hands::core PRIVATE hands_options)
 
+add_executable(hands hands.cpp)
+target_link_libraries(hands PRIVATE hands_tools_lib hands_options)
+set_target_properties(hands PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})

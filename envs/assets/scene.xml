@@ -26,6 +26,14 @@
     <geom name="floor" type="plane" pos="0 0.6 -0.913" size="3 3 0.1" material="floor"
           contype="0" conaffinity="0"/>
 
+    <!-- The room's walls, so no view looks into the void. -->
+    <geom name="room_back" type="box" pos="0 3 0.6" size="4 0.02 1.6" rgba="0.6 0.62 0.66 1"
+          contype="0" conaffinity="0"/>
+    <geom name="room_left" type="box" pos="-3 0 0.6" size="0.02 4 1.6" rgba="0.66 0.66 0.7 1"
+          contype="0" conaffinity="0"/>
+    <geom name="room_right" type="box" pos="3 0 0.6" size="0.02 4 1.6" rgba="0.66 0.66 0.7 1"
+          contype="0" conaffinity="0"/>
+
     <!-- The table: top surface at z = 0, spanning x in [-0.7, 0.7], y in [0.15, 1.05]. -->
     <body name="table" pos="0 0.6 0">
       <geom name="table_top" type="box" pos="0 0 -0.02" size="0.7 0.45 0.02" material="wood"

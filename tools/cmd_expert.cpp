@@ -1,0 +1,58 @@
+// `hands expert`: the scripted expert's success rate on train or test layouts.
+#include <cstdio>
+#include <vector>
+
+#include "core/threads.hpp"
+#include "tools/commands.hpp"
+#include "tools/common.hpp"
+
+namespace hands::tools {
+
+namespace {
+
+int run(const Args& args) {
+  ThreadLimit limit(static_cast<int>(args.get_int("threads")));
+  envs::BatchConfig c = batch_config(args);
+  const int64_t episodes = args.get_int("episodes");
+  c.num_envs = static_cast<int>(episodes);
+  envs::Batch batch(c);
+  std::vector<float> actions(static_cast<size_t>(batch.size()) * batch.action_dim());
+  int64_t first_success_sum = 0;
+  std::vector<int> first_success(batch.size(), -1);
+  for (int t = 1; t <= batch.config().episode_steps; ++t) {
+    batch.expert_actions(actions.data());
+    batch.step(actions.data());
+    for (int i = 0; i < batch.size(); ++i) {
+      if (first_success[i] < 0 && batch.success()[i]) first_success[i] = t;
+    }
+  }
+  int64_t wins = 0;
+  for (int i = 0; i < batch.size(); ++i) {
+    if (batch.episode_success()[i]) {
+      ++wins;
+      first_success_sum += first_success[i];
+    }
+  }
+  std::printf("%s expert, %s layouts, seed %lld: %lld/%lld episodes succeeded (%.1f%%), first"
+              " success at agent step %.1f on average\n",
+              c.task.c_str(), args.get_string("split").c_str(),
+              static_cast<long long>(c.seed), static_cast<long long>(wins),
+              static_cast<long long>(episodes), 100.0 * static_cast<double>(wins) / static_cast<double>(episodes),
+              wins ? static_cast<double>(first_success_sum) / static_cast<double>(wins) : 0.0);
+  return 0;
+}
+
+}  // namespace
+
+Command command_expert() {
+  return {"expert", "measure the scripted expert's success rate",
+          [] {
+            return Args("expert", "Runs the task's scripted expert for one episode per layout.",
+                        {task_key(), split_key(),
+                         ArgSpec::integer("episodes", 100, 1, 100000, "episodes (one per env)"),
+                         ArgSpec::integer("seed", 0, 0, INT64_MAX, "layout seed"), threads_key()});
+          },
+          run};
+}
+
+}  // namespace hands::tools

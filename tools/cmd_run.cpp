@@ -1,0 +1,116 @@
+// `hands run`: the batch on its own — uniform random actions, physics + tiled rendering of every
+// camera each agent step — printing live throughput and writing a PNG grid of the last frame.
+// It measures the simulator side of training (what `hands train` feeds the learner).
+#include <cstdio>
+#include <filesystem>
+#include <vector>
+
+#include "core/files.hpp"
+#include "core/progress.hpp"
+#include "core/rng.hpp"
+#include "core/threads.hpp"
+#include "tools/cameras.hpp"
+#include "tools/commands.hpp"
+#include "tools/common.hpp"
+
+namespace hands::tools {
+
+namespace {
+
+int run(const Args& args) {
+  ThreadLimit limit(static_cast<int>(args.get_int("threads")));
+  envs::BatchConfig bc = batch_config(args);
+  bc.num_envs = static_cast<int>(args.get_int("envs"));
+  envs::Batch batch(bc);
+  const std::vector<int> cams = parse_cameras(batch.model(), "cameras", args.get_string("cameras"));
+  render::AtlasConfig rc;
+  rc.width = rc.height = static_cast<int>(args.get_int("size"));
+  rc.contexts = static_cast<int>(args.get_int("contexts"));
+  const bool draw = args.get_bool("render");
+  std::unique_ptr<render::Atlas> atlas;
+  if (draw) atlas = std::make_unique<render::Atlas>(batch.model(), batch.size(), cams, rc);
+
+  const int n = batch.size(), a_dim = batch.action_dim();
+  const int64_t steps = args.get_int("steps");
+  std::vector<float> actions(static_cast<size_t>(n) * a_dim);
+  Rng rng(static_cast<uint64_t>(args.get_int("seed")), 0x414354ull);  // "ACT"
+  std::printf("hands run: %s, %d envs, %d threads, cameras %s at %dx%d%s, %lld agent steps per env\n",
+              batch.task().info().name.c_str(), n, limit.threads(),
+              args.get_string("cameras").c_str(), rc.width, rc.height,
+              draw ? "" : " (rendering off)", static_cast<long long>(steps));
+
+  Progress progress;
+  int64_t episodes = 0, successes = 0;
+  double physics = 0, rendering = 0;
+  for (int64_t t = 1; t <= steps; ++t) {
+    for (float& a : actions) a = 2.f * rng.uniform() - 1.f;
+    Stopwatch w;
+    batch.step(actions.data());
+    physics += w.seconds();
+    if (atlas) {
+      w.reset();
+      atlas->draw(batch.data());
+      rendering += w.seconds();
+    }
+    for (int i = 0; i < n; ++i) {
+      if (batch.done()[i]) {
+        ++episodes;
+        successes += batch.episode_success()[i];
+      }
+    }
+    const double secs = progress.elapsed();
+    const double agent_steps = static_cast<double>(t) * n;
+    const double rate = agent_steps / secs;
+    char line[256];
+    std::snprintf(line, sizeof(line),
+                  "step %lld/%lld | %s agent steps | %s frames | %.0f agent steps/s | %.0f images/s"
+                  " | success %lld/%lld | ETA %s",
+                  static_cast<long long>(t), static_cast<long long>(steps),
+                  format_count(agent_steps).c_str(),
+                  format_count(agent_steps * batch.config().action_repeat).c_str(), rate,
+                  draw ? rate * static_cast<double>(cams.size()) : 0.0,
+                  static_cast<long long>(successes), static_cast<long long>(episodes),
+                  format_duration(secs / static_cast<double>(t) * static_cast<double>(steps - t)).c_str());
+    progress.update(line, t == steps);
+  }
+  progress.finish();
+  const double total = progress.elapsed(), agent_steps = static_cast<double>(steps) * n;
+  std::printf("done: %.0f agent steps/s (%.0f env steps/s), physics %.1f%% render %.1f%% of %.2fs;"
+              " %lld MuJoCo instabilities reset\n",
+              agent_steps / total, agent_steps * batch.config().action_repeat / total,
+              100 * physics / total, 100 * rendering / total, total,
+              static_cast<long long>(batch.instabilities()));
+  if (atlas) {
+    const std::string out = args.get_string("out");
+    if (const auto parent = std::filesystem::path(out).parent_path(); !parent.empty()) {
+      std::filesystem::create_directories(parent);
+    }
+    render::write_grid_png(out, atlas->obs(), n, atlas->num_cameras(), rc.height, rc.width);
+    std::printf("wrote %s (last frame of every env and camera)\n", out.c_str());
+  }
+  return 0;
+}
+
+}  // namespace
+
+Command command_run() {
+  return {"run", "step a batch with random actions and tiled rendering; print throughput",
+          [] {
+            return Args("run",
+                        "Steps a batch of envs with uniform random actions and renders every\n"
+                        "camera of every env each agent step; prints live throughput and writes\n"
+                        "a PNG grid of the last frame.",
+                        {task_key(), ArgSpec::integer("envs", 32, 1, 4096, "number of envs"),
+                         ArgSpec::integer("steps", 500, 1, INT64_MAX, "agent steps per env"),
+                         split_key(), ArgSpec::integer("seed", 0, 0, INT64_MAX, "seed"),
+                         cameras_key("h,3"),
+                         ArgSpec::integer("size", 84, 16, 1024, "image height and width"),
+                         ArgSpec::boolean("render", true, "render every agent step"),
+                         ArgSpec::integer("contexts", 2, 1, 16, "render contexts (threads)"),
+                         ArgSpec::string("out", "runs/run-grid.png", "PNG grid of the last frame"),
+                         threads_key()});
+          },
+          run};
+}
+
+}  // namespace hands::tools

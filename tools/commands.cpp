@@ -1,0 +1,11 @@
+#include "tools/commands.hpp"
+
+namespace hands::tools {
+
+const std::vector<Command>& commands() {
+  static const std::vector<Command> kCommands = {command_run(), command_render(), command_tasks(),
+                                                 command_expert()};
+  return kCommands;
+}
+
+}  // namespace hands::tools

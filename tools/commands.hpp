@@ -1,0 +1,25 @@
+// The subcommands of `hands`. Each takes validated key=value arguments.
+#pragma once
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "core/args.hpp"
+
+namespace hands::tools {
+
+struct Command {
+  std::string name;
+  std::string summary;
+  std::function<Args()> make_args;
+  std::function<int(const Args&)> run;
+};
+
+const std::vector<Command>& commands();
+
+Command command_run();
+Command command_render();
+Command command_tasks();
+Command command_expert();
+
+}  // namespace hands::tools
