@@ -13,6 +13,7 @@
 
 #include "core/error.hpp"
 #include "core/files.hpp"
+#include "render/cull.hpp"
 
 namespace hands::render {
 namespace {
@@ -45,6 +46,7 @@ struct Atlas::Worker {
   mjvOption option;
   mjvPerturb perturb;
   std::vector<mjvCamera> cams;  // (C)
+  std::vector<mjvGeom> visible;  // (kMaxSceneGeoms) culling scratch
   std::vector<uint8_t> rgb;     // kOffscreen read-back band: (band_h, atlas_w, 3), bottom row first
   int band_y = 0;               // GL row of the band's first row
   int band_h = 0;
@@ -116,6 +118,7 @@ Atlas::Atlas(const mjModel* model, int num_envs, std::vector<int> cameras, Atlas
           mc.fixedcamid = cam;
           wp->cams.push_back(mc);
         }
+        wp->visible.resize(kMaxSceneGeoms);
         if (cfg_.target == Target::kOffscreen) wp->rgb.assign(size_t(wp->band_h) * cols_ * cfg_.width * 3, 0);
       } catch (...) {
         wp->error = std::current_exception();
@@ -173,7 +176,11 @@ void Atlas::draw_share(Worker& w) {
     auto t1 = Clock::now();
     const mjrRect viewport{(t % cols_) * cfg_.width, (rows_ - 1 - t / cols_) * cfg_.height, cfg_.width,
                            cfg_.height};
-    mjr_render(viewport, &w.scene, con);
+    if (cfg_.cull) {
+      render_culled(viewport, &w.scene, con, model_.get(), w.visible.data());
+    } else {
+      mjr_render(viewport, &w.scene, con);
+    }
     w.t_scene += std::chrono::duration<double>(t1 - t0).count();
     w.t_render += since(t1);
   }

@@ -21,6 +21,9 @@ struct AtlasConfig {
   // One mjv_updateScene per env and share of a context; its other cameras only re-aim the scene
   // camera (mjv_updateCamera). The geoms do not depend on the camera, so images are identical.
   bool share_scene = true;
+  // Drop geoms outside each tile's view frustum before mjr_render (render/cull.hpp). Images are
+  // identical; the vertex work of off-screen geoms is saved.
+  bool cull = true;
 };
 
 // Seconds spent per stage, summed over draw() calls. scene/render/finish are summed over contexts

@@ -1,15 +1,22 @@
 #include "render/image_renderer.hpp"
 
-namespace hands::render {
+#include "render/cull.hpp"
 
-ImageRenderer::ImageRenderer(const mjModel* model, int width, int height)
+namespace hands::render {
+namespace {
+constexpr int kMaxGeoms = 2000;
+}  // namespace
+
+ImageRenderer::ImageRenderer(const mjModel* model, int width, int height, bool cull)
     : width_(width),
       height_(height),
+      cull_(cull),
       model_(copy_render_model(model, width, height)),
       rgb_(size_t(width) * height * 3) {
   gl_ = std::make_unique<GlContext>(model_.get(), 1, 1, Target::kOffscreen);
   mjv_defaultScene(&scene_);
-  mjv_makeScene(model_.get(), &scene_, 1000);
+  mjv_makeScene(model_.get(), &scene_, kMaxGeoms);
+  visible_.resize(kMaxGeoms);
   apply_scene_flags(&scene_);
   mjv_defaultOption(&option_);
   mjv_defaultPerturb(&perturb_);
@@ -24,7 +31,11 @@ void ImageRenderer::render(uint8_t* out, mjData* data, int camera) {
   cam.fixedcamid = camera;
   mjv_updateScene(model_.get(), data, &option_, &perturb_, &cam, mjCAT_ALL, &scene_);
   const mjrRect viewport{0, 0, width_, height_};
-  mjr_render(viewport, &scene_, gl_->mjr());
+  if (cull_) {
+    render_culled(viewport, &scene_, gl_->mjr(), model_.get(), visible_.data());
+  } else {
+    mjr_render(viewport, &scene_, gl_->mjr());
+  }
   mjr_readPixels(rgb_.data(), nullptr, viewport, gl_->mjr());
 
   // (H, W, 3) bottom row first -> (3, H, W) top row first.

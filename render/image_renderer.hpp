@@ -15,7 +15,8 @@ namespace hands::render {
 class ImageRenderer {
  public:
   // Makes its GL context current on the calling thread; call render() on that thread only.
-  ImageRenderer(const mjModel* model, int width, int height);
+  // cull: drop off-screen geoms first (render/cull.hpp); off is what per-env renderers do today.
+  ImageRenderer(const mjModel* model, int width, int height, bool cull = false);
   ~ImageRenderer();
   ImageRenderer(const ImageRenderer&) = delete;
   ImageRenderer& operator=(const ImageRenderer&) = delete;
@@ -26,11 +27,13 @@ class ImageRenderer {
  private:
   int width_;
   int height_;
+  bool cull_;
   ModelPtr model_;
   std::unique_ptr<GlContext> gl_;
   mjvScene scene_;
   mjvOption option_;
   mjvPerturb perturb_;
+  std::vector<mjvGeom> visible_;  // (maxgeom) culling scratch
   std::vector<uint8_t> rgb_;  // (H, W, 3), bottom row first
 };
 

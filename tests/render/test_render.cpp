@@ -1,6 +1,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
@@ -105,6 +106,9 @@ TEST(Atlas, DeterministicAcrossRunsContextsAndTargets) {
     cfg.contexts = contexts;
     EXPECT_EQ(count_diff(draw_once(world, cfg), ref), 0) << contexts << " contexts";
   }
+  AtlasConfig unculled = base;
+  unculled.cull = false;
+  EXPECT_EQ(count_diff(draw_once(world, unculled), ref), 0) << "cull off";
   AtlasConfig unshared = base;
   unshared.share_scene = false;
   EXPECT_EQ(count_diff(draw_once(world, unshared), ref), 0) << "share_scene off";
@@ -140,6 +144,37 @@ TEST(Atlas, TileMatchesCameraRenderedAlone) {
     }
   }
   RecordProperty("worst_differing_values", worst_count);
+}
+
+// Culling must not change a pixel: on the project's real scene (if present), every camera of
+// perturbed states, culled against not culled, and with the aspect of a non-square tile.
+TEST(Atlas, CullingKeepsImagesOfRealScene) {
+  const std::string path = HANDS_SOURCE_DIR "/envs/assets/button_press.xml";
+  if (!std::filesystem::exists(path)) GTEST_SKIP() << path << " not present";
+  char err[1000] = "";
+  ModelPtr model(mj_loadXML(path.c_str(), nullptr, err, sizeof(err)));
+  ASSERT_TRUE(model) << err;
+  std::vector<std::unique_ptr<mjData, DataDeleter>> datas;
+  std::vector<mjData*> ptrs;
+  for (int e = 0; e < 4; ++e) {
+    mjData* d = mj_makeData(model.get());
+    for (int i = 0; i < model->nq; ++i) d->qpos[i] += 0.1 * std::sin(1.7 * i + e);
+    mj_forward(model.get(), d);
+    datas.emplace_back(d);
+    ptrs.push_back(d);
+  }
+  std::vector<int> cams;
+  for (int c = 0; c < model->ncam; ++c) cams.push_back(c);
+  for (int w : {84, 120}) {
+    AtlasConfig on;
+    on.width = w;
+    AtlasConfig off = on;
+    off.cull = false;
+    Atlas a(model.get(), 4, cams, on), b(model.get(), 4, cams, off);
+    a.draw(ptrs.data());
+    b.draw(ptrs.data());
+    EXPECT_EQ(diff(a.obs(), b.obs(), a.obs_size()).count, 0) << "width " << w;
+  }
 }
 
 TEST(Atlas, TopRowFirst) {
