@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# Sets everything up on a Debian 12 machine (as root) and then runs one thing:
+#   bash tools/setup.sh run [key=value ...]   the main job on its defaults (hands run ...)
+#   bash tools/setup.sh test                  the test suite (ctest)
+#   bash tools/setup.sh build                 only install + configure + build
+# "Sets up" = installs the Debian packages below if any is missing, configures and builds the
+# release preset with CMake. Safe to run again: it only installs what is missing.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+packages=(g++ cmake ninja-build pkg-config libmujoco-dev libosmesa6-dev libeigen3-dev libtbb-dev
+          libbenchmark-dev libgtest-dev libpng-dev)
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "setup: installing ${missing[*]}"
+  SUDO=""
+  [ "$(id -u)" -eq 0 ] || SUDO="sudo"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi
+
+cmake --preset release > build-configure.log 2>&1 || { cat build-configure.log; exit 1; }
+rm -f build-configure.log
+cmake --build --preset release -j "$(nproc)"
+
+what="${1:-run}"
+shift || true
+case "$what" in
+  run) exec ./build/release/hands run "$@" ;;
+  test) exec ctest --preset release -j "$(nproc)" "$@" ;;
+  build) ;;
+  *) echo "usage: bash tools/setup.sh run|test|build" >&2; exit 2 ;;
+esac
