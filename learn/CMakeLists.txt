@@ -1,1 +1,22 @@
-# learn: filled in by its owner
+# hands::learn — the learner: kernels (scalar reference + AVX2 + AVX-512, chosen at run time) and
+# layers with explicit forward/backward.
+add_library(hands_learn
+  kernels/dispatch.cpp
+  kernels/reference.cpp
+  kernels/avx2.cpp
+  kernels/avx512.cpp
+  kernels/conv.cpp
+  kernels/linear.cpp
+  kernels/elementwise.cpp
+  kernels/optim.cpp
+  kernels/augment.cpp
+  nn/params.cpp
+  nn/layers.cpp
+)
+add_library(hands::learn ALIAS hands_learn)
+target_link_libraries(hands_learn PUBLIC hands::core Eigen3::Eigen TBB::tbb PRIVATE hands_options)
+
+# ISA flags on the translation units that need them only (never on the whole build).
+set_source_files_properties(kernels/avx2.cpp PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma")
+set_source_files_properties(kernels/avx512.cpp PROPERTIES
+  COMPILE_OPTIONS "-mavx512f;-mavx512vl;-mavx512bw;-mavx512dq;-mavx2;-mfma")

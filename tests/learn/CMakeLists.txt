@@ -1,1 +1,9 @@
+hands_test(test_learn
+  SOURCES test_conv.cpp test_kernels.cpp test_gradcheck.cpp test_layers.cpp
+  LIBS hands::learn)
 
+# The whole suite once more with the process table forced to the scalar reference (the SIMD
+# variants are compared against it explicitly inside the suite on every ISA the CPU has).
+add_test(NAME test_learn_reference_path COMMAND test_learn)
+set_tests_properties(test_learn_reference_path PROPERTIES ENVIRONMENT HANDS_KERNELS=reference
+  TIMEOUT 600)

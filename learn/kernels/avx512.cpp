@@ -1,0 +1,108 @@
+// AVX-512F microkernels (compiled with -mavx512f -mfma; see learn/CMakeLists.txt).
+#include <immintrin.h>
+
+#include <cstddef>
+#include <cstdint>
+
+#include "learn/kernels/isa_table.hpp"
+
+namespace hands::kernels {
+namespace {
+
+// 16 float lanes; 32 zmm registers allow 24 accumulators in the conv tiles.
+struct Avx512 {
+  using V = __m512;
+  using M = __mmask16;
+  static constexpr int L = 16;
+  static constexpr int kConvP = 12;   // conv forward: 12 pixels x 32 channels = 24 accumulators
+  static constexpr int kWgradC = 12;  // weight grad: 12 input channels x 32 output channels
+  static constexpr int kLinRows = 4, kLinCols = 4, kLinKv = 4;
+
+  static V zero() { return _mm512_setzero_ps(); }
+  static V set1(float x) { return _mm512_set1_ps(x); }
+  template <bool Full>
+  static V ld(const float* p, M m) {
+    if constexpr (Full) {
+      return _mm512_loadu_ps(p);
+    } else {
+      return _mm512_maskz_loadu_ps(m, p);
+    }
+  }
+  template <bool Full>
+  static void st(float* p, V v, M m) {
+    if constexpr (Full) {
+      _mm512_storeu_ps(p, v);
+    } else {
+      _mm512_mask_storeu_ps(p, m, v);
+    }
+  }
+  static V bcast(const float* p) { return _mm512_set1_ps(*p); }
+  static V fma(V a, V b, V c) { return _mm512_fmadd_ps(a, b, c); }
+  static V add(V a, V b) { return _mm512_add_ps(a, b); }
+  static V sub(V a, V b) { return _mm512_sub_ps(a, b); }
+  static V mul(V a, V b) { return _mm512_mul_ps(a, b); }
+  static V div(V a, V b) { return _mm512_div_ps(a, b); }
+  static V sqrt(V a) { return _mm512_maskz_sqrt_ps(0xFFFF, a); }
+  // Zero-masked forms and no unmasked extracts: GCC 12's unmasked _mm512_max_ps, _sqrt_ps and
+  // _extract* trip -Wmaybe-uninitialized inside the system header (GCC bug 105593).
+  static V max(V a, V b) { return _mm512_maskz_max_ps(0xFFFF, a, b); }
+  static M mask(int n) {
+    return n <= 0 ? M{0} : n >= 16 ? M{0xFFFF} : static_cast<M>((1u << n) - 1u);
+  }
+  static float hsum(V v) {
+    alignas(64) float t[16];
+    _mm512_store_ps(t, v);
+    float s8[8];
+    for (int i = 0; i < 8; ++i) s8[i] = t[i] + t[i + 8];
+    return ((s8[0] + s8[4]) + (s8[1] + s8[5])) + ((s8[2] + s8[6]) + (s8[3] + s8[7]));
+  }
+};
+
+}  // namespace
+}  // namespace hands::kernels
+
+#include "learn/kernels/simd_impl.hpp"
+
+namespace hands::kernels {
+namespace {
+
+void conv3x3_fwd_f32_avx512_oc32(float* out, const float* in, const float* w, const float* bias,
+                                 const Conv3x3Dims& d, int oy0, int oy1, bool relu) {
+  conv3x3_fwd_impl<Avx512>(out, in, w, bias, d, oy0, oy1, relu);
+}
+void conv3x3_wgrad_f32_avx512_oc32(float* dw, float* db, const float* in, const float* dout,
+                                   const Conv3x3Dims& d) {
+  conv3x3_wgrad_impl<Avx512>(dw, db, in, dout, d);
+}
+void adam_f32_avx512(float* p, float* m, float* v, const float* g, size_t n, const AdamStep& s) {
+  adam_impl<Avx512>(p, m, v, g, n, s);
+}
+void linear_fwd_f32_avx512_4x4(float* y, const float* x, const float* w, const float* b, int rows,
+                               int k, int n) {
+  linear_fwd_impl<Avx512>(y, x, w, b, rows, k, n);
+}
+void linear_bwd_input_f32_avx512_4x64(float* dx, const float* dy, const float* w, int rows, int k,
+                                      int n) {
+  linear_bwd_input_impl<Avx512>(dx, dy, w, rows, k, n);
+}
+void linear_bwd_weight_f32_avx512_4x64(float* dw, const float* dy, const float* x, int rows, int k,
+                                       int n, int col0, int cols) {
+  linear_bwd_weight_impl<Avx512>(dw, dy, x, rows, k, n, col0, cols);
+}
+double fma_peak_avx512_24chains(int64_t iters) { return fma_peak_impl<Avx512, 24>(iters); }
+
+}  // namespace
+
+void fill_avx512_table(Table& t) {
+  t.isa = Isa::avx512;
+  t.name = "avx512";
+  t.conv3x3_fwd = conv3x3_fwd_f32_avx512_oc32;
+  t.conv3x3_wgrad = conv3x3_wgrad_f32_avx512_oc32;
+  t.adam = adam_f32_avx512;
+  t.linear_fwd = linear_fwd_f32_avx512_4x4;
+  t.linear_bwd_input = linear_bwd_input_f32_avx512_4x64;
+  t.linear_bwd_weight = linear_bwd_weight_f32_avx512_4x64;
+  t.fma_peak = fma_peak_avx512_24chains;
+}
+
+}  // namespace hands::kernels

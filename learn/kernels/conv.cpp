@@ -1,0 +1,191 @@
+// Threaded drivers of the 3x3 convolutions: split the batch (and output rows) over oneTBB tasks,
+// call the table's per-image microkernels, and reduce weight-gradient partials in a fixed order.
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <cassert>
+#include <cstring>
+#include <string>
+#include <vector>
+
+#include "core/error.hpp"
+#include "learn/kernels/kernels.hpp"
+
+namespace hands::kernels {
+namespace {
+
+constexpr int kRowBlock = 4;  // output rows per forward / input-gradient task
+
+// Per-thread scratch that grows to the largest request and is then reused (no steady-state
+// allocation).
+float* thread_scratch(size_t n) {
+  thread_local std::vector<float> buf;
+  if (buf.size() < n) buf.resize(n);
+  return buf.data();
+}
+
+// out (n) = in (n) / 255 - 0.5: the encoder's input normalisation.
+void u8_to_centered(float* out, const uint8_t* in, size_t n) {
+  for (size_t i = 0; i < n; ++i) out[i] = static_cast<float>(in[i]) / 255.0f - 0.5f;
+}
+
+size_t image_size(int h, int w, int c) { return static_cast<size_t>(h) * w * c; }
+
+void check_batch(int batch, const char* what) {
+  if (batch < 1) throw Error(std::string(what) + ": batch must be >= 1");
+}
+
+}  // namespace
+
+Conv3x3Dims make_conv3x3_dims(int ih, int iw, int cin, int cout, int stride) {
+  if (stride != 1 && stride != 2) throw Error("conv3x3: stride must be 1 or 2");
+  if (ih < 3 || iw < 3) throw Error("conv3x3: input must be at least 3x3");
+  if (cin < 1 || cout < 1) throw Error("conv3x3: channel counts must be >= 1");
+  return {ih, iw, cin, cout, stride, (ih - 3) / stride + 1, (iw - 3) / stride + 1};
+}
+
+ConvWorkspace::ConvWorkspace(const Conv3x3Dims& d, int max_batch)
+    : wt_(static_cast<size_t>(9) * d.cin * d.cout),
+      partials_(static_cast<size_t>((max_batch + kWgradChunk - 1) / kWgradChunk) *
+                (static_cast<size_t>(9) * d.cin * d.cout + d.cout)),
+      max_batch_(max_batch) {}
+
+void conv3x3_forward(float* out, const float* in, const float* w, const float* bias,
+                     const Conv3x3Dims& d, int batch, bool relu, const Table& k) {
+  check_batch(batch, "conv3x3_forward");
+  const int blocks = (d.oh + kRowBlock - 1) / kRowBlock;
+  const size_t isz = image_size(d.ih, d.iw, d.cin), osz = image_size(d.oh, d.ow, d.cout);
+  tbb::parallel_for(tbb::blocked_range<int>(0, batch * blocks), [&](const tbb::blocked_range<int>& r) {
+    for (int t = r.begin(); t < r.end(); ++t) {
+      const int b = t / blocks, oy0 = (t % blocks) * kRowBlock;
+      const int oy1 = std::min(oy0 + kRowBlock, d.oh);
+      k.conv3x3_fwd(out + b * osz, in + b * isz, w, bias, d, oy0, oy1, relu);
+    }
+  });
+}
+
+void conv3x3_forward_u8(float* out, const uint8_t* in, const float* w, const float* bias,
+                        const Conv3x3Dims& d, int batch, bool relu, const Table& k) {
+  check_batch(batch, "conv3x3_forward_u8");
+  const int blocks = (d.oh + kRowBlock - 1) / kRowBlock;
+  const size_t isz = image_size(d.ih, d.iw, d.cin), osz = image_size(d.oh, d.ow, d.cout);
+  const size_t row = image_size(1, d.iw, d.cin);
+  tbb::parallel_for(tbb::blocked_range<int>(0, batch * blocks), [&](const tbb::blocked_range<int>& r) {
+    for (int t = r.begin(); t < r.end(); ++t) {
+      const int b = t / blocks, oy0 = (t % blocks) * kRowBlock;
+      const int oy1 = std::min(oy0 + kRowBlock, d.oh);
+      // Normalise just the input rows this block reads, then run the float microkernel on them.
+      const int iy0 = oy0 * d.stride, iy1 = (oy1 - 1) * d.stride + 3;
+      float* buf = thread_scratch(static_cast<size_t>(iy1 - iy0) * row);
+      u8_to_centered(buf, in + b * isz + iy0 * row, static_cast<size_t>(iy1 - iy0) * row);
+      k.conv3x3_fwd(out + b * osz + static_cast<size_t>(oy0) * d.ow * d.cout, buf, w, bias, d, 0,
+                    oy1 - oy0, relu);
+    }
+  });
+}
+
+void conv3x3_backward_input(float* din, const float* dout, const float* w, const Conv3x3Dims& d,
+                            int batch, ConvWorkspace& ws, const Table& k) {
+  check_batch(batch, "conv3x3_backward_input");
+  // din is the valid correlation of dout, zero-padded by 2 (and zero-dilated by the stride),
+  // with the flipped, transposed kernel wt (3, 3, Cout, Cin): the forward microkernel does it.
+  float* wt = ws.wt();
+  for (int ky = 0; ky < 3; ++ky) {
+    for (int kx = 0; kx < 3; ++kx) {
+      const float* src = w + static_cast<size_t>((2 - ky) * 3 + (2 - kx)) * d.cin * d.cout;
+      float* dst = wt + static_cast<size_t>(ky * 3 + kx) * d.cout * d.cin;
+      for (int ci = 0; ci < d.cin; ++ci) {
+        for (int co = 0; co < d.cout; ++co) dst[co * d.cin + ci] = src[ci * d.cout + co];
+      }
+    }
+  }
+  const Conv3x3Dims dp{d.ih + 2, d.iw + 2, d.cout, d.cin, 1, d.ih, d.iw};
+  const int blocks = (d.ih + kRowBlock - 1) / kRowBlock;
+  const size_t isz = image_size(d.ih, d.iw, d.cin), osz = image_size(d.oh, d.ow, d.cout);
+  const size_t prow = image_size(1, dp.iw, d.cout);
+  tbb::parallel_for(tbb::blocked_range<int>(0, batch * blocks), [&](const tbb::blocked_range<int>& r) {
+    for (int t = r.begin(); t < r.end(); ++t) {
+      const int b = t / blocks, r0 = (t % blocks) * kRowBlock;
+      const int r1 = std::min(r0 + kRowBlock, d.ih);
+      // Padded rows r0 .. r1 + 2 of the padded, dilated dout.
+      const int np = r1 - r0 + 2;
+      float* strip = thread_scratch(static_cast<size_t>(np) * prow);
+      std::memset(strip, 0, sizeof(float) * np * prow);
+      const float* g = dout + b * osz;
+      for (int j = 0; j < np; ++j) {
+        const int q = r0 + j - 2;
+        if (q < 0 || q % d.stride != 0 || q / d.stride >= d.oh) continue;
+        const float* src = g + static_cast<size_t>(q / d.stride) * d.ow * d.cout;
+        float* dst = strip + j * prow;
+        for (int ox = 0; ox < d.ow; ++ox) {
+          std::memcpy(dst + static_cast<size_t>(2 + ox * d.stride) * d.cout, src + ox * d.cout,
+                      sizeof(float) * d.cout);
+        }
+      }
+      k.conv3x3_fwd(din + b * isz + static_cast<size_t>(r0) * d.iw * d.cin, strip, wt, nullptr,
+                    dp, 0, r1 - r0, false);
+    }
+  });
+}
+
+namespace {
+
+// Sums the chunk partials into dw / db in chunk order (fixed, thread-independent).
+void reduce_partials(float* dw, float* db, const float* partials, int chunks,
+                     const Conv3x3Dims& d) {
+  const size_t nw = static_cast<size_t>(9) * d.cin * d.cout, stride = nw + d.cout;
+  constexpr size_t kBlock = 1024;
+  const size_t nblocks = (stride + kBlock - 1) / kBlock;
+  tbb::parallel_for(size_t{0}, nblocks, [&](size_t blk) {
+    const size_t j0 = blk * kBlock, j1 = std::min(stride, j0 + kBlock);
+    for (size_t j = j0; j < j1; ++j) {
+      float acc = partials[j];
+      for (int c = 1; c < chunks; ++c) acc += partials[c * stride + j];
+      if (j < nw) {
+        dw[j] += acc;
+      } else if (db) {
+        db[j - nw] += acc;
+      }
+    }
+  });
+}
+
+template <class Pixel, class Prepare>
+void wgrad_driver(float* dw, float* db, const Pixel* in, const float* dout, const Conv3x3Dims& d,
+                  int batch, ConvWorkspace& ws, const Table& k, Prepare prepare) {
+  check_batch(batch, "conv3x3_backward_weight");
+  if (batch > ws.max_batch()) throw Error("conv3x3_backward_weight: batch exceeds workspace");
+  const int chunks = (batch + kWgradChunk - 1) / kWgradChunk;
+  const size_t nw = static_cast<size_t>(9) * d.cin * d.cout, stride = nw + d.cout;
+  const size_t isz = image_size(d.ih, d.iw, d.cin), osz = image_size(d.oh, d.ow, d.cout);
+  float* partials = ws.partials();
+  tbb::parallel_for(0, chunks, [&](int c) {
+    float* p = partials + c * stride;
+    std::memset(p, 0, sizeof(float) * stride);
+    const int b1 = std::min(batch, (c + 1) * kWgradChunk);
+    for (int b = c * kWgradChunk; b < b1; ++b) {
+      k.conv3x3_wgrad(p, p + nw, prepare(in + b * isz, isz), dout + b * osz, d);
+    }
+  });
+  reduce_partials(dw, db, partials, chunks, d);
+}
+
+}  // namespace
+
+void conv3x3_backward_weight(float* dw, float* db, const float* in, const float* dout,
+                             const Conv3x3Dims& d, int batch, ConvWorkspace& ws, const Table& k) {
+  wgrad_driver(dw, db, in, dout, d, batch, ws, k, [](const float* x, size_t) { return x; });
+}
+
+void conv3x3_backward_weight_u8(float* dw, float* db, const uint8_t* in, const float* dout,
+                                const Conv3x3Dims& d, int batch, ConvWorkspace& ws,
+                                const Table& k) {
+  wgrad_driver(dw, db, in, dout, d, batch, ws, k, [](const uint8_t* x, size_t n) {
+    float* buf = thread_scratch(n);
+    u8_to_centered(buf, x, n);
+    return static_cast<const float*>(buf);
+  });
+}
+
+}  // namespace hands::kernels

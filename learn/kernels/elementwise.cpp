@@ -1,0 +1,127 @@
+// Elementwise ops, LayerNorm, concatenation and losses: memory-bound or tiny, so plain loops the
+// compiler vectorises for the baseline ISA serve every kernel set.
+#include <cmath>
+#include <cstring>
+
+#include "learn/kernels/kernels.hpp"
+
+namespace hands::kernels {
+
+void relu_forward(float* y, const float* x, size_t n) {
+  for (size_t i = 0; i < n; ++i) y[i] = x[i] > 0.0f ? x[i] : 0.0f;
+}
+
+void relu_backward(float* dx, const float* dy, const float* y, size_t n) {
+  for (size_t i = 0; i < n; ++i) dx[i] = y[i] > 0.0f ? dy[i] : 0.0f;
+}
+
+void tanh_forward(float* y, const float* x, size_t n) {
+  for (size_t i = 0; i < n; ++i) y[i] = std::tanh(x[i]);
+}
+
+void tanh_backward(float* dx, const float* dy, const float* y, size_t n) {
+  for (size_t i = 0; i < n; ++i) dx[i] = dy[i] * (1.0f - y[i] * y[i]);
+}
+
+void layernorm_forward(float* y, float* mean, float* rstd, const float* x, const float* gamma,
+                       const float* beta, int batch, int n) {
+  for (int b = 0; b < batch; ++b) {
+    const float* xr = x + static_cast<size_t>(b) * n;
+    float* yr = y + static_cast<size_t>(b) * n;
+    // Two passes in double: n is small (50-100) and the variance must not cancel.
+    double s = 0.0;
+    for (int i = 0; i < n; ++i) s += xr[i];
+    const double mu = s / n;
+    double ss = 0.0;
+    for (int i = 0; i < n; ++i) ss += (xr[i] - mu) * (xr[i] - mu);
+    const double rs = 1.0 / std::sqrt(ss / n + kLayerNormEps);  // biased variance, like PyTorch
+    mean[b] = static_cast<float>(mu);
+    rstd[b] = static_cast<float>(rs);
+    for (int i = 0; i < n; ++i) {
+      yr[i] = static_cast<float>((xr[i] - mu) * rs) * gamma[i] + beta[i];
+    }
+  }
+}
+
+void layernorm_backward(float* dx, float* dgamma, float* dbeta, const float* dy, const float* x,
+                        const float* mean, const float* rstd, const float* gamma, int batch,
+                        int n) {
+  for (int b = 0; b < batch; ++b) {
+    const float* xr = x + static_cast<size_t>(b) * n;
+    const float* gr = dy + static_cast<size_t>(b) * n;
+    float* dr = dx + static_cast<size_t>(b) * n;
+    const float mu = mean[b], rs = rstd[b];
+    // With xhat = (x - mu) rstd and g = dy * gamma:
+    // dx = rstd (g - mean(g) - xhat mean(g xhat)).
+    double sg = 0.0, sgx = 0.0;
+    for (int i = 0; i < n; ++i) {
+      const float xhat = (xr[i] - mu) * rs;
+      const float g = gr[i] * gamma[i];
+      sg += g;
+      sgx += static_cast<double>(g) * xhat;
+      dgamma[i] += gr[i] * xhat;
+      dbeta[i] += gr[i];
+    }
+    const float mg = static_cast<float>(sg / n), mgx = static_cast<float>(sgx / n);
+    for (int i = 0; i < n; ++i) {
+      const float xhat = (xr[i] - mu) * rs;
+      dr[i] = rs * (gr[i] * gamma[i] - mg - xhat * mgx);
+    }
+  }
+}
+
+void concat_rows(float* out, const ConcatPart* parts, int nparts, int batch) {
+  int total = 0;
+  for (int p = 0; p < nparts; ++p) total += parts[p].cols;
+  for (int b = 0; b < batch; ++b) {
+    float* o = out + static_cast<size_t>(b) * total;
+    for (int p = 0; p < nparts; ++p) {
+      std::memcpy(o, parts[p].data + static_cast<size_t>(b) * parts[p].cols,
+                  sizeof(float) * parts[p].cols);
+      o += parts[p].cols;
+    }
+  }
+}
+
+void concat_rows_backward(const ConcatGrad* parts, int nparts, const float* dout, int batch) {
+  int total = 0;
+  for (int p = 0; p < nparts; ++p) total += parts[p].cols;
+  for (int b = 0; b < batch; ++b) {
+    const float* g = dout + static_cast<size_t>(b) * total;
+    for (int p = 0; p < nparts; ++p) {
+      if (parts[p].data) {
+        std::memcpy(parts[p].data + static_cast<size_t>(b) * parts[p].cols, g,
+                    sizeof(float) * parts[p].cols);
+      }
+      g += parts[p].cols;
+    }
+  }
+}
+
+double mse_loss(float* dpred, const float* pred, const float* target, size_t n, float scale) {
+  double s = 0.0;
+  const float k = 2.0f * scale / static_cast<float>(n);
+  for (size_t i = 0; i < n; ++i) {
+    const float e = pred[i] - target[i];
+    s += static_cast<double>(e) * e;
+    if (dpred) dpred[i] += k * e;
+  }
+  return s / static_cast<double>(n);
+}
+
+void min_forward(float* out, const float* a, const float* b, size_t n) {
+  for (size_t i = 0; i < n; ++i) out[i] = a[i] <= b[i] ? a[i] : b[i];
+}
+
+void min_backward(float* da, float* db, const float* dout, const float* a, const float* b,
+                  size_t n) {
+  for (size_t i = 0; i < n; ++i) {
+    if (a[i] <= b[i]) {
+      if (da) da[i] += dout[i];
+    } else if (db) {
+      db[i] += dout[i];
+    }
+  }
+}
+
+}  // namespace hands::kernels

@@ -1,0 +1,169 @@
+// The learner's kernels: float32, channels-last images (B, H, W, C), outputs first.
+//
+// Every kernel has an always-compiled scalar reference; the convolutions, Adam and the Linear
+// products also have AVX2+FMA and AVX-512 variants picked once per process from CPUID
+// (HANDS_KERNELS=reference|avx2|avx512 forces one). Threads (oneTBB) split the batch; weight
+// gradients sum per-chunk partials over a fixed chunking in a fixed order, so results are
+// bit-identical for any thread count.
+//
+// Gradient convention: parameter gradients accumulate (+=) into buffers the caller zeroes;
+// activation (input) gradients are written (=).
+#pragma once
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+#include "learn/kernels/isa_table.hpp"
+
+namespace hands::kernels {
+
+// ---- dispatch -------------------------------------------------------------------------------
+
+const char* isa_name(Isa isa);
+// Whether this CPU (and OS) can run `isa`.
+bool isa_supported(Isa isa);
+// The best ISA this CPU supports.
+Isa best_isa();
+// Parses "reference" | "avx2" | "avx512"; throws hands::Error naming the value otherwise.
+Isa parse_isa(const char* name);
+// The table for `isa`; throws hands::Error if the CPU lacks it.
+const Table& table_for(Isa isa);
+// The process table: HANDS_KERNELS if set (throws if unknown or unsupported), else best_isa().
+// Filled once per process.
+const Table& table();
+
+// ---- convolution ----------------------------------------------------------------------------
+
+// Fills oh/ow; throws hands::Error for shapes a 3x3 valid convolution cannot take.
+Conv3x3Dims make_conv3x3_dims(int ih, int iw, int cin, int cout, int stride);
+
+// Fixed chunk of the batch that owns one weight-gradient partial (independent of threads).
+inline constexpr int kWgradChunk = 4;
+
+// Scratch a convolution's backward needs, sized once for a maximum batch.
+class ConvWorkspace {
+ public:
+  ConvWorkspace() = default;
+  ConvWorkspace(const Conv3x3Dims& d, int max_batch);
+  float* wt() { return wt_.data(); }            // (3, 3, Cout, Cin) flipped, transposed weights
+  float* partials() { return partials_.data(); }  // (chunks, 9 * Cin * Cout + Cout)
+  int max_batch() const { return max_batch_; }
+
+ private:
+  std::vector<float> wt_, partials_;
+  int max_batch_ = 0;
+};
+
+// out (B, OH, OW, Cout) = [relu](conv(in (B, IH, IW, Cin), w (3, 3, Cin, Cout)) + bias (Cout)).
+void conv3x3_forward(float* out, const float* in, const float* w, const float* bias,
+                     const Conv3x3Dims& d, int batch, bool relu, const Table& k = table());
+// The same on uint8 pixels in (B, IH, IW, Cin), applying x / 255 - 0.5 on the fly.
+void conv3x3_forward_u8(float* out, const uint8_t* in, const float* w, const float* bias,
+                        const Conv3x3Dims& d, int batch, bool relu, const Table& k = table());
+// din (B, IH, IW, Cin) = gradient w.r.t. the input given dout (B, OH, OW, Cout) (overwrites).
+void conv3x3_backward_input(float* din, const float* dout, const float* w, const Conv3x3Dims& d,
+                            int batch, ConvWorkspace& ws, const Table& k = table());
+// dw (3, 3, Cin, Cout) += ..., db (Cout) += ... from in (B, IH, IW, Cin), dout (B, OH, OW, Cout).
+void conv3x3_backward_weight(float* dw, float* db, const float* in, const float* dout,
+                             const Conv3x3Dims& d, int batch, ConvWorkspace& ws,
+                             const Table& k = table());
+// The same with uint8 input (B, IH, IW, Cin) read as x / 255 - 0.5.
+void conv3x3_backward_weight_u8(float* dw, float* db, const uint8_t* in, const float* dout,
+                                const Conv3x3Dims& d, int batch, ConvWorkspace& ws,
+                                const Table& k = table());
+
+// ---- linear (rows = batch) ------------------------------------------------------------------
+
+// y (B, N) = x (B, K) . w (N, K)^T + b (N)   (b may be null).
+void linear_forward(float* y, const float* x, const float* w, const float* b, int batch, int k,
+                    int n, const Table& kt = table());
+// dx (B, K) = dy . w (dx may be null: skipped); dw (N, K) += dy^T . x; db (N) += sum_b dy.
+void linear_backward(float* dx, float* dw, float* db, const float* dy, const float* x,
+                     const float* w, int batch, int k, int n, const Table& kt = table());
+
+// ---- elementwise, normalisation, losses -----------------------------------------------------
+
+// y (n) = max(x, 0). y may alias x.
+void relu_forward(float* y, const float* x, size_t n);
+// dx (n) = dy * (y > 0), y the ReLU output. dx may alias dy.
+void relu_backward(float* dx, const float* dy, const float* y, size_t n);
+// y (n) = tanh(x). y may alias x.
+void tanh_forward(float* y, const float* x, size_t n);
+// dx (n) = dy * (1 - y^2), y the tanh output. dx may alias dy.
+void tanh_backward(float* dx, const float* dy, const float* y, size_t n);
+
+inline constexpr float kLayerNormEps = 1e-5f;  // PyTorch's default
+// Per row of x (B, N): y = (x - mean) * rstd * gamma (N) + beta (N); saves mean (B), rstd (B).
+void layernorm_forward(float* y, float* mean, float* rstd, const float* x, const float* gamma,
+                       const float* beta, int batch, int n);
+// dx (B, N) = input gradient (overwrites); dgamma (N) +=, dbeta (N) +=.
+void layernorm_backward(float* dx, float* dgamma, float* dbeta, const float* dy, const float* x,
+                        const float* mean, const float* rstd, const float* gamma, int batch,
+                        int n);
+
+// One input of a row-wise concatenation: rows of `cols` floats with row stride `cols`.
+struct ConcatPart {
+  const float* data;  // (B, cols)
+  int cols;
+};
+// out (B, sum cols) = [part0 | part1 | ...] per row.
+void concat_rows(float* out, const ConcatPart* parts, int nparts, int batch);
+// The backward of concat_rows: part i's gradient (B, cols_i) = columns of dout (B, sum cols).
+struct ConcatGrad {
+  float* data;  // (B, cols) or null to skip
+  int cols;
+};
+void concat_rows_backward(const ConcatGrad* parts, int nparts, const float* dout, int batch);
+
+// Mean squared error over n values: returns mean((pred - target)^2); dpred (n) += scale * the
+// loss's gradient (2 (pred - target) / n) if dpred is not null.
+double mse_loss(float* dpred, const float* pred, const float* target, size_t n,
+                float scale = 1.0f);
+// out (n) = min(a, b).
+void min_forward(float* out, const float* a, const float* b, size_t n);
+// da (n) += dout where a <= b, db (n) += dout elsewhere (ties go to a, as torch.min does not
+// define; either is a valid subgradient).
+void min_backward(float* da, float* db, const float* dout, const float* a, const float* b,
+                  size_t n);
+
+// ---- optimiser and init ---------------------------------------------------------------------
+
+// Hyperparameters in double, as PyTorch's Python floats: 1 - beta is formed before rounding.
+struct AdamConfig {
+  double lr = 1e-4, beta1 = 0.9, beta2 = 0.999, eps = 1e-8;
+};
+// One Adam step (PyTorch semantics, bias-corrected, no weight decay) over flat p, m, v, g (n);
+// `step` counts from 1. Split over fixed chunks; the result does not depend on threads.
+void adam_step(float* p, float* m, float* v, const float* g, size_t n, const AdamConfig& cfg,
+               int64_t step, const Table& k = table());
+
+// w (rows, cols) row-major = gain * a random orthogonal matrix (torch.nn.init.orthogonal_:
+// QR of a Gaussian matrix, signs fixed by diag(R)); rows < cols gives orthonormal rows.
+void orthogonal_init(float* w, int rows, int cols, float gain, uint64_t seed, uint64_t stream);
+
+// ---- augmentation ---------------------------------------------------------------------------
+
+// DrQ-v2 random shift fused with the replay gather and the layout change. For sample b and
+// stacked frame f (0 <= f < F), frames[b * F + f] points at a (3, H, W) uint8 frame; shifts
+// (B, 2) holds (dx, dy) in [0, 2 * pad]. out (B, H, W, 3 F) uint8 gets
+//   out[b, y, x, 3 f + c] = frame[c, clamp(y + dy - pad), clamp(x + dx - pad)],
+// i.e. replicate-pad by `pad` then crop H x W at offset (dy, dx).
+void random_shift_u8(uint8_t* out, const uint8_t* const* frames, const int* shifts, int batch,
+                     int frames_per_sample, int h, int w, int pad = 4);
+// shifts (B, 2) uniform integers in [0, 2 * pad]; sample b's pair depends only on
+// (seed, stream, counter + b).
+void draw_shifts(int* shifts, int batch, int pad, uint64_t seed, uint64_t stream,
+                 uint64_t counter);
+
+// ---- sampling -------------------------------------------------------------------------------
+
+// out (n) standard normal; values 2j and 2j+1 come from the Philox block at counter + j of
+// (seed, stream), so element i depends only on (seed, stream, counter, i), never on threads.
+void normal_fill(float* out, size_t n, uint64_t seed, uint64_t stream, uint64_t counter);
+// DrQ-v2's truncated-normal policy sample: a (n) = clamp(mu + clamp(sigma eps, -clip, clip),
+// -1 + 1e-6, 1 - 1e-6) with eps from normal_fill; clip <= 0 means no noise clipping (acting).
+// The backward is straight-through: d mu = d a (the clamps pass the gradient unchanged).
+void policy_sample(float* a, const float* mu, float sigma, float clip, size_t n, uint64_t seed,
+                   uint64_t stream, uint64_t counter);
+
+}  // namespace hands::kernels

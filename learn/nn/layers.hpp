@@ -1,0 +1,147 @@
+// DrQ-v2's layers composed from the kernels, each with an explicit forward and backward over
+// preallocated activations. A layer object holds dimensions and offsets into a ParamStore (it
+// is built before the store is finalised and initialised after); an Acts object holds one
+// batch's activations and activation gradients, so the same layer can run on several batches
+// (obs and next_obs) without reallocating.
+//
+// Backward accumulates parameter gradients (+=) into the store's gradient buffer.
+#pragma once
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+#include "learn/kernels/kernels.hpp"
+#include "learn/nn/params.hpp"
+
+namespace hands::learn {
+
+// ---- building blocks ------------------------------------------------------------------------
+
+// 3x3 valid convolution followed by ReLU. Weight (3, 3, Cin, Cout), bias (Cout).
+struct ConvRelu {
+  kernels::Conv3x3Dims dims{};
+  size_t w = 0, b = 0;  // offsets in the store
+  ConvRelu() = default;
+  ConvRelu(ParamStore& ps, const kernels::Conv3x3Dims& d);
+  // Orthogonal weight (PyTorch's (Cout, Cin * 9) flattening) with `gain`, zero bias.
+  void init(ParamStore& ps, float gain, uint64_t seed, uint64_t stream) const;
+};
+
+// y = x w^T + b. Weight (out, in) as PyTorch, bias (out).
+struct Linear {
+  int in = 0, out = 0;
+  size_t w = 0, b = 0;
+  Linear() = default;
+  Linear(ParamStore& ps, int in_dim, int out_dim);
+  void init(ParamStore& ps, float gain, uint64_t seed, uint64_t stream) const;
+  // y (B, out) from x (B, in).
+  void forward(const ParamStore& ps, float* y, const float* x, int batch,
+               const kernels::Table& k = kernels::table()) const;
+  // dx (B, in) written (may be null); weight / bias gradients accumulated.
+  void backward(ParamStore& ps, float* dx, const float* dy, const float* x, int batch,
+                const kernels::Table& k = kernels::table()) const;
+};
+
+// ---- encoder --------------------------------------------------------------------------------
+
+// uint8 (B, H, W, C) -> x / 255 - 0.5 -> conv C->F stride 2 -> ReLU -> (layers - 1) x (conv F->F
+// stride 1 -> ReLU). With 84 x 84 x 9 and 4 layers: 84 -> 41 -> 39 -> 37 -> 35, out 39200
+// values per sample, flattened channels-last (y, x, f) (PyTorch flattens (f, y, x): a fixed
+// permutation of the trunk's input columns, so the function class and init are the same).
+class Encoder {
+ public:
+  struct Config {
+    int height = 84, width = 84, channels = 9, filters = 32, layers = 4;
+  };
+  struct Acts {
+    Acts(const Encoder& enc, int max_batch);
+    int max_batch, batch = 0;
+    const uint8_t* obs = nullptr;            // (B, H, W, C), the last forward's input
+    std::vector<std::vector<float>> a, g;    // per layer: output (B, OH, OW, F) and its gradient
+    std::vector<kernels::ConvWorkspace> ws;  // per layer
+  };
+
+  Encoder(ParamStore& ps, const Config& cfg);
+  void init(ParamStore& ps, uint64_t seed, uint64_t stream) const;  // gain sqrt(2), zero bias
+  int out_dim() const;
+  const std::vector<ConvRelu>& convs() const { return convs_; }
+  const Config& config() const { return cfg_; }
+
+  // Returns acts.a.back().data(): (B, out_dim).
+  const float* forward(const ParamStore& ps, Acts& acts, const uint8_t* obs, int batch,
+                       const kernels::Table& k = kernels::table()) const;
+  // d_out (B, out_dim): gradient w.r.t. the last forward's output. Accumulates the convs'
+  // parameter gradients (the encoder needs no gradient w.r.t. its pixels).
+  void backward(ParamStore& ps, Acts& acts, const float* d_out,
+                const kernels::Table& k = kernels::table()) const;
+
+ private:
+  Config cfg_;
+  std::vector<ConvRelu> convs_;
+};
+
+// ---- trunk ----------------------------------------------------------------------------------
+
+// Linear(in -> width) -> LayerNorm(width) -> Tanh. DrQ-v2 uses width 50; the VIB variant uses
+// 100 and the agent splits the output into mean / log-std.
+class Trunk {
+ public:
+  struct Acts {
+    Acts(const Trunk& t, int max_batch);
+    int max_batch, batch = 0;
+    const float* x = nullptr;             // (B, in), the last forward's input
+    std::vector<float> h, mean, rstd, z;  // (B, width), (B), (B), (B, width)
+    std::vector<float> dh, dn;            // (B, width) scratch gradients
+  };
+
+  Trunk(ParamStore& ps, int in_dim, int width);
+  void init(ParamStore& ps, uint64_t seed, uint64_t stream) const;  // gain 1, LN gamma 1, beta 0
+  int in_dim() const { return fc_.in; }
+  int width() const { return fc_.out; }
+  const Linear& fc() const { return fc_; }
+  size_t gamma() const { return gamma_; }
+  size_t beta() const { return beta_; }
+
+  // Returns acts.z.data(): (B, width).
+  const float* forward(const ParamStore& ps, Acts& acts, const float* x, int batch,
+                       const kernels::Table& k = kernels::table()) const;
+  // dz (B, width); dx (B, in) written (may be null).
+  void backward(ParamStore& ps, Acts& acts, const float* dz, float* dx,
+                const kernels::Table& k = kernels::table()) const;
+
+ private:
+  Linear fc_;
+  size_t gamma_ = 0, beta_ = 0;
+};
+
+// ---- MLP heads --------------------------------------------------------------------------------
+
+// Linear(in -> hidden) -> ReLU -> Linear(hidden -> hidden) -> ReLU -> Linear(hidden -> out).
+class Mlp {
+ public:
+  struct Acts {
+    Acts(const Mlp& m, int max_batch);
+    int max_batch, batch = 0;
+    const float* x = nullptr;      // (B, in)
+    std::vector<float> h1, h2, y;  // (B, hidden), (B, hidden), (B, out)
+    std::vector<float> d1, d2;     // (B, hidden)
+  };
+
+  Mlp(ParamStore& ps, int in_dim, int hidden, int out_dim);
+  void init(ParamStore& ps, uint64_t seed, uint64_t stream) const;  // gain 1, zero bias
+  int in_dim() const { return l1_.in; }
+  int out_dim() const { return l3_.out; }
+  const Linear& layer(int i) const { return i == 0 ? l1_ : i == 1 ? l2_ : l3_; }
+
+  // Returns acts.y.data(): (B, out).
+  const float* forward(const ParamStore& ps, Acts& acts, const float* x, int batch,
+                       const kernels::Table& k = kernels::table()) const;
+  // dy (B, out); dx (B, in) written (may be null).
+  void backward(ParamStore& ps, Acts& acts, const float* dy, float* dx,
+                const kernels::Table& k = kernels::table()) const;
+
+ private:
+  Linear l1_, l2_, l3_;
+};
+
+}  // namespace hands::learn

@@ -1,0 +1,124 @@
+// Layers at the real DrQ-v2 shapes (small batch), SIMD against the reference; thread-count
+// determinism of a whole encoder + trunk backward; the flat parameter layout.
+#include <gtest/gtest.h>
+
+#include <string>
+
+#include "core/error.hpp"
+#include "core/threads.hpp"
+#include "learn/nn/layers.hpp"
+#include "tests/learn/test_util.hpp"
+
+namespace hands::learn {
+namespace {
+
+namespace kn = hands::kernels;
+using test::max_err;
+using test::random_u8;
+using test::random_vec;
+
+struct Net {
+  ParamStore ps;
+  Encoder enc;
+  Trunk trunk;
+  Net(const Encoder::Config& cfg, int width)
+      : enc(ps, cfg), trunk(ps, enc.out_dim(), width) {
+    ps.finalize();
+    enc.init(ps, 42, 0);
+    trunk.init(ps, 42, 100);
+  }
+};
+
+// Forward + backward of encoder + trunk; returns (z, grads).
+std::pair<std::vector<float>, std::vector<float>> run(Net& net, const std::vector<uint8_t>& obs,
+                                                      int batch, const kn::Table& k) {
+  Encoder::Acts ea(net.enc, batch);
+  Trunk::Acts ta(net.trunk, batch);
+  const float* h = net.enc.forward(net.ps, ea, obs.data(), batch, k);
+  const float* z = net.trunk.forward(net.ps, ta, h, batch, k);
+  std::vector<float> zc(z, z + static_cast<size_t>(batch) * net.trunk.width());
+  const auto dz = random_vec(zc.size(), 3);
+  std::vector<float> dh(static_cast<size_t>(batch) * net.enc.out_dim());
+  net.ps.zero_grad();
+  net.trunk.backward(net.ps, ta, dz.data(), dh.data(), k);
+  net.enc.backward(net.ps, ea, dh.data(), k);
+  return {zc, std::vector<float>(net.ps.grads(), net.ps.grads() + net.ps.size())};
+}
+
+TEST(Encoder, DrQv2ShapesSimdMatchesReference) {
+  Net net({84, 84, 9, 32, 4}, 50);
+  EXPECT_EQ(net.enc.out_dim(), 39200);
+  const int dims[] = {41, 39, 37, 35};
+  for (int i = 0; i < 4; ++i) EXPECT_EQ(net.enc.convs()[i].dims.oh, dims[i]);
+  const int batch = 2;
+  const auto obs = random_u8(static_cast<size_t>(batch) * 84 * 84 * 9, 1);
+  const auto ref = run(net, obs, batch, kn::table_for(kn::Isa::reference));
+  for (kn::Isa isa : test::simd_isas()) {
+    SCOPED_TRACE(kn::isa_name(isa));
+    const auto got = run(net, obs, batch, kn::table_for(isa));
+    EXPECT_LE(max_err(got.first, ref.first, 1e-4, 1e-3), 1.0);
+    // Gradients sum ~2 x 35 x 35 products per weight, through three input-gradient layers.
+    double gmax = 0.0;
+    for (float g : ref.second) gmax = std::max(gmax, static_cast<double>(std::fabs(g)));
+    EXPECT_LE(max_err(got.second, ref.second, 1e-4 * gmax, 1e-3), 1.0);
+  }
+}
+
+TEST(Encoder, BitIdenticalFor1And2Threads) {
+  Net net({32, 32, 9, 32, 4}, 50);  // 32 -> 15 -> 13 -> 11 -> 9
+  const int batch = 9;              // three weight-gradient chunks, one ragged
+  const auto obs = random_u8(static_cast<size_t>(batch) * 32 * 32 * 9, 2);
+  std::pair<std::vector<float>, std::vector<float>> one, two;
+  {
+    ThreadLimit limit(1);
+    one = run(net, obs, batch, kn::table());
+  }
+  {
+    ThreadLimit limit(2);
+    two = run(net, obs, batch, kn::table());
+  }
+  EXPECT_EQ(one.first, two.first);
+  EXPECT_EQ(one.second, two.second);
+}
+
+TEST(ParamStore, OneFlatLayoutAndAdam) {
+  ParamStore ps;
+  const Mlp mlp(ps, 5, 8, 2);
+  ps.finalize();
+  mlp.init(ps, 1, 2);
+  EXPECT_GE(ps.size(), static_cast<size_t>(5 * 8 + 8 + 8 * 8 + 8 + 8 * 2 + 2));
+  EXPECT_EQ(mlp.layer(0).w % 16, 0u);
+  // One Adam step moves every parameter with a gradient by about lr.
+  std::vector<float> before(ps.params(), ps.params() + ps.size());
+  for (size_t i = 0; i < ps.size(); ++i) ps.grads()[i] = (i % 2) ? 1.0f : -1.0f;
+  ps.adam_step({});
+  EXPECT_EQ(ps.step(), 1);
+  for (size_t i = 0; i < ps.size(); ++i) EXPECT_NEAR(ps.params()[i] - before[i], (i % 2) ? -1e-4f : 1e-4f, 1e-7f);
+  ParamStore target;
+  const Mlp mlp2(target, 5, 8, 2);
+  target.finalize();
+  target.copy_params_from(ps);
+  EXPECT_EQ(std::vector<float>(target.params(), target.params() + target.size()),
+            std::vector<float>(ps.params(), ps.params() + ps.size()));
+  for (size_t i = 0; i < ps.size(); ++i) ps.params()[i] += 1.0f;
+  target.soft_update_from(ps, 0.01f);
+  for (size_t i = 0; i < ps.size(); ++i) EXPECT_NEAR(target.params()[i], ps.params()[i] - 0.99f, 1e-6f);
+}
+
+TEST(Layers, TrunkWidthIsAParameterAndBatchIsChecked) {
+  Net net({48, 48, 9, 32, 4}, 100);  // 48 -> 23 -> 21 -> 19 -> 17
+  EXPECT_EQ(net.enc.out_dim(), 17 * 17 * 32);
+  EXPECT_EQ(net.trunk.width(), 100);
+  Encoder::Acts ea(net.enc, 2);
+  const auto obs = random_u8(static_cast<size_t>(3) * 48 * 48 * 9, 3);
+  EXPECT_THROW(net.enc.forward(net.ps, ea, obs.data(), 3), Error);
+  Trunk::Acts ta(net.trunk, 2);
+  const float* h = net.enc.forward(net.ps, ea, obs.data(), 2);
+  const float* z = net.trunk.forward(net.ps, ta, h, 2);
+  for (int i = 0; i < 200; ++i) {
+    ASSERT_LT(std::fabs(z[i]), 1.0f);
+  }
+}
+
+}  // namespace
+}  // namespace hands::learn
