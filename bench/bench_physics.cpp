@@ -41,7 +41,8 @@ void random_actions(std::vector<float>& a, hands::Rng& rng) {
   for (float& v : a) v = 2.f * rng.uniform() - 1.f;
 }
 
-// One env stepped by hand: the mocap moved by a random action, then frame_skip mj_steps.
+// One env stepped by hand: the mocap and gripper driven by a random action, then frame_skip
+// mj_steps — the same controls the batch applies, without anything else.
 struct RawLoop {
   Batch batch{[] {
     BatchConfig c;
@@ -59,6 +60,9 @@ struct RawLoop {
       mjtNum& p = d->mocap_pos[3 * batch.robot().mocap + k];
       p = std::clamp(p + 0.01 * (2.0 * rng.uniform() - 1.0), info.hand_low[k], info.hand_high[k]);
     }
+    const mjtNum grip = 2.0 * rng.uniform() - 1.0;
+    d->ctrl[batch.robot().finger_ctrl[0]] = grip;
+    d->ctrl[batch.robot().finger_ctrl[1]] = grip;
     const int skip = batch.config().frame_skip;
     for (int s = 0; s < skip; ++s) mj_step(batch.model(), d);
     return skip;

@@ -84,7 +84,8 @@ Batch::~Batch() {
 }
 
 // The arm's posture with the hand at hand_init: settle the weld from the joints' spring
-// reference once, so every reset starts from the same converged pose.
+// reference once (far longer than Meta-World's 50-step hold), so every reset starts from the
+// same converged, resting arm.
 void Batch::compute_home() {
   mjData* d = mj_makeData(model_);
   const TaskInfo& info = task_->info();
@@ -94,7 +95,10 @@ void Batch::compute_home() {
   d->ctrl[robot_.finger_ctrl[0]] = -1;
   d->ctrl[robot_.finger_ctrl[1]] = -1;
   for (int s = 0; s < 4000; ++s) mj_step(model_, d);
-  for (int j = 0; j < 9; ++j) home_qpos_[j] = d->qpos[robot_.arm_qpos[j]];
+  for (int j = 0; j < 9; ++j) {
+    home_qpos_[j] = d->qpos[robot_.arm_qpos[j]];
+    home_qvel_[j] = d->qvel[robot_.arm_dof[j]];
+  }
   const bool bad = unstable(d);
   mj_deleteData(d);
   if (bad) throw Error(info.name + ": the arm did not settle at hand_init");
@@ -117,7 +121,10 @@ void Batch::reset_env(int i) {
     layout_[i] = config_.fixed_layouts.empty() ? task_->sample_layout(rng_[i], config_.split)
                                                : config_.fixed_layouts[i];
     mj_resetData(model_, d);
-    for (int j = 0; j < 9; ++j) d->qpos[robot_.arm_qpos[j]] = home_qpos_[j];
+    for (int j = 0; j < 9; ++j) {
+      d->qpos[robot_.arm_qpos[j]] = home_qpos_[j];
+      d->qvel[robot_.arm_dof[j]] = home_qvel_[j];
+    }
     task_->place(model_, d, layout_[i]);
     yaw_[i] = info.hand_init_yaw;
     set_yaw_quat(d->mocap_quat + 4 * robot_.mocap, yaw_[i]);

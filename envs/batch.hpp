@@ -32,7 +32,10 @@ struct BatchConfig {
   int action_repeat = 2;
   int frame_skip = 5;
   int episode_steps = 0;    // agent steps per episode; 0 = the task's (250)
-  int reset_hold_steps = 50;  // env steps that hold the hand at hand_init before the first obs
+  // Env steps that hold the hand at hand_init before the first obs. The arm's 50-step hold of
+  // Meta-World is done once when the batch is built (every reset restores that settled arm), so a
+  // reset only needs a few steps to settle the newly placed objects.
+  int reset_hold_steps = 10;
   std::vector<Layout> fixed_layouts;  // non-empty: env i always resets to fixed_layouts[i]
 };
 
@@ -94,7 +97,7 @@ class Batch {
   mjModel* model_ = nullptr;
   Robot robot_;
   std::vector<mjData*> data_;
-  std::array<mjtNum, 9> home_qpos_{};
+  std::array<mjtNum, 9> home_qpos_{}, home_qvel_{};  // the settled arm at hand_init
 
   std::vector<Rng> rng_;             // (N)
   std::vector<Layout> layout_;       // (N)

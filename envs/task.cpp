@@ -39,7 +39,11 @@ void Robot::bind(const mjModel* m) {
   left_tip = require_id(m, mjOBJ_SITE, "left_fingertip");
   const char* joints[9] = {"right_j0", "right_j1", "right_j2", "right_j3", "right_j4",
                            "right_j5", "right_j6", "r_close",  "l_close"};
-  for (int i = 0; i < 9; ++i) arm_qpos[i] = m->jnt_qposadr[require_id(m, mjOBJ_JOINT, joints[i])];
+  for (int i = 0; i < 9; ++i) {
+    const int j = require_id(m, mjOBJ_JOINT, joints[i]);
+    arm_qpos[i] = m->jnt_qposadr[j];
+    arm_dof[i] = m->jnt_dofadr[j];
+  }
   finger_ctrl[0] = require_id(m, mjOBJ_ACTUATOR, "r_close");
   finger_ctrl[1] = require_id(m, mjOBJ_ACTUATOR, "l_close");
 }

@@ -64,7 +64,8 @@ struct EpisodeMemo {
 // Handles of the robot every scene shares (arm.xml).
 struct Robot {
   int hand_body = -1, mocap = -1, right_tip = -1, left_tip = -1;
-  int arm_qpos[9] = {};  // 7 arm joints + 2 fingers
+  int arm_qpos[9] = {};  // qpos address of the 7 arm joints + 2 fingers
+  int arm_dof[9] = {};   // their dof (qvel) address
   int finger_ctrl[2] = {};
 
   void bind(const mjModel* m);
