@@ -10,6 +10,12 @@
 //   HANDS_SCENE=path.xml   model to draw (default envs/assets/button_press.xml, else the test scene)
 //   HANDS_RENDER_PNG=path  write a PNG grid of the atlas's first step
 //
+// Cases: baseline/lp:L (plain mjr_render + mjr_readPixels per image, what per-env renderers do
+// today), baseline_culled (the same with the atlas's frustum culling, to separate the two
+// effects), atlas/<target>/contexts:K/lp:L (culling on unless named nocull). At the end it prints
+// every case's median images/s over the best baseline/lp:L median.
+// On a shared machine use --benchmark_enable_random_interleaving=true.
+//
 //   bench_render --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 //                --benchmark_out=render.json --benchmark_out_format=json   (one command line)
 #include <benchmark/benchmark.h>
@@ -82,6 +88,7 @@ struct World {
 // What a child renders: the atlas with a config, or the one-at-a-time baseline.
 struct Case {
   bool atlas = true;
+  bool baseline_cull = false;  // give the baseline the atlas's frustum culling too
   int lp_threads = 0;
   AtlasConfig cfg;
 };
@@ -122,7 +129,8 @@ bool read_all(int fd, void* p, size_t n) {
     if (cs.atlas) {
       atlas = std::make_unique<Atlas>(world.model.get(), kEnvs, world.cameras, cs.cfg);
     } else {
-      single = std::make_unique<hands::render::ImageRenderer>(world.model.get(), kWidth, kHeight);
+      single = std::make_unique<hands::render::ImageRenderer>(world.model.get(), kWidth, kHeight,
+                                                               cs.baseline_cull);
     }
     auto step = [&] {
       if (atlas) {
@@ -255,6 +263,7 @@ void run_case(benchmark::State& state, const Case& cs, const std::string& name) 
     const AtlasTimes t = child.times();
     const double per = 1e6 / double(std::max<int64_t>(t.draws, 1));
     state.counters["contexts"] = cs.cfg.contexts;
+    state.counters["flush_every"] = cs.cfg.flush_every;
     state.counters["scene_us"] = t.scene * per;
     state.counters["render_us"] = t.render * per;
     state.counters["finish_us"] = t.finish * per;
@@ -263,26 +272,24 @@ void run_case(benchmark::State& state, const Case& cs, const std::string& name) 
   }
 }
 
-// The ratio of every atlas case to the best baseline (medians over repetitions so far).
-void BM_Ratio(benchmark::State& state) {
+// After the run: every case's median images/s and its ratio to the best baseline/lp:L median
+// (printed, since a benchmark cannot run last under random interleaving).
+void print_summary() {
   double best = 0;
   std::string best_name;
   for (const auto& [name, v] : rates()) {
-    if (name.rfind("baseline", 0) == 0 && median(v) > best) {
+    if (name.rfind("baseline/", 0) == 0 && median(v) > best) {
       best = median(v);
       best_name = name;
     }
   }
-  for (auto _ : state) benchmark::DoNotOptimize(best);
-  if (best == 0) {
-    state.SkipWithError("no baseline results (run without a filter)");
-    return;
-  }
-  state.counters["best_baseline_images_per_s"] = best;
+  if (best == 0) return;
+  std::printf("\nmedian images/s and ratio to the best one-at-a-time baseline (%s, %.0f images/s):\n",
+              best_name.c_str(), best);
   for (const auto& [name, v] : rates()) {
-    if (name.rfind("atlas", 0) == 0) state.counters["ratio_" + name] = median(v) / best;
+    std::printf("  %-40s %8.0f images/s  x%.2f  (%zu runs)\n", name.c_str(), median(v), median(v) / best,
+                v.size());
   }
-  state.SetLabel("best baseline: " + best_name);
 }
 
 void register_all() {
@@ -295,29 +302,41 @@ void register_all() {
   }
   for (int lp : {0, 1, 2}) {
     for (int contexts : {1, 2}) {
-      Case a;
-      a.lp_threads = lp;
-      a.cfg.contexts = contexts;
-      cases.emplace_back("atlas/window/contexts:" + std::to_string(contexts) + "/lp:" + std::to_string(lp), a);
+      for (int flush : {0, 1}) {
+        Case a;
+        a.lp_threads = lp;
+        a.cfg.contexts = contexts;
+        a.cfg.flush_every = flush;
+        cases.emplace_back("atlas/window/contexts:" + std::to_string(contexts) + "/flush:" + std::to_string(flush) +
+                               "/lp:" + std::to_string(lp),
+                           a);
+      }
     }
   }
   for (int contexts : {1, 2}) {
     Case a;
     a.cfg.target = Target::kOffscreen;
     a.cfg.contexts = contexts;
-    cases.emplace_back("atlas/fbo/contexts:" + std::to_string(contexts) + "/lp:0", a);
+    a.cfg.flush_every = 1;
+    cases.emplace_back("atlas/fbo/contexts:" + std::to_string(contexts) + "/flush:1/lp:0", a);
   }
   {
     Case a;
-    a.cfg.share_scene = false;
-    cases.emplace_back("atlas/window_unshared/contexts:1/lp:0", a);
+    a.cfg.cull = false;
+    a.cfg.flush_every = 1;
+    cases.emplace_back("atlas/window_nocull/contexts:1/flush:1/lp:0", a);
+    a.cfg.contexts = 2;
+    cases.emplace_back("atlas/window_nocull/contexts:2/flush:1/lp:0", a);
+    Case b;
+    b.atlas = false;
+    b.baseline_cull = true;
+    cases.emplace_back("baseline_culled/lp:0", b);
   }
   for (const auto& [name, cs] : cases) {
     benchmark::RegisterBenchmark(name.c_str(), [cs = cs, name = name](benchmark::State& s) { run_case(s, cs, name); })
         ->UseManualTime()
         ->Unit(benchmark::kMillisecond);
   }
-  benchmark::RegisterBenchmark("ratio", BM_Ratio)->Iterations(1)->Repetitions(1);
 }
 
 }  // namespace
@@ -328,5 +347,6 @@ int main(int argc, char** argv) {
   if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
   benchmark::RunSpecifiedBenchmarks();
   benchmark::Shutdown();
+  print_summary();
   return 0;
 }

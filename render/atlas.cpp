@@ -181,6 +181,7 @@ void Atlas::draw_share(Worker& w) {
     } else {
       mjr_render(viewport, &w.scene, con);
     }
+    if (cfg_.flush_every > 0 && (t - w.first + 1) % cfg_.flush_every == 0 && t + 1 < w.end) glFlush();
     w.t_scene += std::chrono::duration<double>(t1 - t0).count();
     w.t_render += since(t1);
   }

@@ -24,6 +24,9 @@ struct AtlasConfig {
   // Drop geoms outside each tile's view frustum before mjr_render (render/cull.hpp). Images are
   // identical; the vertex work of off-screen geoms is saved.
   bool cull = true;
+  // glFlush after every this many tiles of a context (0: never). llvmpipe's per-draw cost grows
+  // with the draws queued since its last flush; measured in render/README.md.
+  int flush_every = 0;
 };
 
 // Seconds spent per stage, summed over draw() calls. scene/render/finish are summed over contexts

@@ -106,6 +106,12 @@ TEST(Atlas, DeterministicAcrossRunsContextsAndTargets) {
     cfg.contexts = contexts;
     EXPECT_EQ(count_diff(draw_once(world, cfg), ref), 0) << contexts << " contexts";
   }
+  AtlasConfig flushed = base;
+  flushed.flush_every = 1;
+  EXPECT_EQ(count_diff(draw_once(world, flushed), ref), 0) << "flush every tile";
+  flushed.flush_every = 3;
+  flushed.contexts = 2;
+  EXPECT_EQ(count_diff(draw_once(world, flushed), ref), 0) << "flush every 3 tiles, 2 contexts";
   AtlasConfig unculled = base;
   unculled.cull = false;
   EXPECT_EQ(count_diff(draw_once(world, unculled), ref), 0) << "cull off";
