@@ -1,0 +1,95 @@
+// The `hands` command as a user meets it: exit codes and one-line errors naming the key.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <string>
+
+#include "core/files.hpp"
+
+namespace {
+
+struct Result {
+  int code;
+  std::string output;  // stdout and stderr
+};
+
+Result run(const std::string& args) {
+  const std::string cmd = std::string(HANDS_BINARY) + " " + args + " 2>&1";
+  FILE* pipe = popen(cmd.c_str(), "r");
+  std::string out;
+  std::array<char, 4096> buf{};
+  while (size_t n = fread(buf.data(), 1, buf.size(), pipe)) out.append(buf.data(), n);
+  const int status = pclose(pipe);
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
+}
+
+int lines(const std::string& s) {
+  int n = 0;
+  for (char c : s) n += c == '\n';
+  return n;
+}
+
+}  // namespace
+
+TEST(Cli, HelpListsCommandsAndKeys) {
+  Result r = run("--help");
+  EXPECT_EQ(r.code, 0);
+  for (const char* c : {"run", "render", "tasks", "expert"}) {
+    EXPECT_NE(r.output.find(c), std::string::npos) << c;
+  }
+  r = run("render --help");
+  EXPECT_EQ(r.code, 0);
+  EXPECT_NE(r.output.find("envs=8"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("task=button-press"), std::string::npos) << r.output;
+}
+
+TEST(Cli, BadArgumentsAreOneLineNamingTheKey) {
+  const std::pair<const char*, const char*> cases[] = {
+      {"render colour=red", "colour"},          {"render envs=0", "envs"},
+      {"render envs=many", "envs"},             {"render task=pick-place", "task"},
+      {"render split=validation", "split"},     {"render cameras=h,top", "cameras"},
+      {"run steps=-3", "steps"},                {"render size=8", "size"},
+      {"render envs=4 envs=5", "envs"},         {"render loose", "loose"},
+  };
+  for (const auto& [args, key] : cases) {
+    const Result r = run(args);
+    EXPECT_EQ(r.code, 2) << args << ": " << r.output;
+    EXPECT_EQ(lines(r.output), 1) << args << ": " << r.output;
+    EXPECT_NE(r.output.find(std::string(key) + ":"), std::string::npos) << args << ": " << r.output;
+  }
+  EXPECT_EQ(run("fly").code, 2);
+}
+
+TEST(Cli, RenderWritesAPngGrid) {
+  const auto path = std::filesystem::temp_directory_path() / "hands_cli_grid.png";
+  std::filesystem::remove(path);
+  const Result r = run("render envs=2 size=32 split=test out=" + path.string());
+  ASSERT_EQ(r.code, 0) << r.output;
+  const std::string png = hands::read_file(path.string());
+  ASSERT_GT(png.size(), 24u);
+  EXPECT_EQ(png.substr(1, 3), "PNG");
+  // IHDR: width and height, big-endian, at bytes 16..23: 2 cameras x 32 wide, 2 envs x 32 high,
+  // plus the separators.
+  auto be32 = [&](size_t at) {
+    return (uint32_t(uint8_t(png[at])) << 24) | (uint32_t(uint8_t(png[at + 1])) << 16) |
+           (uint32_t(uint8_t(png[at + 2])) << 8) | uint32_t(uint8_t(png[at + 3]));
+  };
+  EXPECT_GE(be32(16), 64u);
+  EXPECT_GE(be32(20), 64u);
+}
+
+TEST(Cli, UnwritableOutputIsAnError) {
+  const Result r = run("render envs=1 size=16 out=/nonexistent-dir/grid.png");
+  EXPECT_EQ(r.code, 1) << r.output;
+  EXPECT_EQ(lines(r.output), 1) << r.output;
+}
+
+TEST(Cli, TasksListsEveryTask) {
+  const Result r = run("tasks");
+  EXPECT_EQ(r.code, 0);
+  EXPECT_NE(r.output.find("button-press"), std::string::npos);
+  EXPECT_NE(r.output.find("observability high"), std::string::npos);
+}
