@@ -6,11 +6,14 @@
   <option timestep="0.0025" solver="Newton" iterations="50" cone="elliptic" tolerance="1e-10"/>
   <size njmax="600" nconmax="150"/>
   <compiler angle="radian" inertiafromgeom="true" autolimits="true"/>
+  <statistic extent="2" center="0 0.5 0"/>
   <visual>
     <global offwidth="672" offheight="672"/>
     <quality shadowsize="0" offsamples="0"/>
     <headlight ambient="0.35 0.35 0.35" diffuse="0.55 0.55 0.55" specular="0.05 0.05 0.05"/>
-    <map znear="0.01" zfar="12"/>
+    <!-- Near and far planes are fractions of the extent: 1 cm (the wrist camera sees fingertips
+         5 cm away) to 12 m. -->
+    <map znear="0.005" zfar="6"/>
   </visual>
   <asset>
     <texture name="floor_tex" type="2d" builtin="checker" rgb1="0.86 0.86 0.86" rgb2="0.74 0.74 0.76"

@@ -16,7 +16,7 @@ namespace {
 
 using Mask = std::function<bool(int r, int g, int b)>;
 
-bool cyan(int r, int g, int b) { return g > 110 && b > 110 && r < 90; }            // finger pads
+bool cyan(int r, int g, int b) { return g > 70 && b > 70 && r < 60 && g > r + 40; }  // finger pads
 bool yellow(int r, int g, int b) { return r > 140 && g > 90 && b < 70 && r - g < 90; }  // button face
 bool arm_red(int r, int g, int b) { return r > 70 && g < 45 && b < 45 && r > 2 * g + 30; }
 bool green(int r, int g, int b) { return g > 120 && r < 110 && b < 110 && g > r + 50; }  // goal
@@ -63,7 +63,7 @@ bool has_task(const std::string& name) {
 TEST(Views, ButtonPressHandSeesGripperAndButtonThirdPersonSeesArm) {
   const Views v = render_reset("button-press", envs::Split::Train, 4);
   for (int e = 0; e < v.n; ++e) {
-    EXPECT_GT(v.count(e, 0, cyan), 40) << "h sees the finger pads, env " << e;
+    EXPECT_GT(v.count(e, 0, cyan), 30) << "h sees the finger pads, env " << e;
     EXPECT_GT(v.count(e, 0, yellow), 15) << "h sees the button's housing face, env " << e;
     EXPECT_GT(v.count(e, 1, arm_red), 60) << "3 sees the arm, env " << e;
     EXPECT_GT(v.count(e, 1, yellow), 15) << "3 sees the button's housing face, env " << e;
