@@ -10,7 +10,14 @@ namespace {
 using Maker = std::unique_ptr<Task> (*)();
 const std::vector<std::pair<std::string, Maker>>& registry() {
   static const std::vector<std::pair<std::string, Maker>> kTasks = {
+      {"handle-press-side", make_handle_press_side},
       {"button-press", make_button_press},
+      {"soccer", make_soccer},
+      {"peg-insert-side", make_peg_insert_side},
+      {"reach-hard", make_reach_hard},
+      {"peg-insert-side-hard", make_peg_insert_side_hard},
+      {"peg-insert-side-rot-gripper", make_peg_insert_side_rot_gripper},
+      {"peg-insert-side-rot-peg", make_peg_insert_side_rot_peg},
   };
   return kTasks;
 }
