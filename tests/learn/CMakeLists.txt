@@ -7,3 +7,5 @@ hands_test(test_learn
 add_test(NAME test_learn_reference_path COMMAND test_learn)
 set_tests_properties(test_learn_reference_path PROPERTIES ENVIRONMENT HANDS_KERNELS=reference
   TIMEOUT 600)
+
+hands_test(test_replay SOURCES test_replay.cpp LIBS hands::learn)

@@ -1,0 +1,112 @@
+// learn::Replay — the DrQ-v2 replay buffer for a batch of envs, backed by a memory-mapped file.
+//
+// Each env owns a ring of `capacity / num_envs` time steps. A time step holds one uint8 frame per
+// camera (3, H, W), the proprioception, and — once the env has acted on it — the action taken and
+// the reward that followed. Frames are stored once: a stack of `frame_stack` frames is rebuilt by
+// index (the episode's first frame repeated before its start), never copied. A transition sampled
+// at step t is (o_t, a_t, r_t + g r_t+1 + g^2 r_t+2, o_t+3) within one episode; time limits never
+// end an episode's bootstrapping (Meta-World has no terminal states).
+//
+// The file (header + rings) lives in the run directory, so a restarted run finds its data; the
+// cursors (how much each ring holds) are part of the trainer's checkpoint (state()/restore()).
+#pragma once
+#include <cstddef>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "core/rng.hpp"
+
+namespace hands::learn {
+
+struct ReplayConfig {
+  int64_t capacity = 100000;  // time steps over all envs
+  int num_envs = 1;
+  int cameras = 2;
+  int height = 84, width = 84;
+  int proprio_dim = 4;
+  int action_dim = 4;
+  int frame_stack = 3;
+  int nstep = 3;
+  float discount = 0.99f;
+};
+
+// Where one sampled transition's data lives. Frame pointers point into the mapped file.
+struct ReplaySample {
+  int env = 0;
+  int64_t seq = 0;  // the time step t within the env's stream
+};
+
+class Replay {
+ public:
+  // Creates (or, with `reopen`, reopens) the backing file at `path`; throws if the disk cannot
+  // hold it, naming the sizes.
+  Replay(const ReplayConfig& config, const std::string& path, bool reopen = false);
+  ~Replay();
+  Replay(const Replay&) = delete;
+  Replay& operator=(const Replay&) = delete;
+
+  // Bytes the backing file needs for `config`.
+  static uint64_t file_bytes(const ReplayConfig& config);
+
+  // Records one agent step of the whole batch. For env e: if first[e], a new episode starts with
+  // this observation; otherwise prev_actions[e] and rewards[e] complete the env's last time step
+  // and the observation is appended after it.
+  void add(const uint8_t* frames,        // (N, C, 3, H, W)
+           const float* proprio,         // (N, P)
+           const float* prev_actions,    // (N, A)
+           const float* rewards,         // (N)
+           const uint8_t* first);        // (N)
+
+  // Transitions that can be sampled now (over all envs).
+  int64_t size() const;
+  // Draws `batch` transitions uniformly (with replacement) over every sampleable transition.
+  void sample(Rng& rng, int batch, ReplaySample* out) const;
+
+  // The frame of camera `cam` that stack position k (0 = oldest) of step `seq` of env `env`
+  // shows: the step itself for k = frame_stack - 1, earlier steps before it, clamped to the
+  // episode's first step.
+  const uint8_t* stack_frame(int env, int64_t seq, int cam, int k) const;  // (3, H, W)
+  const float* proprio(int env, int64_t seq) const;                       // (P)
+  const float* action(int env, int64_t seq) const;                        // (A)
+  // r_t + g r_t+1 + ... over nstep rewards, and the bootstrap discount g^nstep.
+  float nstep_reward(int env, int64_t seq) const;
+  float bootstrap_discount() const { return bootstrap_; }
+  int64_t next_seq(int64_t seq) const { return seq + config_.nstep; }
+
+  // Cursors, for checkpoints: per env, steps written so far and the current episode's start.
+  struct State {
+    std::vector<int64_t> written, episode_start;
+  };
+  State state() const { return {written_, episode_start_}; }
+  void restore(const State& s);
+
+  const ReplayConfig& config() const { return config_; }
+  const std::string& path() const { return path_; }
+  int64_t ring() const { return ring_; }
+
+ private:
+  struct Step;  // the fixed-size part of a time step (see replay.cpp)
+  uint8_t* slot(int env, int64_t seq) const;
+  Step* step(int env, int64_t seq) const;
+  float* floats(int env, int64_t seq) const;  // (P + A): proprio, then action
+  bool sampleable(int env, int64_t seq) const;
+  int64_t stored_begin(int env) const;  // oldest seq still in the ring
+
+  ReplayConfig config_;
+  std::string path_;
+  int fd_ = -1;
+  uint8_t* base_ = nullptr;
+  uint64_t bytes_ = 0;
+  int64_t ring_ = 0;         // steps per env
+  size_t frame_bytes_ = 0;   // 3 * H * W
+  size_t slot_bytes_ = 0;    // one time step, aligned
+  float bootstrap_ = 0;
+  std::vector<int64_t> written_;        // (N) steps written per env
+  std::vector<int64_t> episode_start_;  // (N) seq of the current episode's first step
+};
+
+// A human-readable memory budget for a replay configuration and the machine it runs on.
+std::string replay_budget(const ReplayConfig& config, const std::string& dir);
+
+}  // namespace hands::learn

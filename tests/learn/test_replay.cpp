@@ -1,0 +1,156 @@
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <map>
+#include <vector>
+
+#include "core/error.hpp"
+#include "learn/replay/replay.hpp"
+
+namespace hands::learn {
+
+namespace {
+
+// Frames whose every byte encodes (env, step): frame value = 10 * env + step (mod 256).
+struct Feed {
+  ReplayConfig c;
+  std::vector<uint8_t> frames;
+  std::vector<float> proprio, actions, rewards;
+  std::vector<uint8_t> first;
+  explicit Feed(const ReplayConfig& config)
+      : c(config),
+        frames(static_cast<size_t>(c.num_envs) * c.cameras * 3 * c.height * c.width),
+        proprio(static_cast<size_t>(c.num_envs) * c.proprio_dim),
+        actions(static_cast<size_t>(c.num_envs) * c.action_dim),
+        rewards(c.num_envs),
+        first(c.num_envs) {}
+  // Env e's step t of an episode of length `len` (t counts from the episode's start).
+  void fill(int t_global, int len) {
+    const size_t frame = static_cast<size_t>(3) * c.height * c.width;
+    for (int e = 0; e < c.num_envs; ++e) {
+      const int t = t_global % (len + 1);
+      first[e] = t == 0;
+      for (int cam = 0; cam < c.cameras; ++cam) {
+        std::fill_n(frames.data() + (static_cast<size_t>(e) * c.cameras + cam) * frame, frame,
+                    static_cast<uint8_t>(10 * e + t + 100 * cam));
+      }
+      proprio[static_cast<size_t>(e) * c.proprio_dim] = static_cast<float>(t);
+      actions[static_cast<size_t>(e) * c.action_dim] = static_cast<float>(t - 1);  // a_{t-1}
+      rewards[e] = static_cast<float>(t);  // reward after a_{t-1}: r_{t-1} = t
+    }
+  }
+};
+
+std::string temp_path(const char* name) {
+  return (std::filesystem::temp_directory_path() / name).string();
+}
+
+ReplayConfig small() {
+  ReplayConfig c;
+  c.capacity = 2 * 40;
+  c.num_envs = 2;
+  c.cameras = 2;
+  c.height = c.width = 4;
+  return c;
+}
+
+}  // namespace
+
+TEST(Replay, StacksNStepAndEpisodeBoundaries) {
+  const ReplayConfig c = small();
+  Replay replay(c, temp_path("hands_replay_a.bin"));
+  Feed feed(c);
+  const int len = 10;  // steps after the first observation
+  for (int t = 0; t < 22; ++t) {
+    feed.fill(t, len);
+    replay.add(feed.frames.data(), feed.proprio.data(), feed.actions.data(), feed.rewards.data(),
+               feed.first.data());
+  }
+  Rng rng(1, 1);
+  std::vector<ReplaySample> s(500);
+  replay.sample(rng, 500, s.data());
+  std::map<int64_t, int> seen;
+  for (const auto& x : s) {
+    const int t = static_cast<int>(x.seq % (len + 1));  // step within its episode
+    ++seen[1000 * x.env + x.seq];
+    // n-step within the episode: t + 3 <= len.
+    ASSERT_LE(t + 3, len) << x.seq;
+    EXPECT_EQ(replay.proprio(x.env, x.seq)[0], float(t));
+    EXPECT_EQ(replay.action(x.env, x.seq)[0], float(t));  // a_t
+    // r_t = t + 1, so R = (t+1) + g (t+2) + g^2 (t+3).
+    const float g = c.discount;
+    EXPECT_FLOAT_EQ(replay.nstep_reward(x.env, x.seq), float(t + 1) + g * float(t + 2) + g * g * float(t + 3));
+    for (int cam = 0; cam < 2; ++cam) {
+      for (int k = 0; k < 3; ++k) {
+        const int want_t = std::max(0, t - (2 - k));  // first frame repeated before the start
+        EXPECT_EQ(replay.stack_frame(x.env, x.seq, cam, k)[5], uint8_t(10 * x.env + want_t + 100 * cam));
+      }
+      EXPECT_EQ(replay.stack_frame(x.env, replay.next_seq(x.seq), cam, 2)[0],
+                uint8_t(10 * x.env + t + 3 + 100 * cam));
+    }
+  }
+  // Two episodes of 11 steps per env, 8 sampleable steps each (t + 3 <= 10): all drawn.
+  EXPECT_EQ(seen.size(), 2u * 2u * 8u);
+  EXPECT_FLOAT_EQ(replay.bootstrap_discount(), c.discount * c.discount * c.discount);
+}
+
+TEST(Replay, RingOverwritesOldestAndReopens) {
+  const ReplayConfig c = small();
+  const std::string path = temp_path("hands_replay_b.bin");
+  Replay::State state;
+  {
+    Replay replay(c, path);
+    Feed feed(c);
+    for (int t = 0; t < 100; ++t) {  // more than a ring of 40 per env
+      feed.fill(t, 12);
+      replay.add(feed.frames.data(), feed.proprio.data(), feed.actions.data(),
+                 feed.rewards.data(), feed.first.data());
+    }
+    EXPECT_EQ(replay.size(), 80);
+    Rng rng(2, 2);
+    std::vector<ReplaySample> s(200);
+    replay.sample(rng, 200, s.data());
+    for (const auto& x : s) EXPECT_GE(x.seq, 100 - 40 + 2);
+    state = replay.state();
+  }
+  Replay again(c, path, /*reopen=*/true);
+  again.restore(state);
+  EXPECT_EQ(again.size(), 80);
+  EXPECT_EQ(again.proprio(1, 99)[0], float(99 % 13));
+}
+
+TEST(Replay, RefusesMismatchedOrTruncatedFile) {
+  const ReplayConfig c = small();
+  const std::string path = temp_path("hands_replay_c.bin");
+  { Replay replay(c, path); }
+  ReplayConfig other = c;
+  other.height = 8;
+  EXPECT_THROW(Replay(other, path, true), Error);
+  std::filesystem::resize_file(path, 1000);
+  EXPECT_THROW(Replay(c, path, true), Error);
+  EXPECT_THROW(Replay(c, temp_path("hands_replay_missing.bin"), true), Error);
+}
+
+TEST(Replay, RefusesACapacityTheDiskCannotHold) {
+  ReplayConfig c = small();
+  c.capacity = int64_t{1} << 40;  // a trillion steps
+  c.num_envs = 1;
+  try {
+    Replay replay(c, temp_path("hands_replay_huge.bin"));
+    FAIL();
+  } catch (const ArgError& e) {
+    EXPECT_EQ(e.key(), "replay_capacity");
+  }
+  EXPECT_FALSE(std::filesystem::exists(temp_path("hands_replay_huge.bin")));
+}
+
+TEST(Replay, FourHundredThousandTwoCameraStepsAreBudgeted) {
+  ReplayConfig c;
+  c.capacity = 400000;
+  const double gib = double(Replay::file_bytes(c)) / (1024.0 * 1024.0 * 1024.0);
+  EXPECT_GT(gib, 15.0);
+  EXPECT_LT(gib, 17.0);
+  EXPECT_NE(replay_budget(c, "/tmp").find("GiB"), std::string::npos);
+}
+
+}  // namespace hands::learn
