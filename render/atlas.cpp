@@ -47,6 +47,12 @@ struct Atlas::Worker {
   mjvPerturb perturb;
   std::vector<mjvCamera> cams;  // (C)
   std::vector<mjvGeom> visible;  // (kMaxSceneGeoms) culling scratch
+  // Static layer: tiles of this share whose camera uses it, and their cached layer.
+  const uint32_t* depth = nullptr;  // OSMesa depth buffer (atlas_h, buf_w), bottom row first
+  std::vector<int> layer_of;        // (end - first) index into the layer or -1
+  std::vector<uint8_t> layer_rgba;  // (L, H, W, 4) bottom row first
+  std::vector<uint32_t> layer_depth;  // (L, H, W) bottom row first
+  bool layer_ready = false;
   std::vector<uint8_t> rgb;     // kOffscreen read-back band: (band_h, atlas_w, 3), bottom row first
   int band_y = 0;               // GL row of the band's first row
   int band_h = 0;
@@ -85,10 +91,35 @@ Atlas::Atlas(const mjModel* model, int num_envs, std::vector<int> cameras, Atlas
   }
   const int atlas_w = cols_ * cfg_.width;
   const int atlas_h = rows_ * cfg_.height;
+  buf_w_ = (atlas_w + 15) / 16 * 16;  // rows of 64-byte multiples: llvmpipe's own row pitch
   // The offscreen FBO is only used with kOffscreen; keep it one tile otherwise.
   model_ = cfg_.target == Target::kOffscreen ? copy_render_model(model, atlas_w, atlas_h)
                                              : copy_render_model(model, cfg_.width, cfg_.height);
   obs_.assign(size_t(tiles_) * 3 * cfg_.height * cfg_.width, 0);
+
+  // Static bodies: no joint and no mocap body from them up to the world.
+  static_body_.assign(model_->nbody, 1);
+  for (int b = 1; b < model_->nbody; ++b) {
+    for (int x = b; x > 0; x = model_->body_parentid[x]) {
+      if (model_->body_jntnum[x] > 0 || model_->body_mocapid[x] >= 0) {
+        static_body_[b] = 0;
+        break;
+      }
+    }
+  }
+  bool layer_ok = cfg_.static_layer && cfg_.target == Target::kWindow;
+  for (int i = 0; i < model_->nlight; ++i) {
+    layer_ok = layer_ok && model_->light_mode[i] == mjCAMLIGHT_FIXED && static_body_[model_->light_bodyid[i]];
+  }
+  for (int g = 0; g < model_->ngeom; ++g) {
+    const int mat = model_->geom_matid[g];
+    layer_ok = layer_ok && model_->geom_rgba[4 * g + 3] >= 1.0f && (mat < 0 || model_->mat_rgba[4 * mat + 3] >= 1.0f);
+  }
+  for (int cam : cameras_) {
+    cam_static_.push_back(layer_ok && model_->cam_mode[cam] == mjCAMLIGHT_FIXED &&
+                          static_body_[model_->cam_bodyid[cam]]);
+    use_static_ = use_static_ || cam_static_.back();
+  }
 
   // Start the workers one at a time; each makes its context on its own thread.
   std::binary_semaphore ready{0};
@@ -104,8 +135,23 @@ Atlas::Atlas(const mjModel* model, int num_envs, std::vector<int> cameras, Atlas
     workers_.push_back(std::move(w));
     wp->thread = std::thread([this, wp, &ready] {
       try {
-        wp->gl = std::make_unique<GlContext>(model_.get(), cols_ * cfg_.width, rows_ * cfg_.height,
-                                             cfg_.target);
+        wp->gl = std::make_unique<GlContext>(model_.get(), buf_w_, rows_ * cfg_.height, cfg_.target);
+        if (use_static_) {
+          GLint dw = 0, dh = 0, bytes = 0;
+          void* dbuf = nullptr;
+          if (!OSMesaGetDepthBuffer(OSMesaGetCurrentContext(), &dw, &dh, &bytes, &dbuf) || bytes != 4 ||
+              dw != buf_w_ || dh != rows_ * cfg_.height) {
+            throw Error("render: no 32-bit OSMesa depth buffer for the static layer");
+          }
+          wp->depth = static_cast<const uint32_t*>(dbuf);
+          int layers = 0;
+          for (int t = wp->first; t < wp->end; ++t) {
+            wp->layer_of.push_back(cam_static_[t % int(cameras_.size())] ? layers++ : -1);
+          }
+          const size_t px = size_t(layers) * cfg_.width * cfg_.height;
+          wp->layer_rgba.assign(px * 4, 0);
+          wp->layer_depth.assign(px, 0);
+        }
         mjv_defaultScene(&wp->scene);
         mjv_makeScene(model_.get(), &wp->scene, kMaxSceneGeoms);
         apply_scene_flags(&wp->scene);
@@ -161,9 +207,75 @@ void Atlas::run_worker(Worker& w) {
   w.gl.reset();
 }
 
+// Passes of render_tile: every geom, only the static ones (the layer), only the moving ones.
+enum Pass { kAll = 0, kStaticOnly = 1, kMovingOnly = 2 };
+
+// Draws tile t from the scene already updated for it, keeping the geoms `pass` asks for (and,
+// with culling, only those in view).
+void Atlas::render_tile(Worker& w, int t, int pass) {
+  const mjrRect viewport{(t % cols_) * cfg_.width, (rows_ - 1 - t / cols_) * cfg_.height, cfg_.width,
+                         cfg_.height};
+  const mjrContext* con = w.gl->mjr();
+  if (pass == kAll && !cfg_.cull) {
+    mjr_render(viewport, &w.scene, con);
+    return;
+  }
+  mjvGeom* kept = w.visible.data();
+  int n = 0;
+  if (cfg_.cull) {
+    n = visible_geoms(kept, &w.scene, model_.get(), float(cfg_.width) / float(cfg_.height));
+  } else {
+    std::copy(w.scene.geoms, w.scene.geoms + w.scene.ngeom, kept);
+    n = w.scene.ngeom;
+  }
+  if (pass != kAll) {
+    int m = 0;
+    for (int i = 0; i < n; ++i) {
+      const bool is_static = kept[i].objtype == mjOBJ_GEOM && static_body_[model_->geom_bodyid[kept[i].objid]];
+      if (is_static == (pass == kStaticOnly)) kept[m++] = kept[i];
+    }
+    n = m;
+  }
+  mjvGeom* all = w.scene.geoms;
+  const int nall = w.scene.ngeom;
+  w.scene.geoms = kept;
+  w.scene.ngeom = n;
+  mjr_render(viewport, &w.scene, con);
+  w.scene.geoms = all;
+  w.scene.ngeom = nall;
+}
+
+// The static layer of every tile of this share that uses it: drawn once, at the tile's own place
+// (so its pixels match a full draw exactly), then copied out of the window and depth buffers.
+void Atlas::build_static_layer(Worker& w) {
+  const int c = num_cameras();
+  for (int t = w.first; t < w.end; ++t) {
+    if (w.layer_of[t - w.first] < 0) continue;
+    mjv_updateScene(model_.get(), datas_[t / c], &w.option, &w.perturb, &w.cams[t % c], mjCAT_ALL, &w.scene);
+    render_tile(w, t, kStaticOnly);
+    glFlush();
+  }
+  mjr_finish();
+  const int tw = cfg_.width, th = cfg_.height;
+  const uint8_t* color = w.gl->window_pixels();
+  for (int t = w.first; t < w.end; ++t) {
+    const int l = w.layer_of[t - w.first];
+    if (l < 0) continue;
+    const size_t x0 = size_t(t % cols_) * tw;
+    const size_t y0 = size_t(rows_ - 1 - t / cols_) * th;
+    for (int y = 0; y < th; ++y) {
+      const size_t src = (y0 + y) * buf_w_ + x0;
+      const size_t dst = (size_t(l) * th + y) * tw;
+      std::copy(color + 4 * src, color + 4 * (src + tw), w.layer_rgba.data() + 4 * dst);
+      std::copy(w.depth + src, w.depth + src + tw, w.layer_depth.data() + dst);
+    }
+  }
+  w.layer_ready = true;
+}
+
 void Atlas::draw_share(Worker& w) {
   const int c = num_cameras();
-  const mjrContext* con = w.gl->mjr();
+  if (use_static_ && !w.layer_ready) build_static_layer(w);
   for (int t = w.first; t < w.end; ++t) {
     const int e = t / c;
     const int cam = t % c;
@@ -174,13 +286,7 @@ void Atlas::draw_share(Worker& w) {
       mjv_updateCamera(model_.get(), datas_[e], &w.cams[cam], &w.scene);
     }
     auto t1 = Clock::now();
-    const mjrRect viewport{(t % cols_) * cfg_.width, (rows_ - 1 - t / cols_) * cfg_.height, cfg_.width,
-                           cfg_.height};
-    if (cfg_.cull) {
-      render_culled(viewport, &w.scene, con, model_.get(), w.visible.data());
-    } else {
-      mjr_render(viewport, &w.scene, con);
-    }
+    render_tile(w, t, use_static_ && w.layer_of[t - w.first] >= 0 ? kMovingOnly : kAll);
     if (cfg_.flush_every > 0 && (t - w.first + 1) % cfg_.flush_every == 0 && t + 1 < w.end) glFlush();
     w.t_scene += std::chrono::duration<double>(t1 - t0).count();
     w.t_render += since(t1);
@@ -190,7 +296,7 @@ void Atlas::draw_share(Worker& w) {
     mjr_finish();
   } else {
     const mjrRect band{0, w.band_y, cols_ * cfg_.width, w.band_h};
-    mjr_readPixels(w.rgb.data(), nullptr, band, con);
+    mjr_readPixels(w.rgb.data(), nullptr, band, w.gl->mjr());
   }
   w.t_finish += since(t2);
 }
@@ -213,17 +319,43 @@ void Atlas::detile() {
           const uint8_t* base;
           int px;
           int gl_y0 = (rows_ - 1 - t / cols_) * th;  // GL row of the tile's bottom row
+          size_t row_px = atlas_w;
           if (cfg_.target == Target::kWindow) {
             base = w.gl->window_pixels();
             px = 4;
+            row_px = size_t(buf_w_);
           } else {
             base = w.rgb.data();
             px = 3;
             gl_y0 -= w.band_y;
           }
-          const size_t row_bytes = atlas_w * px;
+          const size_t row_bytes = row_px * px;
           const size_t x0 = size_t(t % cols_) * tw * px;
           uint8_t* dst = obs_.data() + size_t(t) * 3 * plane;
+          const int layer = use_static_ ? w.layer_of[t - w.first] : -1;
+          if (layer >= 0) {
+            // Moving geoms over the static layer: the nearer fragment wins; on a tie the moving
+            // one, as it is drawn later in a full draw (glDepthFunc GL_LEQUAL).
+            const size_t xd = size_t(t % cols_) * tw;
+            for (int y = 0; y < th; ++y) {
+              const int gy = gl_y0 + th - 1 - y;
+              const uint8_t* src = base + size_t(gy) * row_bytes + x0;
+              const uint32_t* dz = w.depth + size_t(gy) * row_px + xd;
+              const size_t ly = size_t(layer) * th + (th - 1 - y);
+              const uint8_t* lc = w.layer_rgba.data() + ly * tw * 4;
+              const uint32_t* lz = w.layer_depth.data() + ly * tw;
+              uint8_t* d0 = dst + size_t(y) * tw;
+              uint8_t* d1 = d0 + plane;
+              uint8_t* d2 = d1 + plane;
+              for (int x = 0; x < tw; ++x) {
+                const uint8_t* p = dz[x] <= lz[x] ? src + 4 * x : lc + 4 * x;
+                d0[x] = p[0];
+                d1[x] = p[1];
+                d2[x] = p[2];
+              }
+            }
+            continue;
+          }
           for (int y = 0; y < th; ++y) {
             const uint8_t* src = base + size_t(gl_y0 + th - 1 - y) * row_bytes + x0;
             uint8_t* d0 = dst + size_t(y) * tw;

@@ -27,6 +27,11 @@ struct AtlasConfig {
   // glFlush after every this many tiles of a context (0: never). llvmpipe's per-draw cost grows
   // with the draws queued since its last flush; measured in render/README.md.
   int flush_every = 0;
+  // Fixed cameras on static bodies see the static world (geoms of bodies without joints or mocap
+  // ancestors) the same in every env and step: draw it once per tile into a cached colour + depth
+  // layer, then per step draw only the moving geoms and composite by depth while de-tiling.
+  // Used only with kWindow, all lights static and no transparent geom (else ignored).
+  bool static_layer = true;
 };
 
 // Seconds spent per stage, summed over draw() calls. scene/render/finish are summed over contexts
@@ -61,6 +66,8 @@ class Atlas {
   const AtlasConfig& config() const { return cfg_; }
   int grid_cols() const { return cols_; }
   int grid_rows() const { return rows_; }
+  // Whether camera index c (0..C-1) draws over the cached static layer.
+  bool uses_static_layer(int c) const { return use_static_ && cam_static_[c]; }
 
   const AtlasTimes& times() const { return times_; }
   void reset_times() { times_ = {}; }
@@ -70,6 +77,8 @@ class Atlas {
   void run_worker(Worker& w);
   void draw_share(Worker& w);
   void detile();
+  void build_static_layer(Worker& w);
+  void render_tile(Worker& w, int t, int pass);
 
   AtlasConfig cfg_;
   int num_envs_;
@@ -77,7 +86,11 @@ class Atlas {
   int tiles_;
   int cols_;
   int rows_;
+  int buf_w_;                     // window buffer width: grid width rounded up to 16 pixels
   ModelPtr model_;
+  std::vector<char> static_body_;  // (nbody) body never moves
+  std::vector<char> cam_static_;   // (C) camera c may use the static layer
+  bool use_static_ = false;
   std::vector<uint8_t> obs_;  // (N, C, 3, H, W)
   std::vector<std::unique_ptr<Worker>> workers_;
   mjData* const* datas_ = nullptr;

@@ -115,6 +115,9 @@ TEST(Atlas, DeterministicAcrossRunsContextsAndTargets) {
   AtlasConfig unculled = base;
   unculled.cull = false;
   EXPECT_EQ(count_diff(draw_once(world, unculled), ref), 0) << "cull off";
+  AtlasConfig plain = unculled;
+  plain.static_layer = false;
+  EXPECT_EQ(count_diff(draw_once(world, plain), ref), 0) << "cull and static layer off";
   AtlasConfig unshared = base;
   unshared.share_scene = false;
   EXPECT_EQ(count_diff(draw_once(world, unshared), ref), 0) << "share_scene off";
@@ -152,9 +155,10 @@ TEST(Atlas, TileMatchesCameraRenderedAlone) {
   RecordProperty("worst_differing_values", worst_count);
 }
 
-// Culling must not change a pixel: on the project's real scene (if present), every camera of
-// perturbed states, culled against not culled, and with the aspect of a non-square tile.
-TEST(Atlas, CullingKeepsImagesOfRealScene) {
+// Culling and the static layer must not change a pixel: on the project's real scene (if present),
+// every camera of perturbed states, against a plain draw, also with the aspect of a non-square tile
+// and over several steps (the layer is built on the first).
+TEST(Atlas, CullingAndStaticLayerKeepImagesOfRealScene) {
   const std::string path = HANDS_SOURCE_DIR "/envs/assets/button_press.xml";
   if (!std::filesystem::exists(path)) GTEST_SKIP() << path << " not present";
   char err[1000] = "";
@@ -176,10 +180,21 @@ TEST(Atlas, CullingKeepsImagesOfRealScene) {
     on.width = w;
     AtlasConfig off = on;
     off.cull = false;
+    off.static_layer = false;
     Atlas a(model.get(), 4, cams, on), b(model.get(), 4, cams, off);
-    a.draw(ptrs.data());
-    b.draw(ptrs.data());
-    EXPECT_EQ(diff(a.obs(), b.obs(), a.obs_size()).count, 0) << "width " << w;
+    int layered = 0;
+    for (int c = 0; c < int(cams.size()); ++c) layered += a.uses_static_layer(c);
+    EXPECT_GT(layered, 0) << "no fixed camera uses the static layer";
+    EXPECT_FALSE(b.uses_static_layer(0));
+    for (int step = 0; step < 2; ++step) {
+      for (mjData* d : ptrs) {
+        d->qpos[0] += 0.05;
+        mj_forward(model.get(), d);
+      }
+      a.draw(ptrs.data());
+      b.draw(ptrs.data());
+      EXPECT_EQ(diff(a.obs(), b.obs(), a.obs_size()).count, 0) << "width " << w << " step " << step;
+    }
   }
 }
 
