@@ -235,3 +235,63 @@ void Batch::expert_actions(float* actions) {
 }
 
 }  // namespace hands::envs
+
+namespace hands::envs {
+
+void Batch::save(ByteWriter& w) const {
+  w.put_string(task_->info().name);
+  w.put<int32_t>(n_);
+  // mjData's main buffer holds every array (state, warm start, derived positions and contacts),
+  // so a restored env is the same env, whatever reads it next.
+  for (const mjData* d : data_) {
+    w.put(d->time);
+    w.put_array(static_cast<const uint8_t*>(d->buffer), static_cast<size_t>(d->nbuffer));
+  }
+
+  std::vector<Rng::State> rng(n_);
+  for (int i = 0; i < n_; ++i) rng[i] = rng_[i].state();
+  w.put_vector(rng);
+  w.put_vector(layout_);
+  w.put_vector(memo_);
+  w.put_vector(yaw_);
+  w.put_vector(proprio_);
+  w.put_vector(reward_);
+  w.put_vector(success_);
+  w.put_vector(ep_success_);
+  w.put_vector(done_);
+  w.put_vector(first_);
+  w.put_vector(ep_step_);
+  w.put<int64_t>(instabilities_.load());
+}
+
+void Batch::load(ByteReader& r) {
+  const std::string task = r.get_string();
+  const int32_t n = r.get<int32_t>();
+  if (task != task_->info().name || n != n_) {
+    throw Error("batch state is for " + std::to_string(n) + " envs of " + task + ", not " +
+                std::to_string(n_) + " of " + task_->info().name);
+  }
+  for (mjData* d : data_) {
+    d->time = r.get<mjtNum>();
+    r.get_array(static_cast<uint8_t*>(d->buffer), static_cast<size_t>(d->nbuffer));
+    // The contact count lives outside the buffer; contacts are recomputed by the next step.
+    d->ncon = 0;
+  }
+
+  std::vector<Rng::State> rng(n_);
+  r.get_array(rng.data(), rng.size());
+  for (int i = 0; i < n_; ++i) rng_[i].set_state(rng[i]);
+  r.get_array(layout_.data(), layout_.size());
+  r.get_array(memo_.data(), memo_.size());
+  r.get_array(yaw_.data(), yaw_.size());
+  r.get_array(proprio_.data(), proprio_.size());
+  r.get_array(reward_.data(), reward_.size());
+  r.get_array(success_.data(), success_.size());
+  r.get_array(ep_success_.data(), ep_success_.size());
+  r.get_array(done_.data(), done_.size());
+  r.get_array(first_.data(), first_.size());
+  r.get_array(ep_step_.data(), ep_step_.size());
+  instabilities_.store(r.get<int64_t>());
+}
+
+}  // namespace hands::envs

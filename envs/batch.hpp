@@ -19,6 +19,7 @@
 #include <string>
 #include <vector>
 
+#include "core/checkpoint.hpp"
 #include "envs/task.hpp"
 
 namespace hands::envs {
@@ -57,6 +58,11 @@ class Batch {
   // Advances every env by one agent step. `actions` is (N, A); a NaN or infinite component is an
   // Error naming the env and the component, raised before any env moves.
   void step(const float* actions);  // (N, A)
+  // Everything a step depends on (MuJoCo state incl. solver warm start, per-env RNG, layout,
+  // episode counters and the output arrays), so a restored batch continues bit for bit.
+  void save(ByteWriter& w) const;
+  void load(ByteReader& r);  // throws Error if it was saved by a different task or size
+
   // The expert's action for every env, from privileged state.
   void expert_actions(float* actions);  // (N, A) out
 

@@ -13,6 +13,7 @@ add_library(hands_learn
   nn/params.cpp
   nn/layers.cpp
   replay/replay.cpp
+  agents/drqv2.cpp
 )
 add_library(hands::learn ALIAS hands_learn)
 target_link_libraries(hands_learn PUBLIC hands::core Eigen3::Eigen TBB::tbb PRIVATE hands_options)

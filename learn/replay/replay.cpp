@@ -148,10 +148,18 @@ const float* Replay::action(int env, int64_t seq) const {
   return proprio(env, seq) + config_.proprio_dim;
 }
 
-const uint8_t* Replay::stack_frame(int env, int64_t seq, int cam, int k) const {
+int64_t Replay::stack_seq(int env, int64_t seq, int k) const {
   const int64_t back = config_.frame_stack - 1 - k;
-  const int64_t s = std::max(seq - back, step(env, seq)->episode_first);
-  return slot(env, s) + meta_bytes(config_) + static_cast<size_t>(cam) * frame_bytes_;
+  return std::max(seq - back, step(env, seq)->episode_first);
+}
+
+const uint8_t* Replay::stack_frame(int env, int64_t seq, int cam, int k) const {
+  return slot(env, stack_seq(env, seq, k)) + meta_bytes(config_) +
+         static_cast<size_t>(cam) * frame_bytes_;
+}
+
+const float* Replay::stack_proprio(int env, int64_t seq, int k) const {
+  return proprio(env, stack_seq(env, seq, k));
 }
 
 float Replay::nstep_reward(int env, int64_t seq) const {

@@ -68,6 +68,8 @@ class Replay {
   // episode's first step.
   const uint8_t* stack_frame(int env, int64_t seq, int cam, int k) const;  // (3, H, W)
   const float* proprio(int env, int64_t seq) const;                       // (P)
+  // The proprioception at stack position k of step `seq`, clamped like stack_frame.
+  const float* stack_proprio(int env, int64_t seq, int k) const;          // (P)
   const float* action(int env, int64_t seq) const;                        // (A)
   // r_t + g r_t+1 + ... over nstep rewards, and the bootstrap discount g^nstep.
   float nstep_reward(int env, int64_t seq) const;
@@ -90,6 +92,7 @@ class Replay {
   uint8_t* slot(int env, int64_t seq) const;
   Step* step(int env, int64_t seq) const;
   float* floats(int env, int64_t seq) const;  // (P + A): proprio, then action
+  int64_t stack_seq(int env, int64_t seq, int k) const;
   bool sampleable(int env, int64_t seq) const;
   int64_t stored_begin(int env) const;  // oldest seq still in the ring
 

@@ -157,3 +157,31 @@ TEST(Batch, InstabilityResetsOnlyThatEnv) {
 }
 
 }  // namespace hands::envs
+
+namespace hands::envs {
+
+TEST(Batch, SaveAndLoadContinueBitForBit) {
+  Batch a(small(3)), b(small(3));
+  std::vector<float> act;
+  for (int t = 0; t < 45; ++t) {
+    random_actions(act, 3, 4, 0, t);
+    a.step(act.data());
+  }
+  ByteWriter w;
+  a.save(w);
+  ByteReader r(w.bytes(), "batch");
+  b.load(r);
+  EXPECT_TRUE(r.done());
+  for (int t = 45; t < 100; ++t) {
+    random_actions(act, 3, 4, 0, t);
+    a.step(act.data());
+    b.step(act.data());
+    for (int i = 0; i < 3; ++i) ASSERT_EQ(state_of(a, i), state_of(b, i)) << t;
+    ASSERT_EQ(0, std::memcmp(a.proprio(), b.proprio(), 12 * sizeof(float)));
+  }
+  Batch other(small(2));
+  ByteReader r2(w.bytes(), "batch");
+  EXPECT_THROW(other.load(r2), Error);
+}
+
+}  // namespace hands::envs
