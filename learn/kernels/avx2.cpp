@@ -36,6 +36,10 @@ struct Avx2 {
       _mm256_maskstore_ps(p, m, v);
     }
   }
+  // 8 uint8 -> 8 floats.
+  static V u8_to_float(const uint8_t* p) {
+    return _mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(p))));
+  }
   static V bcast(const float* p) { return _mm256_broadcast_ss(p); }
   static V fma(V a, V b, V c) { return _mm256_fmadd_ps(a, b, c); }
   static V add(V a, V b) { return _mm256_add_ps(a, b); }
@@ -85,6 +89,9 @@ void linear_bwd_weight_f32_avx2_4x32(float* dw, const float* dy, const float* x,
                                      int n, int col0, int cols) {
   linear_bwd_weight_impl<Avx2>(dw, dy, x, rows, k, n, col0, cols);
 }
+void u8_to_centered_avx2(float* out, const uint8_t* in, size_t n) {
+  u8_to_centered_impl<Avx2>(out, in, n);
+}
 double fma_peak_avx2_12chains(int64_t iters) { return fma_peak_impl<Avx2, 12>(iters); }
 
 }  // namespace
@@ -98,6 +105,7 @@ void fill_avx2_table(Table& t) {
   t.linear_fwd = linear_fwd_f32_avx2_2x4;
   t.linear_bwd_input = linear_bwd_input_f32_avx2_2x32;
   t.linear_bwd_weight = linear_bwd_weight_f32_avx2_4x32;
+  t.u8_to_centered = u8_to_centered_avx2;
   t.fma_peak = fma_peak_avx2_12chains;
 }
 

@@ -15,7 +15,7 @@ struct Avx512 {
   using M = __mmask16;
   static constexpr int L = 16;
   static constexpr int kConvP = 12;   // conv forward: 12 pixels x 32 channels = 24 accumulators
-  static constexpr int kWgradC = 12;  // weight grad: 12 input channels x 32 output channels
+  static constexpr int kWgradC = 14;  // weight grad: 14 input channels x 32 output channels
   static constexpr int kLinRows = 4, kLinCols = 4, kLinKv = 4;
 
   static V zero() { return _mm512_setzero_ps(); }
@@ -35,6 +35,11 @@ struct Avx512 {
     } else {
       _mm512_mask_storeu_ps(p, m, v);
     }
+  }
+  // 16 uint8 -> 16 floats.
+  static V u8_to_float(const uint8_t* p) {
+    return _mm512_maskz_cvtepi32_ps(
+        0xFFFF, _mm512_maskz_cvtepu8_epi32(0xFFFF, _mm_loadu_si128(reinterpret_cast<const __m128i*>(p))));
   }
   static V bcast(const float* p) { return _mm512_set1_ps(*p); }
   static V fma(V a, V b, V c) { return _mm512_fmadd_ps(a, b, c); }
@@ -89,6 +94,9 @@ void linear_bwd_weight_f32_avx512_4x64(float* dw, const float* dy, const float* 
                                        int n, int col0, int cols) {
   linear_bwd_weight_impl<Avx512>(dw, dy, x, rows, k, n, col0, cols);
 }
+void u8_to_centered_avx512(float* out, const uint8_t* in, size_t n) {
+  u8_to_centered_impl<Avx512>(out, in, n);
+}
 double fma_peak_avx512_24chains(int64_t iters) { return fma_peak_impl<Avx512, 24>(iters); }
 
 }  // namespace
@@ -102,6 +110,7 @@ void fill_avx512_table(Table& t) {
   t.linear_fwd = linear_fwd_f32_avx512_4x4;
   t.linear_bwd_input = linear_bwd_input_f32_avx512_4x64;
   t.linear_bwd_weight = linear_bwd_weight_f32_avx512_4x64;
+  t.u8_to_centered = u8_to_centered_avx512;
   t.fma_peak = fma_peak_avx512_24chains;
 }
 

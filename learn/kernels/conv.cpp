@@ -25,11 +25,6 @@ float* thread_scratch(size_t n) {
   return buf.data();
 }
 
-// out (n) = in (n) / 255 - 0.5: the encoder's input normalisation.
-void u8_to_centered(float* out, const uint8_t* in, size_t n) {
-  for (size_t i = 0; i < n; ++i) out[i] = static_cast<float>(in[i]) / 255.0f - 0.5f;
-}
-
 size_t image_size(int h, int w, int c) { return static_cast<size_t>(h) * w * c; }
 
 void check_batch(int batch, const char* what) {
@@ -78,7 +73,7 @@ void conv3x3_forward_u8(float* out, const uint8_t* in, const float* w, const flo
       // Normalise just the input rows this block reads, then run the float microkernel on them.
       const int iy0 = oy0 * d.stride, iy1 = (oy1 - 1) * d.stride + 3;
       float* buf = thread_scratch(static_cast<size_t>(iy1 - iy0) * row);
-      u8_to_centered(buf, in + b * isz + iy0 * row, static_cast<size_t>(iy1 - iy0) * row);
+      k.u8_to_centered(buf, in + b * isz + iy0 * row, static_cast<size_t>(iy1 - iy0) * row);
       k.conv3x3_fwd(out + b * osz + static_cast<size_t>(oy0) * d.ow * d.cout, buf, w, bias, d, 0,
                     oy1 - oy0, relu);
     }
@@ -181,9 +176,9 @@ void conv3x3_backward_weight(float* dw, float* db, const float* in, const float*
 void conv3x3_backward_weight_u8(float* dw, float* db, const uint8_t* in, const float* dout,
                                 const Conv3x3Dims& d, int batch, ConvWorkspace& ws,
                                 const Table& k) {
-  wgrad_driver(dw, db, in, dout, d, batch, ws, k, [](const uint8_t* x, size_t n) {
+  wgrad_driver(dw, db, in, dout, d, batch, ws, k, [&k](const uint8_t* x, size_t n) {
     float* buf = thread_scratch(n);
-    u8_to_centered(buf, x, n);
+    k.u8_to_centered(buf, x, n);
     return static_cast<const float*>(buf);
   });
 }

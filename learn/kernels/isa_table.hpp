@@ -49,6 +49,8 @@ struct Table {
   // dw (n, k)[:, col0:col0+cols] += dy (rows, n)^T . x (rows, k)[:, col0:col0+cols].
   void (*linear_bwd_weight)(float* dw, const float* dy, const float* x, int rows, int k, int n,
                             int col0, int cols);
+  // out (n) = in (n) / 255 - 0.5 (IEEE division, so every ISA gives the same floats).
+  void (*u8_to_centered)(float* out, const uint8_t* in, size_t n);
   // Runs `iters` iterations of independent FMA chains; returns the flops executed.
   double (*fma_peak)(int64_t iters);
 };

@@ -97,6 +97,10 @@ void linear_bwd_weight_f32_ref(float* dw, const float* dy, const float* x, int r
   }
 }
 
+void u8_to_centered_ref(float* out, const uint8_t* in, size_t n) {
+  for (size_t i = 0; i < n; ++i) out[i] = static_cast<float>(in[i]) / 255.0f - 0.5f;
+}
+
 // Scalar FMA chains: what the reference path can reach (the compiler may vectorise nothing).
 double fma_peak_ref(int64_t iters) {
   float a[8] = {1, 1, 1, 1, 1, 1, 1, 1};
@@ -120,6 +124,7 @@ void fill_reference_table(Table& t) {
   t.linear_fwd = linear_fwd_f32_ref;
   t.linear_bwd_input = linear_bwd_input_f32_ref;
   t.linear_bwd_weight = linear_bwd_weight_f32_ref;
+  t.u8_to_centered = u8_to_centered_ref;
   t.fma_peak = fma_peak_ref;
 }
 

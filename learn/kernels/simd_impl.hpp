@@ -38,21 +38,22 @@ inline void conv3x3_fwd_tile(float* out, const float* in, const float* w, const 
     acc0[p] = b0;
     acc1[p] = b1;
   }
+  // Channels-last makes (kx, ci) one contiguous run of 3 * cin floats in both the input row and
+  // the weight's (ky) slab, so each kernel row is a single loop.
+  const int run = 3 * cin;
   for (int ky = 0; ky < 3; ++ky) {
-    for (int kx = 0; kx < 3; ++kx) {
-      const float* x = in + ky * rs + static_cast<size_t>(kx) * cin;
-      const float* wk = w + static_cast<size_t>(ky * 3 + kx) * cin * cout + oc0;
-      for (int ci = 0; ci < cin; ++ci) {
-        const V w0 = T::template ld<Full>(wk, m0);
-        const V w1 = T::template ld<Full>(wk + L, m1);
+    const float* x = in + ky * rs;
+    const float* wk = w + static_cast<size_t>(ky) * run * cout + oc0;
+    for (int j = 0; j < run; ++j) {
+      const V w0 = T::template ld<Full>(wk, m0);
+      const V w1 = T::template ld<Full>(wk + L, m1);
 #pragma GCC unroll 16
-        for (int p = 0; p < P; ++p) {
-          const V xv = T::bcast(x + p * xs + ci);
-          acc0[p] = T::fma(xv, w0, acc0[p]);
-          acc1[p] = T::fma(xv, w1, acc1[p]);
-        }
-        wk += cout;
+      for (int p = 0; p < P; ++p) {
+        const V xv = T::bcast(x + p * xs + j);
+        acc0[p] = T::fma(xv, w0, acc0[p]);
+        acc1[p] = T::fma(xv, w1, acc1[p]);
       }
+      wk += cout;
     }
   }
 #pragma GCC unroll 16
@@ -121,7 +122,8 @@ void conv3x3_fwd_impl(float* out, const float* in, const float* w, const float* 
 
 // ---- conv3x3 weight gradient: C input channels x 2 vectors of output channels ---------------
 
-// dw: row (ky, kx, ci0), channel oc0. in: sample's pixel (ky, kx), channel ci0. dout: + oc0.
+// dw: row (ky, j0) of the (3, 3 Cin, Cout) view, channel oc0. in: sample's pixel (ky, 0) + j0
+// (j = kx Cin + ci). dout: + oc0.
 template <class T, int C, bool Full>
 inline void conv3x3_wgrad_tile(float* dw, const float* in, const float* dout,
                                const Conv3x3Dims& d, typename T::M m0, typename T::M m1) {
@@ -179,16 +181,17 @@ void conv3x3_wgrad_impl(float* dw, float* db, const float* in, const float* dout
   using V = typename T::V;
   constexpr int L = T::L;
   constexpr int CMAX = T::kWgradC;
-  const int nb = (d.cin + CMAX - 1) / CMAX;
-  for (int k = 0; k < 9; ++k) {
-    const int ky = k / 3, kx = k % 3;
-    const float* xk = in + (static_cast<size_t>(ky) * d.iw + kx) * d.cin;
+  // As in the forward, (kx, ci) is one contiguous run of 3 * cin per kernel row ky.
+  const int run = 3 * d.cin;
+  const int nb = (run + CMAX - 1) / CMAX;
+  for (int ky = 0; ky < 3; ++ky) {
+    const float* xk = in + static_cast<size_t>(ky) * d.iw * d.cin;
     for (int blk = 0; blk < nb; ++blk) {
-      const int c0 = blk * d.cin / nb, c1 = (blk + 1) * d.cin / nb;
+      const int c0 = blk * run / nb, c1 = (blk + 1) * run / nb;
       for (int oc0 = 0; oc0 < d.cout; oc0 += 2 * L) {
         const int left = d.cout - oc0;
         conv3x3_wgrad_pick<T, CMAX>(c1 - c0, left >= 2 * L,
-                                    dw + (static_cast<size_t>(k) * d.cin + c0) * d.cout + oc0,
+                                    dw + (static_cast<size_t>(ky) * run + c0) * d.cout + oc0,
                                     xk + c0, dout + oc0, d, T::mask(left), T::mask(left - L));
       }
     }
@@ -437,6 +440,24 @@ void linear_bwd_weight_impl(float* dw, const float* dy, const float* x, int rows
       linear_bwd_weight_pick<T, J>(jj, cc == KW, dw + static_cast<size_t>(j0) * k + i0,
                                    dy + j0, x + i0, rows, k, n, cc);
     }
+  }
+}
+
+// ---- uint8 pixels -> x / 255 - 0.5 ------------------------------------------------------------
+
+template <class T>
+void u8_to_centered_impl(float* out, const uint8_t* in, size_t n) {
+  constexpr int L = T::L;
+  const auto all = T::mask(L);
+  const typename T::V k255 = T::set1(255.0f), half = T::set1(0.5f);
+  size_t i = 0;
+  for (; i + L <= n; i += L) {
+    T::template st<true>(out + i, T::sub(T::div(T::u8_to_float(in + i), k255), half), all);
+  }
+  for (; i < n; ++i) {
+    // The tail through a one-lane mask keeps this file free of scalar library calls.
+    const auto m = T::mask(1);
+    T::template st<false>(out + i, T::sub(T::div(T::set1(static_cast<float>(in[i])), k255), half), m);
   }
 }
 

@@ -241,6 +241,10 @@ void Replay::sample(Rng& rng, int batch, ReplaySample* out) const {
   }
 }
 
+void Replay::flush() const {
+  if (::msync(base_, bytes_, MS_SYNC) != 0) throw Error(path_ + ": msync failed: " + std::strerror(errno));
+}
+
 void Replay::restore(const State& s) {
   if (s.written.size() != written_.size() || s.episode_start.size() != written_.size()) {
     throw Error(path_ + ": replay cursors do not match the number of envs");

@@ -83,6 +83,11 @@ class Replay {
   State state() const { return {written_, episode_start_}; }
   void restore(const State& s);
 
+  // The newest step of env `env` (the observation the env is about to act on).
+  int64_t latest(int env) const { return written_[env] - 1; }
+  // Writes the mapped pages to the file (before a checkpoint names these cursors).
+  void flush() const;
+
   const ReplayConfig& config() const { return config_; }
   const std::string& path() const { return path_; }
   int64_t ring() const { return ring_; }

@@ -175,11 +175,11 @@ TEST(Conv3x3, BitIdenticalFor1And2Threads) {
     const Data x(Shape{12, 20, 32, 32, 1, 9});
     Results one, two;
     {
-      ThreadLimit limit(1);
+      test::Threads limit(1);
       one = run_all(x, k);
     }
     {
-      ThreadLimit limit(2);
+      test::Threads limit(2);
       two = run_all(x, k);
     }
     EXPECT_EQ(one.fwd, two.fwd);

@@ -184,7 +184,7 @@ TEST(Sampling, NormalIsCounterBasedAndStandard) {
   // Thread count never matters: the fill is a pure function of (seed, stream, counter).
   std::vector<float> c(a.size());
   {
-    ThreadLimit one(1);
+    test::Threads one(1);
     normal_fill(c.data(), c.size(), 3, 4, 1000);
   }
   EXPECT_EQ(a, c);

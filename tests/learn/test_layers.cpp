@@ -2,7 +2,12 @@
 // determinism of a whole encoder + trunk backward; the flat parameter layout.
 #include <gtest/gtest.h>
 
+#include <tbb/parallel_for.h>
+
+#include <mutex>
+#include <set>
 #include <string>
+#include <thread>
 
 #include "core/error.hpp"
 #include "core/threads.hpp"
@@ -70,15 +75,31 @@ TEST(Encoder, BitIdenticalFor1And2Threads) {
   const auto obs = random_u8(static_cast<size_t>(batch) * 32 * 32 * 9, 2);
   std::pair<std::vector<float>, std::vector<float>> one, two;
   {
-    ThreadLimit limit(1);
+    test::Threads limit(1);
     one = run(net, obs, batch, kn::table());
   }
   {
-    ThreadLimit limit(2);
+    test::Threads limit(2);
     two = run(net, obs, batch, kn::table());
   }
   EXPECT_EQ(one.first, two.first);
   EXPECT_EQ(one.second, two.second);
+}
+
+// The 1-thread runs above must really use one thread: count the threads a parallel loop touches.
+TEST(Threads, LimitTakesEffect) {
+  for (int n : {1, 2}) {
+    test::Threads limit(n);
+    std::mutex mu;
+    std::set<std::thread::id> ids;
+    tbb::parallel_for(0, 256, [&](int) {
+      volatile double x = 0.0;
+      for (int i = 0; i < 20000; ++i) x = x + i;
+      const std::lock_guard<std::mutex> lock(mu);
+      ids.insert(std::this_thread::get_id());
+    });
+    EXPECT_LE(static_cast<int>(ids.size()), n);
+  }
 }
 
 TEST(ParamStore, OneFlatLayoutAndAdam) {

@@ -1,0 +1,265 @@
+// Learner kernel benchmarks: the FMA peak of each ISA (1 and 2 threads) and, in the same run,
+// GFLOP/s and % of that peak for the convolutions at the DrQ-v2 shapes, the trunk Linear and a
+// whole encoder forward + backward.
+//
+//   bench_kernels --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
+//                 --benchmark_out=kernels.json --benchmark_out_format=json
+//
+// HANDS_BENCH_BATCH (default 256) sets the batch; HANDS_KERNELS picks the kernel set measured
+// (the peak is always measured for that same set). Counters: GFLOPS, peak_GFLOPS, pct_peak (each
+// kernel call is paired with an FMA-peak slice of the same ISA and thread count; see timed()).
+#include <benchmark/benchmark.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdlib>
+#include <string>
+#include <vector>
+
+#include <tbb/global_control.h>
+#include <tbb/parallel_for.h>
+
+#include "core/rng.hpp"
+#include "core/threads.hpp"
+#include "learn/kernels/kernels.hpp"
+#include "learn/nn/layers.hpp"
+
+namespace {
+
+namespace kn = hands::kernels;
+using Clock = std::chrono::steady_clock;
+
+int bench_batch() {
+  const char* env = std::getenv("HANDS_BENCH_BATCH");
+  return env && *env ? std::atoi(env) : 256;
+}
+
+// Runs fma_peak as `threads` oneTBB tasks (under the caller's ThreadLimit, on the same worker
+// threads the kernels use); returns GFLOP/s.
+double measure_peak(const kn::Table& k, int threads, int64_t iters) {
+  std::vector<double> flops(static_cast<size_t>(threads));
+  const auto t0 = Clock::now();
+  tbb::parallel_for(0, threads, [&](int t) { flops[static_cast<size_t>(t)] = k.fma_peak(iters); },
+                    tbb::simple_partitioner());
+  const double s = std::chrono::duration<double>(Clock::now() - t0).count();
+  double total = 0.0;
+  for (double f : flops) total += f;
+  return total / s * 1e-9;
+}
+
+// Limits oneTBB to n threads. hands::ThreadLimit alone does not take effect at the time of
+// writing (see the report of issue 4), so a tbb::global_control owned here backs it up.
+class Threads {
+ public:
+  explicit Threads(int n)
+      : limit_(n), control_(tbb::global_control::max_allowed_parallelism, static_cast<size_t>(n)) {}
+
+ private:
+  hands::ThreadLimit limit_;
+  tbb::global_control control_;
+};
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  const size_t n = v.size();
+  return n == 0 ? 0.0 : n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+// Times `body` per iteration (manual time) and reports, for `flops` per call:
+//   GFLOPS        median over iterations of the kernel's rate;
+//   peak_GFLOPS   median of an FMA-peak slice run (same ISA, same threads) just before each call;
+//   pct_peak      median over iterations of kernel rate / the peak slice next to it.
+// Pairing each call with its own peak slice makes pct_peak robust to other load on a shared
+// machine, which moves both together.
+template <class Body>
+void timed(benchmark::State& state, double flops, int threads, Body body) {
+  const kn::Table& k = kn::table();
+  Threads limit(threads);
+  body();  // warm-up: first-touch of buffers and per-thread scratch
+  std::vector<double> rate, peak, ratio;
+  for (auto _ : state) {
+    const double p = measure_peak(k, threads, 4'000'000);
+    const auto t0 = Clock::now();
+    body();
+    const double s = std::chrono::duration<double>(Clock::now() - t0).count();
+    state.SetIterationTime(s);
+    rate.push_back(flops / s * 1e-9);
+    peak.push_back(p);
+    ratio.push_back(rate.back() / p);
+  }
+  state.counters["GFLOPS"] = median(rate);
+  state.counters["peak_GFLOPS"] = median(peak);
+  state.counters["pct_peak"] = 100.0 * median(ratio);
+  state.SetLabel(std::string(k.name) + " threads=" + std::to_string(threads) +
+                 " batch=" + std::to_string(bench_batch()));
+}
+
+// The FMA peak of one ISA on 1 or 2 threads: independent chains (24 zmm / 12 ymm) so both FMA
+// pipes of a core stay busy.
+void BM_FmaPeak(benchmark::State& state) {
+  const auto isa = static_cast<kn::Isa>(state.range(0));
+  const int threads = static_cast<int>(state.range(1));
+  if (!kn::isa_supported(isa)) {
+    state.SkipWithError("ISA not supported on this CPU");
+    return;
+  }
+  const kn::Table& k = kn::table_for(isa);
+  Threads limit(threads);
+  std::vector<double> rate;
+  for (auto _ : state) {
+    const auto t0 = Clock::now();
+    rate.push_back(measure_peak(k, threads, 10'000'000));
+    state.SetIterationTime(std::chrono::duration<double>(Clock::now() - t0).count());
+  }
+  state.counters["GFLOPS"] = median(rate);
+  state.SetLabel(std::string(kn::isa_name(isa)) + " threads=" + std::to_string(threads));
+}
+BENCHMARK(BM_FmaPeak)
+    ->ArgsProduct({{static_cast<int>(kn::Isa::avx2), static_cast<int>(kn::Isa::avx512)}, {1, 2}})
+    ->UseManualTime()
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(5);
+
+std::vector<float> random_vec(size_t n, uint64_t stream, float scale) {
+  hands::Rng rng(7, stream);
+  std::vector<float> v(n);
+  for (float& x : v) x = scale * (2.0f * rng.uniform() - 1.0f);
+  return v;
+}
+
+// The DrQ-v2 encoder's four convolutions: 9x84x84 -> 32x41x41 -> 39 -> 37 -> 35.
+kn::Conv3x3Dims layer_dims(int layer) {
+  static const int in[] = {84, 41, 39, 37};
+  return kn::make_conv3x3_dims(in[layer], in[layer], layer == 0 ? 9 : 32, 32, layer == 0 ? 2 : 1);
+}
+
+double conv_flops(const kn::Conv3x3Dims& d, int batch) {
+  return 2.0 * batch * d.oh * d.ow * d.cout * 9.0 * d.cin;
+}
+
+struct ConvData {
+  kn::Conv3x3Dims d;
+  int batch;
+  std::vector<float> in, w, b, out, dout, din, dw, db;
+  std::vector<uint8_t> in8;
+  kn::ConvWorkspace ws;
+  ConvData(int layer, int batch_)
+      : d(layer_dims(layer)), batch(batch_), ws(layer_dims(layer), batch_) {
+    const size_t ni = static_cast<size_t>(batch) * d.ih * d.iw * d.cin;
+    const size_t no = static_cast<size_t>(batch) * d.oh * d.ow * d.cout;
+    in = random_vec(ni, 1, 1.0f);
+    in8.resize(ni);
+    for (size_t i = 0; i < ni; ++i) in8[i] = static_cast<uint8_t>(i * 2654435761u >> 24);
+    w = random_vec(static_cast<size_t>(9) * d.cin * d.cout, 2, 0.1f);
+    b = random_vec(static_cast<size_t>(d.cout), 3, 0.1f);
+    out.resize(no);
+    dout = random_vec(no, 4, 1.0f);
+    din.resize(ni);
+    dw.assign(w.size(), 0.0f);
+    db.assign(b.size(), 0.0f);
+  }
+};
+
+void BM_ConvForward(benchmark::State& state) {
+  const int layer = static_cast<int>(state.range(0)), threads = static_cast<int>(state.range(1));
+  ConvData x(layer, bench_batch());
+  timed(state, conv_flops(x.d, x.batch), threads, [&] {
+    if (layer == 0) {
+      kn::conv3x3_forward_u8(x.out.data(), x.in8.data(), x.w.data(), x.b.data(), x.d, x.batch, true);
+    } else {
+      kn::conv3x3_forward(x.out.data(), x.in.data(), x.w.data(), x.b.data(), x.d, x.batch, true);
+    }
+  });
+}
+
+void BM_ConvBackwardInput(benchmark::State& state) {
+  const int layer = static_cast<int>(state.range(0)), threads = static_cast<int>(state.range(1));
+  ConvData x(layer, bench_batch());
+  timed(state, conv_flops(x.d, x.batch), threads, [&] {
+    kn::conv3x3_backward_input(x.din.data(), x.dout.data(), x.w.data(), x.d, x.batch, x.ws);
+  });
+}
+
+void BM_ConvBackwardWeight(benchmark::State& state) {
+  const int layer = static_cast<int>(state.range(0)), threads = static_cast<int>(state.range(1));
+  ConvData x(layer, bench_batch());
+  timed(state, conv_flops(x.d, x.batch), threads, [&] {
+    if (layer == 0) {
+      kn::conv3x3_backward_weight_u8(x.dw.data(), x.db.data(), x.in8.data(), x.dout.data(), x.d,
+                                     x.batch, x.ws);
+    } else {
+      kn::conv3x3_backward_weight(x.dw.data(), x.db.data(), x.in.data(), x.dout.data(), x.d,
+                                  x.batch, x.ws);
+    }
+  });
+}
+
+BENCHMARK(BM_ConvForward)->ArgsProduct({{0, 1, 2, 3}, {1, 2}})->UseManualTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_ConvBackwardInput)->ArgsProduct({{1, 2, 3}, {1, 2}})->UseManualTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_ConvBackwardWeight)->ArgsProduct({{0, 1, 2, 3}, {1, 2}})->UseManualTime()->Unit(benchmark::kMillisecond);
+
+// The trunk's Linear 39200 -> 50: forward, and backward (input + weight gradients).
+struct TrunkData {
+  int batch, k = 39200, n = 50;
+  std::vector<float> x, w, b, y, dy, dx, dw, db;
+  explicit TrunkData(int batch_) : batch(batch_) {
+    x = random_vec(static_cast<size_t>(batch) * k, 1, 1.0f);
+    w = random_vec(static_cast<size_t>(n) * k, 2, 0.01f);
+    b = random_vec(static_cast<size_t>(n), 3, 0.1f);
+    y.resize(static_cast<size_t>(batch) * n);
+    dy = random_vec(y.size(), 4, 1.0f);
+    dx.resize(x.size());
+    dw.assign(w.size(), 0.0f);
+    db.assign(b.size(), 0.0f);
+  }
+};
+
+void BM_TrunkLinearForward(benchmark::State& state) {
+  TrunkData t(bench_batch());
+  timed(state, 2.0 * t.batch * t.k * t.n, static_cast<int>(state.range(0)), [&] {
+    kn::linear_forward(t.y.data(), t.x.data(), t.w.data(), t.b.data(), t.batch, t.k, t.n);
+  });
+}
+
+void BM_TrunkLinearBackward(benchmark::State& state) {
+  TrunkData t(bench_batch());
+  timed(state, 4.0 * t.batch * t.k * t.n, static_cast<int>(state.range(0)), [&] {
+    kn::linear_backward(t.dx.data(), t.dw.data(), t.db.data(), t.dy.data(), t.x.data(), t.w.data(),
+                        t.batch, t.k, t.n);
+  });
+}
+BENCHMARK(BM_TrunkLinearForward)->Arg(1)->Arg(2)->UseManualTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_TrunkLinearBackward)->Arg(1)->Arg(2)->UseManualTime()->Unit(benchmark::kMillisecond);
+
+// A whole encoder forward + backward (weight gradients of all four convs, input gradients of
+// convs 2-4, ReLU masks), as one critic update does per camera on obs.
+void BM_EncoderForwardBackward(benchmark::State& state) {
+  const int batch = bench_batch(), threads = static_cast<int>(state.range(0));
+  hands::learn::ParamStore ps;
+  const hands::learn::Encoder enc(ps, {});
+  ps.finalize();
+  enc.init(ps, 1, 0);
+  hands::learn::Encoder::Acts acts(enc, batch);
+  std::vector<uint8_t> obs(static_cast<size_t>(batch) * 84 * 84 * 9);
+  for (size_t i = 0; i < obs.size(); ++i) obs[i] = static_cast<uint8_t>(i * 2654435761u >> 24);
+  const auto dout = random_vec(static_cast<size_t>(batch) * enc.out_dim(), 5, 1e-3f);
+  double flops = 0.0;
+  for (int l = 0; l < 4; ++l) flops += conv_flops(layer_dims(l), batch) * (l == 0 ? 2.0 : 3.0);
+  timed(state, flops, threads, [&] {
+    enc.forward(ps, acts, obs.data(), batch);
+    enc.backward(ps, acts, dout.data());
+  });
+}
+BENCHMARK(BM_EncoderForwardBackward)->Arg(1)->Arg(2)->UseManualTime()->Unit(benchmark::kMillisecond);
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::AddCustomContext("kernels", kn::table().name);
+  benchmark::AddCustomContext("batch", std::to_string(bench_batch()));
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}
