@@ -12,7 +12,8 @@
 //
 // Cases: baseline/lp:L (plain mjr_render + mjr_readPixels per image, what per-env renderers do
 // today), baseline_culled (the same with the atlas's frustum culling, to separate the two
-// effects), atlas/<target>/contexts:K/lp:L (culling on unless named nocull). At the end it prints
+// effects), atlas/<target>/contexts:K/flush:F/lp:L (culling and static layer on; window_nolayer:
+// culling only; window_plain: tiling alone). At the end it prints
 // every case's median images/s over the best baseline/lp:L median.
 // On a shared machine use --benchmark_enable_random_interleaving=true.
 //
@@ -49,6 +50,7 @@ using hands::render::Target;
 constexpr int kEnvs = 32;
 constexpr int kWidth = 84;
 constexpr int kHeight = 84;
+constexpr int kStepsPerRun = 6;  // fixed, so every repetition is one timed run (no probe runs)
 
 std::string scene_path() {
   if (const char* p = std::getenv("HANDS_SCENE")) return p;
@@ -272,6 +274,36 @@ void run_case(benchmark::State& state, const Case& cs, const std::string& name) 
   }
 }
 
+// A paired run: the baseline and an atlas case step in turn, each in its own child, so load from
+// other processes on a shared machine hits both alike; reports both rates and their ratio.
+void run_pair(benchmark::State& state, const Case& base, const Case& atlas, const std::string& name) {
+  Child b(base), a(atlas);
+  if (!b.ready() || !a.ready()) {
+    state.SkipWithError("renderer child failed to start (see stderr)");
+    return;
+  }
+  a.reset_times();
+  double tb = 0, ta = 0;
+  for (auto _ : state) {
+    tb += b.step();
+    const double t = a.step();
+    ta += t;
+    state.SetIterationTime(t);
+  }
+  const double images = double(kEnvs) * 2 * double(state.iterations());
+  rates()["pair_ratio " + name].push_back(tb / ta);
+  state.counters["atlas_images_per_s"] = images / ta;
+  state.counters["baseline_images_per_s"] = images / tb;
+  state.counters["ratio"] = tb / ta;
+  const AtlasTimes t = a.times();
+  const double per = 1e6 / double(std::max<int64_t>(t.draws, 1));
+  state.counters["scene_us"] = t.scene * per;
+  state.counters["render_us"] = t.render * per;
+  state.counters["finish_us"] = t.finish * per;
+  state.counters["detile_us"] = t.detile * per;
+  state.counters["step_us"] = t.total * per;
+}
+
 // After the run: every case's median images/s and its ratio to the best baseline/lp:L median
 // (printed, since a benchmark cannot run last under random interleaving).
 void print_summary() {
@@ -283,12 +315,15 @@ void print_summary() {
       best_name = name;
     }
   }
-  if (best == 0) return;
   std::printf("\nmedian images/s and ratio to the best one-at-a-time baseline (%s, %.0f images/s):\n",
-              best_name.c_str(), best);
+              best == 0 ? "not run" : best_name.c_str(), best);
   for (const auto& [name, v] : rates()) {
-    std::printf("  %-40s %8.0f images/s  x%.2f  (%zu runs)\n", name.c_str(), median(v), median(v) / best,
-                v.size());
+    if (name.rfind("pair_ratio ", 0) == 0) {
+      std::printf("  %-48s paired ratio x%.2f  (%zu runs)\n", name.c_str() + 11, median(v), v.size());
+      continue;
+    }
+    std::printf("  %-48s %8.0f images/s  x%.2f  (%zu runs)\n", name.c_str(), median(v),
+                best > 0 ? median(v) / best : 0.0, v.size());
   }
 }
 
@@ -320,21 +355,49 @@ void register_all() {
     a.cfg.flush_every = 1;
     cases.emplace_back("atlas/fbo/contexts:" + std::to_string(contexts) + "/flush:1/lp:0", a);
   }
-  {
+  for (int contexts : {1, 2}) {
+    // Tiling alone (no culling, no static layer), and with culling but no static layer.
     Case a;
-    a.cfg.cull = false;
+    a.cfg.contexts = contexts;
     a.cfg.flush_every = 1;
-    cases.emplace_back("atlas/window_nocull/contexts:1/flush:1/lp:0", a);
-    a.cfg.contexts = 2;
-    cases.emplace_back("atlas/window_nocull/contexts:2/flush:1/lp:0", a);
+    a.cfg.static_layer = false;
+    cases.emplace_back("atlas/window_nolayer/contexts:" + std::to_string(contexts) + "/flush:1/lp:0", a);
+    a.cfg.cull = false;
+    cases.emplace_back("atlas/window_plain/contexts:" + std::to_string(contexts) + "/flush:1/lp:0", a);
+  }
+  {
     Case b;
     b.atlas = false;
     b.baseline_cull = true;
     cases.emplace_back("baseline_culled/lp:0", b);
   }
+  // Paired runs against baseline/lp:0 (all baselines measure alike: LP_NUM_THREADS does not help
+  // one 84 x 84 image).
+  {
+    Case base;
+    base.atlas = false;
+    struct P { int contexts, flush, lp; bool cull, layer; };
+    for (P p : {P{1, 1, 0, true, true}, P{2, 1, 0, true, true}, P{1, 0, 1, true, true}, P{2, 0, 1, true, true},
+                P{2, 1, 1, true, true}, P{1, 1, 0, false, false}, P{2, 1, 0, false, false}}) {
+      Case a;
+      a.lp_threads = p.lp;
+      a.cfg.contexts = p.contexts;
+      a.cfg.flush_every = p.flush;
+      a.cfg.cull = p.cull;
+      a.cfg.static_layer = p.layer;
+      const std::string name = std::string("pair/") + (p.cull ? "window" : "window_plain") + "/contexts:" +
+                               std::to_string(p.contexts) + "/flush:" + std::to_string(p.flush) +
+                               "/lp:" + std::to_string(p.lp);
+      benchmark::RegisterBenchmark(name.c_str(), [base, a, name](benchmark::State& s) { run_pair(s, base, a, name); })
+          ->UseManualTime()
+          ->Iterations(kStepsPerRun)
+          ->Unit(benchmark::kMillisecond);
+    }
+  }
   for (const auto& [name, cs] : cases) {
     benchmark::RegisterBenchmark(name.c_str(), [cs = cs, name = name](benchmark::State& s) { run_case(s, cs, name); })
         ->UseManualTime()
+        ->Iterations(kStepsPerRun)
         ->Unit(benchmark::kMillisecond);
   }
 }
