@@ -3,7 +3,7 @@
 namespace hands::tools {
 
 const std::vector<Command>& commands() {
-  static const std::vector<Command> kCommands = {command_run(), command_render(), command_tasks(),
+  static const std::vector<Command> kCommands = {command_train(), command_run(), command_render(), command_tasks(),
                                                  command_expert()};
   return kCommands;
 }

@@ -17,6 +17,7 @@ struct Command {
 
 const std::vector<Command>& commands();
 
+Command command_train();
 Command command_run();
 Command command_render();
 Command command_tasks();

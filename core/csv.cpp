@@ -1,0 +1,62 @@
+#include "core/csv.hpp"
+
+#include <unistd.h>
+
+#include <cerrno>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+
+#include "core/error.hpp"
+
+namespace hands {
+
+CsvLog::CsvLog(const std::string& path, const std::vector<std::string>& columns)
+    : path_(path), columns_(columns.size()) {
+  f_ = std::fopen(path.c_str(), "ab");
+  if (!f_) throw Error(path + ": cannot open for appending: " + std::strerror(errno));
+  bytes_ = std::filesystem::file_size(path);
+  if (bytes_ == 0) {
+    std::string header;
+    for (size_t i = 0; i < columns.size(); ++i) header += (i ? "," : "") + columns[i];
+    header += "\n";
+    std::fputs(header.c_str(), f_);
+    std::fflush(f_);
+    bytes_ = header.size();
+  }
+}
+
+CsvLog::~CsvLog() {
+  if (f_) std::fclose(f_);
+}
+
+void CsvLog::row(const std::vector<double>& values) {
+  if (values.size() != columns_) throw Error(path_ + ": row has the wrong number of values");
+  std::string line;
+  char buf[64];
+  for (size_t i = 0; i < values.size(); ++i) {
+    const double v = values[i];
+    if (v == std::floor(v) && std::fabs(v) < 1e15) {
+      std::snprintf(buf, sizeof(buf), "%s%.0f", i ? "," : "", v);
+    } else {
+      std::snprintf(buf, sizeof(buf), "%s%.6g", i ? "," : "", v);
+    }
+    line += buf;
+  }
+  line += "\n";
+  if (std::fputs(line.c_str(), f_) < 0 || std::fflush(f_) != 0) {
+    throw Error(path_ + ": write failed: " + std::strerror(errno));
+  }
+  bytes_ += line.size();
+}
+
+void CsvLog::truncate(uint64_t bytes) {
+  std::fflush(f_);
+  if (::ftruncate(::fileno(f_), static_cast<off_t>(bytes)) != 0) {
+    throw Error(path_ + ": cannot truncate: " + std::strerror(errno));
+  }
+  std::fseek(f_, 0, SEEK_END);
+  bytes_ = bytes;
+}
+
+}  // namespace hands

@@ -1,0 +1,575 @@
+#include "tools/train.hpp"
+
+#include <csignal>
+#include <cstring>
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+#include <vector>
+
+#include "core/checkpoint.hpp"
+#include "core/csv.hpp"
+#include "core/error.hpp"
+#include "core/files.hpp"
+#include "core/progress.hpp"
+#include "core/rng.hpp"
+#include "core/threads.hpp"
+#include "envs/batch.hpp"
+#include "learn/agents/drqv2.hpp"
+#include "learn/replay/replay.hpp"
+#include "render/atlas.hpp"
+#include "tools/cameras.hpp"
+#include "tools/common.hpp"
+
+namespace hands::tools {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+volatile std::sig_atomic_t g_signal = 0;
+void on_signal(int sig) { g_signal = sig; }
+
+constexpr int kActionRepeat = 2;
+constexpr int kUpdateEvery = 2;  // agent steps per update, counted over all envs
+
+// Keys that may differ between a run and its resumption (they do not change what is computed).
+bool resumable_key(const std::string& k) {
+  return k == "frames" || k == "threads" || k == "resume" || k == "halt_at";
+}
+
+// The stacked observation of n envs for act(): frame pointers and proprioception stacks, kept
+// by copying (evaluation has no replay to index into).
+struct FrameStacks {
+  int n = 0, c = 0, f = 0, p = 0;
+  size_t frame = 0;
+  std::vector<uint8_t> frames;        // (n, c, f, 3, H, W)
+  std::vector<float> proprio;         // (n, f, p)
+  std::vector<const uint8_t*> ptrs;   // (n, c, f)
+  FrameStacks(int n_, int c_, int f_, int p_, int h, int w)
+      : n(n_), c(c_), f(f_), p(p_), frame(static_cast<size_t>(3) * h * w),
+        frames(static_cast<size_t>(n) * c * f * frame), proprio(static_cast<size_t>(n) * f * p),
+        ptrs(static_cast<size_t>(n) * c * f) {
+    for (size_t i = 0; i < ptrs.size(); ++i) ptrs[i] = frames.data() + i * frame;
+  }
+  // Appends env e's newest observation; at an episode start it fills the whole stack with it.
+  void push(int e, const uint8_t* obs, const float* prop, bool first) {
+    for (int k = first ? 0 : f - 1; k < f; ++k) {
+      if (!first) {  // shift older frames down
+        for (int cam = 0; cam < c; ++cam) {
+          for (int j = 0; j + 1 < f; ++j) {
+            std::memcpy(slot(e, cam, j), slot(e, cam, j + 1), frame);
+          }
+        }
+        std::memmove(&proprio[static_cast<size_t>(e) * f * p], &proprio[(static_cast<size_t>(e) * f + 1) * p],
+                     sizeof(float) * p * (f - 1));
+      }
+      for (int cam = 0; cam < c; ++cam) std::memcpy(slot(e, cam, k), obs + cam * frame, frame);
+      std::memcpy(&proprio[(static_cast<size_t>(e) * f + k) * p], prop, sizeof(float) * p);
+    }
+  }
+  uint8_t* slot(int e, int cam, int j) {
+    return frames.data() + ((static_cast<size_t>(e) * c + cam) * f + j) * frame;
+  }
+};
+
+class Trainer {
+ public:
+  explicit Trainer(const Args& args);
+  int run();
+
+ private:
+  void evaluate();
+  void save_checkpoint();
+  void load_checkpoint();
+  void act(float* actions);
+  void log_train(double fps, double ups);
+  std::string progress_line(double fps, double ups) const;
+
+  Args args_;
+  std::string dir_;
+  envs::Split split_ = envs::Split::Train;
+  int n_ = 0, a_dim_ = 0, p_dim_ = 0, stack_ = 3, size_ = 84;
+  int64_t total_frames_ = 0, seed_steps_ = 0, eval_every_ = 0, ckpt_every_ = 0, halt_at_ = 0;
+  std::unique_ptr<ThreadLimit> threads_;
+  std::unique_ptr<envs::Batch> batch_, eval_train_, eval_test_;
+  std::unique_ptr<render::Atlas> atlas_, eval_atlas_;
+  std::unique_ptr<learn::Replay> replay_;
+  std::unique_ptr<learn::Agent> agent_;
+  std::unique_ptr<CsvLog> train_csv_, eval_csv_;
+  std::vector<uint8_t> no_frames_;
+
+  // Loop state (all of it is in the checkpoint).
+  struct Loop {
+    int64_t agent_steps = 0, updates = 0, episodes = 0, iteration = 0, evals = 0;
+    int64_t next_eval = 0, next_ckpt = 0, update_credit = 0;
+    double elapsed = 0;  // wall seconds of earlier sessions of this run
+    double last_train_success = -1, last_test_success = -1, last_train_eval = -1;
+  } loop_;
+  Rng act_rng_, sample_rng_;
+  std::vector<double> ep_reward_;           // (N) running episode return
+  std::vector<double> window_reward_, window_success_;  // finished episodes since the last row
+  learn::UpdateMetrics last_metrics_;
+  std::vector<float> actions_, pstack_;
+  std::vector<const uint8_t*> ptrs_;
+  uint64_t csv_bytes_[2] = {0, 0};  // log sizes a resumed run cuts back to
+};
+
+}  // namespace
+
+Args train_args() {
+  std::vector<ArgSpec> keys = {
+      task_key(),
+      ArgSpec::choice("agent", "h+3+p+vib3", learn::agent_preset_names(), "agent preset"),
+      ArgSpec::integer("seed", 1, 0, INT64_MAX, "run seed (envs, init, noise, sampling)"),
+      ArgSpec::integer("frames", 12000, 1, int64_t{1} << 40,
+                       "env frames to train for (agent steps x 2); the paper: frames=2000000"),
+      ArgSpec::integer("envs", 4, 1, 256, "envs stepped together (1 = the paper's serial schedule)"),
+      ArgSpec::integer("batch", 256, 1, 8192, "update batch size"),
+      ArgSpec::integer("size", 84, 24, 256, "image height and width"),
+      ArgSpec::integer("seed_frames", 4000, 0, int64_t{1} << 40, "frames of uniform random actions"),
+      ArgSpec::integer("eval_every", 10000, 0, int64_t{1} << 40,
+                       "frames between evaluations (0: only at the end)"),
+      ArgSpec::integer("eval_episodes", 20, 1, 32, "fixed layouts per split (seeds 0..n-1)"),
+      ArgSpec::integer("checkpoint_every", 50000, 0, int64_t{1} << 40,
+                       "frames between checkpoints (0: only at the end and on SIGINT/SIGTERM)"),
+      ArgSpec::integer("replay_capacity", 0, 0, int64_t{1} << 32,
+                       "replay steps (0: the task's, 100000 or 400000)"),
+      ArgSpec::integer("episode_steps", 0, 0, 100000, "agent steps per episode (0: the task's 250)"),
+      ArgSpec::real("lr", 1e-4, 1e-8, 1, "Adam learning rate"),
+      ArgSpec::integer("feature_dim", 50, 1, 4096, "trunk output (z) size per camera"),
+      ArgSpec::integer("hidden", 1024, 1, 8192, "actor and critic hidden width"),
+      ArgSpec::integer("encoder_layers", 4, 1, 8, "conv layers per encoder"),
+      ArgSpec::integer("std_steps", 500000, 1, int64_t{1} << 40,
+                       "agent steps of the exploration std schedule 1.0 -> 0.1"),
+      ArgSpec::string("run_dir", "", "run directory (default runs/<task>/<agent>/seed<seed>)"),
+      ArgSpec::string("resume", "", "continue the run in this directory from its checkpoint"),
+      ArgSpec::integer("halt_at", 0, 0, int64_t{1} << 40,
+                       "checkpoint and stop at this frame, as a preempted job would (0: never)"),
+      split_key(),
+      threads_key(),
+  };
+  return Args("train",
+              "Trains a DrQ-v2 agent (optionally with the paper's VIB) on one task and evaluates it\n"
+              "on 20 fixed train and 20 fixed test layouts every eval_every frames. Writes\n"
+              "config.txt, train.csv, eval.csv and checkpoint.bin in the run directory.",
+              keys);
+}
+
+Trainer::Trainer(const Args& given) : args_(given) {
+  // Resuming: the run's own config, with the few keys a resumption may change.
+  if (!given.get_string("resume").empty()) {
+    dir_ = given.get_string("resume");
+    const std::string text = read_file((fs::path(dir_) / "config.txt").string());
+    Args saved = train_args();
+    std::vector<std::string> words;
+    size_t at = 0;
+    while (at < text.size()) {
+      const size_t end = text.find('\n', at);
+      const std::string line = text.substr(at, end - at);
+      if (!line.empty()) words.push_back(line);
+      at = end == std::string::npos ? text.size() : end + 1;
+    }
+    std::vector<std::string> kept;
+    for (const auto& w : words) {
+      const std::string key = w.substr(0, w.find('='));
+      if (!(resumable_key(key) && given.given(key))) kept.push_back(w);
+    }
+    saved.parse(kept);
+    for (const std::string key : {"frames", "threads", "halt_at"}) {
+      if (given.given(key)) saved.set(key, std::to_string(given.get_int(key)));
+    }
+    for (const std::string key : {"task", "agent", "seed", "envs", "batch", "size"}) {
+      if (given.given(key) && given.get_string(key) != saved.get_string(key)) {
+        throw ArgError(key, "cannot change when resuming (the run has " + saved.get_string(key) + ")");
+      }
+    }
+    saved.set("resume", dir_);
+    args_ = saved;
+  }
+  const Args& a = args_;
+  threads_ = std::make_unique<ThreadLimit>(static_cast<int>(a.get_int("threads")));
+  const std::string task = a.get_string("task"), agent_name = a.get_string("agent");
+  if (dir_.empty()) {
+    dir_ = a.get_string("run_dir");
+    if (dir_.empty()) dir_ = "runs/" + task + "/" + agent_name + "/seed" + std::to_string(a.get_int("seed"));
+  }
+  fs::create_directories(dir_);
+  n_ = static_cast<int>(a.get_int("envs"));
+  size_ = static_cast<int>(a.get_int("size"));
+  total_frames_ = a.get_int("frames");
+  seed_steps_ = a.get_int("seed_frames") / kActionRepeat;
+  eval_every_ = a.get_int("eval_every");
+  ckpt_every_ = a.get_int("checkpoint_every");
+  halt_at_ = a.get_int("halt_at");
+  const uint64_t seed = static_cast<uint64_t>(a.get_int("seed"));
+
+  envs::BatchConfig bc;
+  bc.task = task;
+  bc.num_envs = n_;
+  bc.seed = seed;
+  bc.split = parse_split(a);
+  bc.episode_steps = static_cast<int>(a.get_int("episode_steps"));
+  batch_ = std::make_unique<envs::Batch>(bc);
+  a_dim_ = batch_->action_dim();
+  p_dim_ = batch_->proprio_dim();
+
+  const learn::AgentSpec spec = learn::agent_preset(agent_name, learn::task_regularisers(task));
+  std::vector<int> cams;
+  for (const auto& c : spec.cameras) {
+    cams.push_back(parse_cameras(batch_->model(), "agent", c).front());
+  }
+  render::AtlasConfig rc;
+  rc.width = rc.height = size_;
+  if (!cams.empty()) atlas_ = std::make_unique<render::Atlas>(batch_->model(), n_, cams, rc);
+
+  // Evaluation: the fixed layouts of both splits in one atlas.
+  const int ev = static_cast<int>(a.get_int("eval_episodes"));
+  envs::BatchConfig ec = bc;
+  ec.num_envs = ev;
+  ec.split = envs::Split::Train;
+  ec.fixed_layouts = envs::fixed_layouts(batch_->task(), envs::Split::Train, ev);
+  eval_train_ = std::make_unique<envs::Batch>(ec);
+  ec.split = envs::Split::Test;
+  ec.fixed_layouts = envs::fixed_layouts(batch_->task(), envs::Split::Test, ev);
+  eval_test_ = std::make_unique<envs::Batch>(ec);
+  if (!cams.empty()) eval_atlas_ = std::make_unique<render::Atlas>(batch_->model(), 2 * ev, cams, rc);
+
+  learn::ReplayConfig replay_cfg;
+  replay_cfg.capacity = a.get_int("replay_capacity");
+  if (replay_cfg.capacity == 0) {
+    replay_cfg.capacity = (task == "handle-press-side" || task == "button-press" || task == "reach-hard") ? 100000 : 400000;
+  }
+  replay_cfg.num_envs = n_;
+  replay_cfg.cameras = static_cast<int>(cams.size());
+  replay_cfg.height = replay_cfg.width = size_;
+  replay_cfg.proprio_dim = p_dim_;
+  replay_cfg.action_dim = a_dim_;
+  std::printf("%s\n", learn::replay_budget(replay_cfg, dir_).c_str());
+  const bool resuming = !a.get_string("resume").empty();
+  replay_ = std::make_unique<learn::Replay>(replay_cfg, (fs::path(dir_) / "replay.bin").string(), resuming);
+
+  learn::AgentConfig ac;
+  ac.spec = spec;
+  ac.height = ac.width = size_;
+  ac.proprio_dim = p_dim_;
+  ac.action_dim = a_dim_;
+  ac.feature_dim = static_cast<int>(a.get_int("feature_dim"));
+  ac.hidden = static_cast<int>(a.get_int("hidden"));
+  ac.encoder_layers = static_cast<int>(a.get_int("encoder_layers"));
+  ac.batch = static_cast<int>(a.get_int("batch"));
+  ac.lr = a.get_float("lr");
+  ac.std_steps = a.get_int("std_steps");
+  ac.max_act_batch = std::max(n_, 2 * ev);
+  ac.seed = seed;
+  agent_ = std::make_unique<learn::Agent>(ac);
+
+  act_rng_.reseed(seed, 0x41435400ull);
+  sample_rng_.reseed(seed, 0x53414d50ull);
+  ep_reward_.assign(n_, 0.0);
+  actions_.resize(static_cast<size_t>(std::max(n_, 2 * ev)) * a_dim_);
+  pstack_.resize(static_cast<size_t>(n_) * stack_ * p_dim_);
+  ptrs_.resize(static_cast<size_t>(n_) * cams.size() * stack_);
+  no_frames_.assign(16, 0);
+
+  const std::vector<std::string> train_cols = {"frame", "step", "episode", "episode_reward",
+                                               "success", "fps", "updates", "updates_per_s",
+                                               "critic_loss", "actor_loss", "q", "kl", "std",
+                                               "wall_s"};
+  const std::vector<std::string> eval_cols = {"frame", "step", "episode", "train_success",
+                                              "test_success", "train_reward", "test_reward"};
+  if (resuming) {
+    load_checkpoint();
+  } else {
+    // A fresh run: never mix with an older run's logs.
+    for (const char* f : {"train.csv", "eval.csv", "checkpoint.bin"}) fs::remove(fs::path(dir_) / f);
+    write_file_atomic((fs::path(dir_) / "config.txt").string(), args_.resolved());
+    // The first observations of every env.
+    if (atlas_) atlas_->draw(batch_->data());
+    replay_->add(atlas_ ? atlas_->obs() : no_frames_.data(), batch_->proprio(), actions_.data(),
+                 batch_->reward(), batch_->first());
+    loop_.next_eval = eval_every_ > 0 ? eval_every_ : total_frames_;
+    loop_.next_ckpt = ckpt_every_ > 0 ? ckpt_every_ : INT64_MAX;
+  }
+  train_csv_ = std::make_unique<CsvLog>((fs::path(dir_) / "train.csv").string(), train_cols);
+  eval_csv_ = std::make_unique<CsvLog>((fs::path(dir_) / "eval.csv").string(), eval_cols);
+  if (resuming) {
+    train_csv_->truncate(csv_bytes_[0]);
+    eval_csv_->truncate(csv_bytes_[1]);
+  }
+}
+
+// The agent's actions for the training batch: uniform during the seed steps, then the policy
+// with exploration noise on the stacks the replay holds (rebuilt by index, never copied).
+void Trainer::act(float* actions) {
+  if (loop_.agent_steps < seed_steps_) {
+    for (int i = 0; i < n_ * a_dim_; ++i) actions[i] = 2.f * act_rng_.uniform() - 1.f;
+    return;
+  }
+  const int c = agent_->num_cameras();
+  for (int e = 0; e < n_; ++e) {
+    const int64_t seq = replay_->latest(e);
+    for (int cam = 0; cam < c; ++cam) {
+      for (int f = 0; f < stack_; ++f) {
+        ptrs_[(static_cast<size_t>(e) * c + cam) * stack_ + f] = replay_->stack_frame(e, seq, cam, f);
+      }
+    }
+    for (int f = 0; f < stack_; ++f) {
+      std::memcpy(&pstack_[(static_cast<size_t>(e) * stack_ + f) * p_dim_],
+                  replay_->stack_proprio(e, seq, f), sizeof(float) * p_dim_);
+    }
+  }
+  agent_->act(actions, ptrs_.data(), pstack_.data(), n_, loop_.agent_steps, false,
+              static_cast<uint64_t>(loop_.iteration));
+}
+
+// 20 fixed train and 20 fixed test layouts, one episode each, acting with the mean.
+void Trainer::evaluate() {
+  const int ev = eval_train_->size(), c = agent_->num_cameras();
+  eval_train_->reset_all();
+  eval_test_->reset_all();
+  std::vector<mjData*> datas(eval_train_->data(), eval_train_->data() + ev);
+  datas.insert(datas.end(), eval_test_->data(), eval_test_->data() + ev);
+  FrameStacks stacks(2 * ev, c, stack_, p_dim_, size_, size_);
+  const size_t obs_env = static_cast<size_t>(c) * 3 * size_ * size_;
+  auto observe = [&](bool first) {
+    if (eval_atlas_) eval_atlas_->draw(datas.data());
+    for (int e = 0; e < 2 * ev; ++e) {
+      const envs::Batch& b = e < ev ? *eval_train_ : *eval_test_;
+      const int i = e < ev ? e : e - ev;
+      const uint8_t* obs = eval_atlas_ ? eval_atlas_->obs() + e * obs_env : no_frames_.data();
+      stacks.push(e, obs, b.proprio() + static_cast<size_t>(i) * p_dim_, first);
+    }
+  };
+  observe(true);
+  std::vector<double> reward(2 * ev, 0.0);
+  const int steps = eval_train_->config().episode_steps;
+  for (int t = 0; t < steps; ++t) {
+    agent_->act(actions_.data(), stacks.ptrs.data(), stacks.proprio.data(), 2 * ev,
+                loop_.agent_steps, true, (uint64_t{1} << 40) + uint64_t(loop_.evals) * 100000 + t);
+    eval_train_->step(actions_.data());
+    eval_test_->step(actions_.data() + static_cast<size_t>(ev) * a_dim_);
+    observe(false);
+    for (int e = 0; e < 2 * ev; ++e) reward[e] += (e < ev ? *eval_train_ : *eval_test_).reward()[e % ev];
+  }
+  double succ[2] = {0, 0}, rew[2] = {0, 0};
+  for (int e = 0; e < 2 * ev; ++e) {
+    const envs::Batch& b = e < ev ? *eval_train_ : *eval_test_;
+    succ[e >= ev] += b.episode_success()[e % ev];
+    rew[e >= ev] += reward[e];
+  }
+  loop_.last_train_eval = succ[0] / ev;
+  loop_.last_test_success = succ[1] / ev;
+  loop_.evals += 1;
+  eval_csv_->row({double(loop_.agent_steps * kActionRepeat), double(loop_.agent_steps),
+                  double(loop_.episodes), succ[0] / ev, succ[1] / ev, rew[0] / ev, rew[1] / ev});
+}
+
+std::string Trainer::progress_line(double fps, double ups) const {
+  const double frames = double(loop_.agent_steps * kActionRepeat);
+  const double left = double(total_frames_) - frames;
+  auto pct = [](double v) { return v < 0 ? std::string("-") : std::to_string(int(100 * v + 0.5)) + "%"; };
+  char buf[256];
+  std::snprintf(buf, sizeof(buf),
+                "frames %s/%s | %.0f FPS | %.2f updates/s | train %s | eval train %s test %s | ETA %s",
+                format_count(frames).c_str(), format_count(double(total_frames_)).c_str(), fps, ups,
+                pct(loop_.last_train_success).c_str(), pct(loop_.last_train_eval).c_str(),
+                pct(loop_.last_test_success).c_str(),
+                fps > 0 ? format_duration(left / fps).c_str() : "?");
+  return buf;
+}
+
+void Trainer::log_train(double fps, double ups) {
+  double r = 0, s = 0;
+  for (size_t i = 0; i < window_reward_.size(); ++i) {
+    r += window_reward_[i];
+    s += window_success_[i];
+  }
+  const double k = double(window_reward_.size());
+  loop_.last_train_success = s / k;
+  const auto& m = last_metrics_;
+  train_csv_->row({double(loop_.agent_steps * kActionRepeat), double(loop_.agent_steps),
+                   double(loop_.episodes), r / k, s / k, fps, double(loop_.updates), ups,
+                   m.critic_loss, m.actor_loss, m.q_mean, m.kl,
+                   double(agent_->stddev(loop_.agent_steps)), loop_.elapsed});
+  window_reward_.clear();
+  window_success_.clear();
+}
+
+int Trainer::run() {
+  g_signal = 0;
+  std::signal(SIGINT, on_signal);
+  std::signal(SIGTERM, on_signal);
+  std::printf("hands train: %s, agent %s, seed %lld, %d envs, %lld frames -> %s\n",
+              args_.get_string("task").c_str(), args_.get_string("agent").c_str(),
+              static_cast<long long>(args_.get_int("seed")), n_,
+              static_cast<long long>(total_frames_), dir_.c_str());
+  std::fflush(stdout);
+  Progress progress(1.0);
+  Stopwatch clock;
+  const double elapsed0 = loop_.elapsed;
+  const int64_t frames0 = loop_.agent_steps * kActionRepeat, updates0 = loop_.updates;
+  auto rates = [&](double& fps, double& ups) {
+    const double t = std::max(1e-9, clock.seconds());
+    fps = double(loop_.agent_steps * kActionRepeat - frames0) / t;
+    ups = double(loop_.updates - updates0) / t;
+  };
+  int exit_code = 0;
+  while (loop_.agent_steps * kActionRepeat < total_frames_) {
+    act(actions_.data());
+    batch_->step(actions_.data());
+    if (atlas_) atlas_->draw(batch_->data());
+    replay_->add(atlas_ ? atlas_->obs() : no_frames_.data(), batch_->proprio(), actions_.data(),
+                 batch_->reward(), batch_->first());
+    loop_.iteration += 1;
+    for (int e = 0; e < n_; ++e) {
+      if (batch_->first()[e]) continue;  // a reset: no step was taken
+      loop_.agent_steps += 1;
+      if (loop_.agent_steps > seed_steps_) loop_.update_credit += 1;
+      ep_reward_[e] += batch_->reward()[e];
+      if (batch_->done()[e]) {
+        loop_.episodes += 1;
+        window_reward_.push_back(ep_reward_[e]);
+        window_success_.push_back(batch_->episode_success()[e]);
+        ep_reward_[e] = 0;
+      }
+    }
+    while (loop_.update_credit >= kUpdateEvery) {
+      last_metrics_ = agent_->update(*replay_, sample_rng_, loop_.agent_steps, loop_.updates);
+      loop_.updates += 1;
+      loop_.update_credit -= kUpdateEvery;
+    }
+    loop_.elapsed = elapsed0 + clock.seconds();
+    double fps = 0, ups = 0;
+    rates(fps, ups);
+    if (!window_reward_.empty()) log_train(fps, ups);
+    const int64_t frames = loop_.agent_steps * kActionRepeat;
+    if (frames >= loop_.next_eval) {
+      evaluate();
+      loop_.next_eval += eval_every_ > 0 ? eval_every_ : total_frames_;
+      progress.update(progress_line(fps, ups), true);
+    }
+    progress.update(progress_line(fps, ups));
+    const bool halt = halt_at_ > 0 && frames >= halt_at_;
+    if (frames >= loop_.next_ckpt || g_signal != 0 || halt) {
+      while (loop_.next_ckpt <= frames) loop_.next_ckpt += ckpt_every_ > 0 ? ckpt_every_ : INT64_MAX / 2;
+      save_checkpoint();
+      if (g_signal != 0 || halt) {
+        exit_code = g_signal == SIGINT ? 130 : 143;
+        progress.finish();
+        std::printf("stopped at %lld frames: checkpoint written, resume with hands train resume=%s\n",
+                    static_cast<long long>(frames), dir_.c_str());
+        return exit_code;
+      }
+    }
+  }
+  // The last evaluation covers the final frames unless one just ran.
+  if (loop_.evals == 0 || loop_.next_eval - (eval_every_ > 0 ? eval_every_ : total_frames_) <
+                              loop_.agent_steps * kActionRepeat) {
+    evaluate();
+  }
+  save_checkpoint();
+  double fps = 0, ups = 0;
+  rates(fps, ups);
+  progress.update(progress_line(fps, ups), true);
+  progress.finish();
+  const std::string summary =
+      "frames=" + std::to_string(loop_.agent_steps * kActionRepeat) + "\nupdates=" +
+      std::to_string(loop_.updates) + "\nepisodes=" + std::to_string(loop_.episodes) +
+      "\neval_train_success=" + std::to_string(loop_.last_train_eval) +
+      "\neval_test_success=" + std::to_string(loop_.last_test_success) +
+      "\nwall_seconds=" + std::to_string(loop_.elapsed) + "\n";
+  write_file_atomic((fs::path(dir_) / "summary.txt").string(), summary);
+  std::printf("done: %s", summary.c_str());
+  return 0;
+}
+
+void Trainer::save_checkpoint() {
+  replay_->flush();
+  CheckpointFile ck;
+  ck.set("config", args_.resolved());
+  {
+    ByteWriter w;
+    w.put(loop_);
+    w.put(act_rng_.state());
+    w.put(sample_rng_.state());
+    w.put_vector(ep_reward_);
+    w.put_vector(window_reward_);
+    w.put_vector(window_success_);
+    w.put(last_metrics_);
+    w.put<uint64_t>(train_csv_->bytes());
+    w.put<uint64_t>(eval_csv_->bytes());
+    ck.set("loop", std::move(w.bytes()));
+  }
+  {
+    ByteWriter w;
+    batch_->save(w);
+    ck.set("batch", std::move(w.bytes()));
+  }
+  {
+    ByteWriter w;
+    const auto st = replay_->state();
+    w.put_vector(st.written);
+    w.put_vector(st.episode_start);
+    ck.set("replay", std::move(w.bytes()));
+  }
+  {
+    ByteWriter w;
+    for (learn::ParamStore* ps : agent_->stores()) {
+      w.put<int64_t>(ps->step());
+      w.put_array(ps->params(), ps->size());
+      w.put_array(ps->adam_m(), ps->size());
+      w.put_array(ps->adam_v(), ps->size());
+    }
+    ck.set("agent", std::move(w.bytes()));
+  }
+  ck.write((fs::path(dir_) / "checkpoint.bin").string());
+}
+
+void Trainer::load_checkpoint() {
+  const std::string path = (fs::path(dir_) / "checkpoint.bin").string();
+  const CheckpointFile ck = CheckpointFile::read(path);
+  {
+    ByteReader r(ck.get("loop"), path + " [loop]");
+    loop_ = r.get<Loop>();
+    act_rng_.set_state(r.get<Rng::State>());
+    sample_rng_.set_state(r.get<Rng::State>());
+    r.get_array(ep_reward_.data(), ep_reward_.size());
+    window_reward_ = r.get_vector<double>();
+    window_success_ = r.get_vector<double>();
+    last_metrics_ = r.get<learn::UpdateMetrics>();
+    csv_bytes_[0] = r.get<uint64_t>();
+    csv_bytes_[1] = r.get<uint64_t>();
+  }
+  {
+    ByteReader r(ck.get("batch"), path + " [batch]");
+    batch_->load(r);
+  }
+  {
+    ByteReader r(ck.get("replay"), path + " [replay]");
+    learn::Replay::State st;
+    st.written = r.get_vector<int64_t>();
+    st.episode_start = r.get_vector<int64_t>();
+    replay_->restore(st);
+  }
+  {
+    ByteReader r(ck.get("agent"), path + " [agent]");
+    for (learn::ParamStore* ps : agent_->stores()) {
+      ps->set_step(r.get<int64_t>());
+      r.get_array(ps->params(), ps->size());
+      r.get_array(ps->adam_m(), ps->size());
+      r.get_array(ps->adam_v(), ps->size());
+    }
+    if (!r.done()) throw Error(path + ": agent section has extra data (another agent?)");
+  }
+  std::printf("resumed %s at %lld frames (%lld updates)\n", dir_.c_str(),
+              static_cast<long long>(loop_.agent_steps * kActionRepeat),
+              static_cast<long long>(loop_.updates));
+}
+
+int train(const Args& args) {
+  Trainer trainer(args);
+  return trainer.run();
+}
+
+}  // namespace hands::tools
