@@ -16,7 +16,7 @@ struct Avx512 {
   static constexpr int L = 16;
   static constexpr int kConvP = 12;   // conv forward: 12 pixels x 32 channels = 24 accumulators
   static constexpr int kWgradC = 14;  // weight grad: 14 input channels x 32 output channels
-  static constexpr int kLinRows = 4, kLinCols = 4, kLinKv = 4;
+  static constexpr int kLinRows = 4, kLinCols = 6, kLinKv = 4;
 
   static V zero() { return _mm512_setzero_ps(); }
   static V set1(float x) { return _mm512_set1_ps(x); }
@@ -55,11 +55,11 @@ struct Avx512 {
     return n <= 0 ? M{0} : n >= 16 ? M{0xFFFF} : static_cast<M>((1u << n) - 1u);
   }
   static float hsum(V v) {
-    alignas(64) float t[16];
-    _mm512_store_ps(t, v);
-    float s8[8];
-    for (int i = 0; i < 8; ++i) s8[i] = t[i] + t[i + 8];
-    return ((s8[0] + s8[4]) + (s8[1] + s8[5])) + ((s8[2] + s8[6]) + (s8[3] + s8[7]));
+    V s = _mm512_add_ps(v, _mm512_maskz_shuffle_f32x4(0xFFFF, v, v, _MM_SHUFFLE(1, 0, 3, 2)));
+    s = _mm512_add_ps(s, _mm512_maskz_shuffle_f32x4(0xFFFF, s, s, _MM_SHUFFLE(2, 3, 0, 1)));
+    s = _mm512_add_ps(s, _mm512_maskz_permute_ps(0xFFFF, s, _MM_SHUFFLE(1, 0, 3, 2)));
+    s = _mm512_add_ps(s, _mm512_maskz_permute_ps(0xFFFF, s, _MM_SHUFFLE(2, 3, 0, 1)));
+    return _mm512_cvtss_f32(s);
   }
 };
 

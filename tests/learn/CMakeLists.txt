@@ -9,3 +9,4 @@ set_tests_properties(test_learn_reference_path PROPERTIES ENVIRONMENT HANDS_KERN
   TIMEOUT 600)
 
 hands_test(test_replay SOURCES test_replay.cpp LIBS hands::learn)
+hands_test(test_agent SOURCES test_agent.cpp LIBS hands::learn)

@@ -1,0 +1,153 @@
+// The DrQ-v2 agent: finite-difference check of the whole critic objective (both Q heads' MSE,
+// the VIB's KL through the reparameterisation, the l2 loss) with respect to every kind of
+// parameter, determinism across thread counts, presets.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <vector>
+
+#include "core/error.hpp"
+#include "core/threads.hpp"
+#include "learn/agents/drqv2.hpp"
+
+namespace hands::learn {
+
+namespace {
+
+AgentConfig tiny(const std::string& preset) {
+  AgentConfig c;
+  c.spec = agent_preset(preset, task_regularisers("button-press"));
+  // Large enough betas that the KL term matters in the gradient.
+  for (float& b : c.spec.vib_beta) b = b >= 0 ? 0.5f : b;
+  if (c.spec.l2_from >= 0) c.spec.l2_alpha = 3.0f;
+  c.height = c.width = 24;
+  c.feature_dim = 6;
+  c.hidden = 16;
+  c.filters = 8;
+  c.batch = 5;
+  c.max_act_batch = 4;
+  c.seed = 3;
+  return c;
+}
+
+// A replay of two envs with random frames, proprio, actions and rewards.
+std::unique_ptr<Replay> random_replay(const AgentConfig& a, const char* name) {
+  ReplayConfig c;
+  c.capacity = 200;
+  c.num_envs = 2;
+  c.cameras = static_cast<int>(a.spec.cameras.size());
+  c.height = a.height;
+  c.width = a.width;
+  auto r = std::make_unique<Replay>(c, (std::filesystem::temp_directory_path() / name).string());
+  Rng rng(5, 5);
+  std::vector<uint8_t> frames(static_cast<size_t>(2) * std::max(c.cameras, 1) * 3 * c.height * c.width);
+  std::vector<float> p(8), act(8), rew(2);
+  for (int t = 0; t < 30; ++t) {
+    for (auto& v : frames) v = static_cast<uint8_t>(rng.below(256));
+    for (auto& v : p) v = rng.uniform() - 0.5f;
+    for (auto& v : act) v = 2 * rng.uniform() - 1;
+    for (auto& v : rew) v = 10 * rng.uniform();
+    const uint8_t first[2] = {uint8_t(t == 0 || t == 17), uint8_t(t == 0)};
+    r->add(frames.data(), p.data(), act.data(), rew.data(), first);
+  }
+  return r;
+}
+
+// Checks d objective / d theta at a few coordinates of every store against central differences.
+void check_critic_gradient(const std::string& preset) {
+  AgentConfig cfg = tiny(preset);
+  Agent agent(cfg);
+  auto replay = random_replay(cfg, ("hands_agent_fd_" + std::to_string(std::hash<std::string>()(preset)) + ".bin").c_str());
+  Rng rng(7, 7);
+  agent.gather(*replay, rng, 0);
+  UpdateMetrics m;
+  agent.critic_target(1000, 0, m);
+  auto objective = [&] {
+    UpdateMetrics mm;
+    return agent.critic_loss_backward(0, mm);
+  };
+  objective();
+  auto stores = agent.stores();
+  const auto names = agent.store_names();
+  // Encoders and the critic receive the critic objective's gradient (actor and target do not).
+  std::vector<int> checked;
+  for (int s = 0; s < static_cast<int>(stores.size()); ++s) {
+    if (names[s] == "actor" || names[s] == "critic_target") continue;
+    checked.push_back(s);
+  }
+  std::vector<std::vector<float>> grads;
+  for (int s : checked) grads.emplace_back(stores[s]->grads(), stores[s]->grads() + stores[s]->size());
+  int compared = 0;
+  for (size_t k = 0; k < checked.size(); ++k) {
+    ParamStore& ps = *stores[checked[k]];
+    // The coordinates with the largest gradients (ties and tiny ones are all noise in fp32).
+    std::vector<size_t> order(ps.size());
+    for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+    std::partial_sort(order.begin(), order.begin() + 12, order.end(), [&](size_t a, size_t b) {
+      return std::fabs(grads[k][a]) > std::fabs(grads[k][b]);
+    });
+    for (int j = 0; j < 12; ++j) {
+      const size_t i = order[j];
+      const float g = grads[k][i];
+      if (std::fabs(g) < 1e-4f) continue;
+      float& p = ps.params()[i];
+      const float p0 = p;
+      // Two step sizes: where they disagree a ReLU kink lies inside the step; skip it.
+      double fd[2];
+      const float hs[2] = {2e-3f, 1e-3f};
+      for (int h = 0; h < 2; ++h) {
+        p = p0 + hs[h];
+        const double up = objective();
+        p = p0 - hs[h];
+        const double down = objective();
+        fd[h] = (up - down) / (2.0 * hs[h]);
+      }
+      p = p0;
+      if (std::fabs(fd[0] - fd[1]) > 0.05 * std::fabs(fd[1]) + 1e-4) continue;
+      EXPECT_NEAR(g, fd[1], 0.03 * std::fabs(fd[1]) + 2e-4) << preset << " store " << names[checked[k]] << " index " << i;
+      ++compared;
+    }
+  }
+  EXPECT_GT(compared, 10 * static_cast<int>(checked.size()) / 2) << preset;
+}
+
+}  // namespace
+
+TEST(Agent, CriticGradientPlain) { check_critic_gradient("h+3+p"); }
+TEST(Agent, CriticGradientWithBothVibs) { check_critic_gradient("h+3+p+vibh+vib3"); }
+TEST(Agent, CriticGradientWithL2) { check_critic_gradient("h+3+p+l2"); }
+TEST(Agent, CriticGradientProprioOnly) { check_critic_gradient("p"); }
+
+TEST(Agent, UpdatesAreIdenticalForOneAndTwoThreads) {
+  std::vector<float> params[2];
+  for (int threads = 1; threads <= 2; ++threads) {
+    ThreadLimit limit(threads);
+    AgentConfig cfg = tiny("h+3+p+vib3");
+    Agent agent(cfg);
+    auto replay = random_replay(cfg, "hands_agent_threads.bin");
+    Rng rng(1, 1);
+    for (int u = 0; u < 3; ++u) agent.update(*replay, rng, 100 + u, u);
+    for (ParamStore* ps : agent.stores()) params[threads - 1].insert(params[threads - 1].end(), ps->params(), ps->params() + ps->size());
+  }
+  EXPECT_EQ(params[0], params[1]);
+}
+
+TEST(Agent, PresetsAndStd) {
+  for (const auto& name : agent_preset_names()) {
+    const AgentSpec s = agent_preset(name, task_regularisers("soccer"));
+    EXPECT_EQ(s.vib_beta.size(), s.cameras.size()) << name;
+  }
+  EXPECT_FLOAT_EQ(agent_preset("h+3+p+vib3", task_regularisers("soccer")).vib_beta[1], 500.f);
+  EXPECT_FLOAT_EQ(agent_preset("h+3+p+vib3", task_regularisers("button-press")).vib_beta[1], 10.f);
+  EXPECT_FLOAT_EQ(agent_preset("h+3+p+vibh+vib3", task_regularisers("reach-hard")).vib_beta[0], 0.1f);
+  EXPECT_FLOAT_EQ(agent_preset("3'+3+p+vib3", task_regularisers("handle-press-side")).vib_beta[1], 0.f);
+  EXPECT_THROW(agent_preset("h+q", task_regularisers("soccer")), ArgError);
+  AgentConfig cfg = tiny("p");
+  Agent a(cfg);
+  EXPECT_FLOAT_EQ(a.stddev(0), 1.0f);
+  EXPECT_FLOAT_EQ(a.stddev(250000), 0.55f);
+  EXPECT_FLOAT_EQ(a.stddev(10000000), 0.1f);
+}
+
+}  // namespace hands::learn
