@@ -63,9 +63,13 @@ void check_critic_gradient(const std::string& preset) {
   agent.gather(*replay, rng, 0);
   UpdateMetrics m;
   agent.critic_target(1000, 0, m);
+  // The l2 loss stops the gradient at its target camera: differentiate that camera's store
+  // without the l2 term.
+  bool skip_l2 = false;
   auto objective = [&] {
     UpdateMetrics mm;
-    return agent.critic_loss_backward(0, mm);
+    const double total = agent.critic_loss_backward(0, mm);
+    return skip_l2 ? total - cfg.spec.l2_alpha * mm.l2 : total;
   };
   objective();
   auto stores = agent.stores();
@@ -81,6 +85,7 @@ void check_critic_gradient(const std::string& preset) {
   int compared = 0;
   for (size_t k = 0; k < checked.size(); ++k) {
     ParamStore& ps = *stores[checked[k]];
+    skip_l2 = cfg.spec.l2_from >= 0 && checked[k] == cfg.spec.l2_to;
     // The coordinates with the largest gradients (ties and tiny ones are all noise in fp32).
     std::vector<size_t> order(ps.size());
     for (size_t i = 0; i < order.size(); ++i) order[i] = i;
@@ -104,7 +109,7 @@ void check_critic_gradient(const std::string& preset) {
         fd[h] = (up - down) / (2.0 * hs[h]);
       }
       p = p0;
-      if (std::fabs(fd[0] - fd[1]) > 0.05 * std::fabs(fd[1]) + 1e-4) continue;
+      if (std::fabs(fd[0] - fd[1]) > 0.01 * std::fabs(fd[1]) + 1e-4) continue;
       EXPECT_NEAR(g, fd[1], 0.03 * std::fabs(fd[1]) + 2e-4) << preset << " store " << names[checked[k]] << " index " << i;
       ++compared;
     }
