@@ -96,12 +96,15 @@ int Encoder::out_dim() const {
   return d.oh * d.ow * d.cout;
 }
 
-Encoder::Acts::Acts(const Encoder& enc, int max_batch_) : max_batch(max_batch_) {
+Encoder::Acts::Acts(const Encoder& enc, int max_batch_, bool with_grad_)
+    : max_batch(max_batch_), with_grad(with_grad_) {
+  size_t largest = 0;
   for (const ConvRelu& c : enc.convs()) {
     a.emplace_back(image_size(c.dims) * max_batch);
-    g.emplace_back(image_size(c.dims) * max_batch);
-    ws.emplace_back(c.dims, max_batch);
+    largest = std::max(largest, image_size(c.dims) * max_batch);
+    if (with_grad) ws.emplace_back(c.dims, max_batch);
   }
+  if (with_grad) g.assign(2, std::vector<float>(largest));
 }
 
 const float* Encoder::forward(const ParamStore& ps, Acts& acts, const uint8_t* obs, int batch,
@@ -123,22 +126,23 @@ const float* Encoder::forward(const ParamStore& ps, Acts& acts, const uint8_t* o
 }
 
 void Encoder::backward(ParamStore& ps, Acts& acts, const float* d_out, const kn::Table& k) const {
+  if (!acts.with_grad) throw Error("Encoder::backward: activations were built without gradients");
   const int batch = acts.batch;
   const size_t last = convs_.size() - 1;
-  kn::relu_backward(acts.g[last].data(), d_out, acts.a[last].data(),
-                    image_size(convs_[last].dims) * batch);
+  // Layer i's pre-activation gradient lives in g[i % 2]; its input gradient goes to the other.
+  auto grad = [&](size_t i) { return acts.g[i % 2].data(); };
+  kn::relu_backward(grad(last), d_out, acts.a[last].data(), image_size(convs_[last].dims) * batch);
   for (size_t i = last + 1; i-- > 0;) {
     const ConvRelu& c = convs_[i];
-    // acts.g[i] now holds the gradient w.r.t. conv i's pre-activation.
     if (i == 0) {
-      kn::conv3x3_backward_weight_u8(ps.grad(c.w), ps.grad(c.b), acts.obs, acts.g[0].data(),
-                                     c.dims, batch, acts.ws[0], k);
+      kn::conv3x3_backward_weight_u8(ps.grad(c.w), ps.grad(c.b), acts.obs, grad(0), c.dims, batch,
+                                     acts.ws[0], k);
     } else {
-      kn::conv3x3_backward_weight(ps.grad(c.w), ps.grad(c.b), acts.a[i - 1].data(),
-                                  acts.g[i].data(), c.dims, batch, acts.ws[i], k);
-      kn::conv3x3_backward_input(acts.g[i - 1].data(), acts.g[i].data(), ps.param(c.w), c.dims,
-                                 batch, acts.ws[i], k);
-      kn::relu_backward(acts.g[i - 1].data(), acts.g[i - 1].data(), acts.a[i - 1].data(),
+      kn::conv3x3_backward_weight(ps.grad(c.w), ps.grad(c.b), acts.a[i - 1].data(), grad(i),
+                                  c.dims, batch, acts.ws[i], k);
+      kn::conv3x3_backward_input(grad(i - 1), grad(i), ps.param(c.w), c.dims, batch, acts.ws[i],
+                                 k);
+      kn::relu_backward(grad(i - 1), grad(i - 1), acts.a[i - 1].data(),
                         image_size(convs_[i - 1].dims) * batch);
     }
   }

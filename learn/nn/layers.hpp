@@ -54,11 +54,14 @@ class Encoder {
     int height = 84, width = 84, channels = 9, filters = 32, layers = 4;
   };
   struct Acts {
-    Acts(const Encoder& enc, int max_batch);
+    // with_grad = false: forward only (acting, next_obs targets), no gradient buffers.
+    Acts(const Encoder& enc, int max_batch, bool with_grad = true);
     int max_batch, batch = 0;
+    bool with_grad;
     const uint8_t* obs = nullptr;            // (B, H, W, C), the last forward's input
-    std::vector<std::vector<float>> a, g;    // per layer: output (B, OH, OW, F) and its gradient
-    std::vector<kernels::ConvWorkspace> ws;  // per layer
+    std::vector<std::vector<float>> a;       // per layer: output (B, OH, OW, F)
+    std::vector<std::vector<float>> g;       // 2 ping-pong gradient buffers (largest layer)
+    std::vector<kernels::ConvWorkspace> ws;  // per layer (with_grad only)
   };
 
   Encoder(ParamStore& ps, const Config& cfg);

@@ -130,7 +130,7 @@ TEST(Layers, TrunkWidthIsAParameterAndBatchIsChecked) {
   Net net({48, 48, 9, 32, 4}, 100);  // 48 -> 23 -> 21 -> 19 -> 17
   EXPECT_EQ(net.enc.out_dim(), 17 * 17 * 32);
   EXPECT_EQ(net.trunk.width(), 100);
-  Encoder::Acts ea(net.enc, 2);
+  Encoder::Acts ea(net.enc, 2, false);  // forward only
   const auto obs = random_u8(static_cast<size_t>(3) * 48 * 48 * 9, 3);
   EXPECT_THROW(net.enc.forward(net.ps, ea, obs.data(), 3), Error);
   Trunk::Acts ta(net.trunk, 2);
@@ -139,6 +139,8 @@ TEST(Layers, TrunkWidthIsAParameterAndBatchIsChecked) {
   for (int i = 0; i < 200; ++i) {
     ASSERT_LT(std::fabs(z[i]), 1.0f);
   }
+  std::vector<float> d(static_cast<size_t>(2) * net.enc.out_dim());
+  EXPECT_THROW(net.enc.backward(net.ps, ea, d.data()), Error);
 }
 
 }  // namespace
