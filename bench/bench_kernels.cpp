@@ -115,7 +115,9 @@ void BM_FmaPeak(benchmark::State& state) {
   state.SetLabel(std::string(kn::isa_name(isa)) + " threads=" + std::to_string(threads));
 }
 BENCHMARK(BM_FmaPeak)
-    ->ArgsProduct({{static_cast<int>(kn::Isa::avx2), static_cast<int>(kn::Isa::avx512)}, {1, 2}})
+    ->ArgsProduct({{static_cast<int>(kn::Isa::avx2), static_cast<int>(kn::Isa::avx512),
+                    static_cast<int>(kn::Isa::avx512bf16)},
+                   {1, 2}})
     ->UseManualTime()
     ->Unit(benchmark::kMillisecond)
     ->Iterations(5);

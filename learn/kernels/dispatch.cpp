@@ -16,6 +16,8 @@ const char* isa_name(Isa isa) {
       return "avx2";
     case Isa::avx512:
       return "avx512";
+    case Isa::avx512bf16:
+      return "avx512bf16";
   }
   return "?";
 }
@@ -30,6 +32,9 @@ bool isa_supported(Isa isa) {
     case Isa::avx512:
       return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx2") &&
              __builtin_cpu_supports("fma");
+    case Isa::avx512bf16:
+      return isa_supported(Isa::avx512) && __builtin_cpu_supports("avx512bw") &&
+             __builtin_cpu_supports("avx512bf16");
   }
   return false;
 }
@@ -41,21 +46,22 @@ Isa best_isa() {
 }
 
 Isa parse_isa(const char* name) {
-  for (Isa isa : {Isa::reference, Isa::avx2, Isa::avx512}) {
+  for (Isa isa : {Isa::reference, Isa::avx2, Isa::avx512, Isa::avx512bf16}) {
     if (std::strcmp(name, isa_name(isa)) == 0) return isa;
   }
   throw Error(std::string("HANDS_KERNELS: unknown kernel set '") + name +
-              "' (expected reference, avx2 or avx512)");
+              "' (expected reference, avx2, avx512 or avx512bf16)");
 }
 
 namespace {
 
 struct Tables {
-  Table ref{}, avx2{}, avx512{};
+  Table ref{}, avx2{}, avx512{}, avx512bf16{};
   Tables() {
     fill_reference_table(ref);
     fill_avx2_table(avx2);
     fill_avx512_table(avx512);
+    fill_avx512bf16_table(avx512bf16);
   }
 };
 
@@ -82,6 +88,8 @@ const Table& table_for(Isa isa) {
       return tables().avx2;
     case Isa::avx512:
       return tables().avx512;
+    case Isa::avx512bf16:
+      return tables().avx512bf16;
     case Isa::reference:
       break;
   }

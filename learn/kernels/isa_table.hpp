@@ -7,7 +7,8 @@
 
 namespace hands::kernels {
 
-enum class Isa { reference, avx2, avx512 };
+// avx512bf16: the AVX-512 table with a bf16-input convolution (opt-in, never picked by CPUID).
+enum class Isa { reference, avx2, avx512, avx512bf16 };
 
 // One 3x3 valid (no padding) convolution over one channels-last image. Output size is
 // oh = (ih - 3) / stride + 1, ow = (iw - 3) / stride + 1.
@@ -51,7 +52,8 @@ struct Table {
                             int col0, int cols);
   // out (n) = in (n) / 255 - 0.5 (IEEE division, so every ISA gives the same floats).
   void (*u8_to_centered)(float* out, const uint8_t* in, size_t n);
-  // Runs `iters` iterations of independent FMA chains; returns the flops executed.
+  // Runs `iters` iterations of independent FMA chains (VDPBF16PS for avx512bf16); returns the
+  // flops executed.
   double (*fma_peak)(int64_t iters);
 };
 
@@ -59,5 +61,6 @@ struct Table {
 void fill_reference_table(Table& t);
 void fill_avx2_table(Table& t);
 void fill_avx512_table(Table& t);
+void fill_avx512bf16_table(Table& t);
 
 }  // namespace hands::kernels

@@ -24,11 +24,12 @@ const char* isa_name(Isa isa);
 bool isa_supported(Isa isa);
 // The best ISA this CPU supports.
 Isa best_isa();
-// Parses "reference" | "avx2" | "avx512"; throws hands::Error naming the value otherwise.
+// Parses "reference" | "avx2" | "avx512" | "avx512bf16"; throws hands::Error naming the value otherwise.
 Isa parse_isa(const char* name);
 // The table for `isa`; throws hands::Error if the CPU lacks it.
 const Table& table_for(Isa isa);
-// The process table: HANDS_KERNELS if set (throws if unknown or unsupported), else best_isa().
+// The process table: HANDS_KERNELS if set (throws if unknown or unsupported), else best_isa()
+// (never avx512bf16, whose convolutions round to bf16: that one is opt-in).
 // Filled once per process.
 const Table& table();
 
