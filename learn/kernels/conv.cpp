@@ -27,8 +27,14 @@ float* thread_scratch(size_t n) {
 
 size_t image_size(int h, int w, int c) { return static_cast<size_t>(h) * w * c; }
 
-void check_batch(int batch, const char* what) {
+// Every driver starts here: a batch and dims as make_conv3x3_dims builds them.
+void check_batch(int batch, const char* what, const Conv3x3Dims& d) {
   if (batch < 1) throw Error(std::string(what) + ": batch must be >= 1");
+  if ((d.stride != 1 && d.stride != 2) || d.ih < 3 || d.iw < 3 || d.cin < 1 || d.cout < 1 ||
+      d.oh != (d.ih - 3) / d.stride + 1 || d.ow != (d.iw - 3) / d.stride + 1) {
+    throw Error(std::string(what) +
+                ": inconsistent Conv3x3Dims (build them with make_conv3x3_dims)");
+  }
 }
 
 }  // namespace
@@ -48,7 +54,7 @@ ConvWorkspace::ConvWorkspace(const Conv3x3Dims& d, int max_batch)
 
 void conv3x3_forward(float* out, const float* in, const float* w, const float* bias,
                      const Conv3x3Dims& d, int batch, bool relu, const Table& k) {
-  check_batch(batch, "conv3x3_forward");
+  check_batch(batch, "conv3x3_forward", d);
   const int blocks = (d.oh + kRowBlock - 1) / kRowBlock;
   const size_t isz = image_size(d.ih, d.iw, d.cin), osz = image_size(d.oh, d.ow, d.cout);
   tbb::parallel_for(tbb::blocked_range<int>(0, batch * blocks), [&](const tbb::blocked_range<int>& r) {
@@ -62,7 +68,7 @@ void conv3x3_forward(float* out, const float* in, const float* w, const float* b
 
 void conv3x3_forward_u8(float* out, const uint8_t* in, const float* w, const float* bias,
                         const Conv3x3Dims& d, int batch, bool relu, const Table& k) {
-  check_batch(batch, "conv3x3_forward_u8");
+  check_batch(batch, "conv3x3_forward_u8", d);
   const int blocks = (d.oh + kRowBlock - 1) / kRowBlock;
   const size_t isz = image_size(d.ih, d.iw, d.cin), osz = image_size(d.oh, d.ow, d.cout);
   const size_t row = image_size(1, d.iw, d.cin);
@@ -82,7 +88,7 @@ void conv3x3_forward_u8(float* out, const uint8_t* in, const float* w, const flo
 
 void conv3x3_backward_input(float* din, const float* dout, const float* w, const Conv3x3Dims& d,
                             int batch, ConvWorkspace& ws, const Table& k) {
-  check_batch(batch, "conv3x3_backward_input");
+  check_batch(batch, "conv3x3_backward_input", d);
   // din is the valid correlation of dout, zero-padded by 2 (and zero-dilated by the stride),
   // with the flipped, transposed kernel wt (3, 3, Cout, Cin): the forward microkernel does it.
   float* wt = ws.wt();
@@ -149,7 +155,7 @@ void reduce_partials(float* dw, float* db, const float* partials, int chunks,
 template <class Pixel, class Prepare>
 void wgrad_driver(float* dw, float* db, const Pixel* in, const float* dout, const Conv3x3Dims& d,
                   int batch, ConvWorkspace& ws, const Table& k, Prepare prepare) {
-  check_batch(batch, "conv3x3_backward_weight");
+  check_batch(batch, "conv3x3_backward_weight", d);
   if (batch > ws.max_batch()) throw Error("conv3x3_backward_weight: batch exceeds workspace");
   const int chunks = (batch + kWgradChunk - 1) / kWgradChunk;
   const size_t nw = static_cast<size_t>(9) * d.cin * d.cout, stride = nw + d.cout;

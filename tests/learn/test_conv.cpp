@@ -237,6 +237,12 @@ TEST(Conv3x3, RejectsBadShapes) {
   const Conv3x3Dims d = make_conv3x3_dims(84, 84, 9, 32, 2);
   EXPECT_EQ(d.oh, 41);
   EXPECT_EQ(make_conv3x3_dims(41, 41, 32, 32, 1).oh, 39);
+  Conv3x3Dims bad = d;
+  bad.oh = 40;
+  std::vector<float> out(41 * 41 * 32), w(9 * 9 * 32);
+  std::vector<uint8_t> in(84 * 84 * 9);
+  EXPECT_THROW(conv3x3_forward_u8(out.data(), in.data(), w.data(), nullptr, bad, 1, true), Error);
+  EXPECT_THROW(conv3x3_forward_u8(out.data(), in.data(), w.data(), nullptr, d, 0, true), Error);
 }
 
 }  // namespace
