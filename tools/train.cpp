@@ -173,6 +173,8 @@ Trainer::Trainer(const Args& given) : args_(given) {
     std::vector<std::string> kept;
     for (const auto& w : words) {
       const std::string key = w.substr(0, w.find('='));
+      // A halt is a one-off event of the session that asked for it, never inherited.
+      if (key == "halt_at") continue;
       if (!(resumable_key(key) && given.given(key))) kept.push_back(w);
     }
     saved.parse(kept);

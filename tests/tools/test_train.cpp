@@ -1,0 +1,118 @@
+// `hands train` end to end at a tiny size: exact resume after a preemption, identical results for
+// 1 and 2 threads, refusal of corrupt checkpoints, and the CSVs a run writes.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include "core/checkpoint.hpp"
+#include "core/error.hpp"
+#include "core/files.hpp"
+#include "tools/train.hpp"
+
+namespace hands::tools {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+std::string fresh_dir(const std::string& name) {
+  const fs::path p = fs::temp_directory_path() / ("hands_train_" + name);
+  fs::remove_all(p);
+  return p.string();
+}
+
+std::vector<std::string> tiny(const std::string& dir) {
+  return {"task=reach-hard",     "agent=h+3+p+vib3",  "frames=480",          "seed_frames=160",
+          "eval_every=240",      "eval_episodes=2",   "episode_steps=20",    "envs=2",
+          "batch=8",             "size=32",           "hidden=16",           "feature_dim=6",
+          "replay_capacity=800", "checkpoint_every=0", "run_dir=" + dir};
+}
+
+int run(std::vector<std::string> words) {
+  Args a = train_args();
+  a.parse(words);
+  return train(a);
+}
+
+std::string agent_params(const std::string& dir) {
+  return CheckpointFile::read((fs::path(dir) / "checkpoint.bin").string()).get("agent");
+}
+
+}  // namespace
+
+TEST(Train, WritesLogsAndResumesExactly) {
+  const std::string straight = fresh_dir("straight"), halted = fresh_dir("halted");
+  ASSERT_EQ(run(tiny(straight)), 0);
+  auto words = tiny(halted);
+  words.push_back("halt_at=240");
+  EXPECT_EQ(run(words), 143);  // stopped as a preempted job: checkpoint written
+  EXPECT_TRUE(fs::exists(fs::path(halted) / "checkpoint.bin"));
+  ASSERT_EQ(run({"resume=" + halted}), 0);
+
+  const std::string eval = read_file((fs::path(straight) / "eval.csv").string());
+  EXPECT_EQ(eval, read_file((fs::path(halted) / "eval.csv").string()));
+  EXPECT_EQ(agent_params(straight), agent_params(halted));
+  // Header + evaluations at 240 and 480 frames.
+  EXPECT_EQ(std::count(eval.begin(), eval.end(), '\n'), 3) << eval;
+  const std::string train = read_file((fs::path(straight) / "train.csv").string());
+  EXPECT_EQ(train.rfind("frame,step,episode,episode_reward,success,fps", 0), 0u);
+  EXPECT_GE(std::count(train.begin(), train.end(), '\n'), 5);
+  EXPECT_TRUE(fs::exists(fs::path(straight) / "config.txt"));
+  EXPECT_TRUE(fs::exists(fs::path(straight) / "summary.txt"));
+}
+
+TEST(Train, SameResultsForOneAndTwoThreads) {
+  const std::string one = fresh_dir("t1"), two = fresh_dir("t2");
+  auto a = tiny(one), b = tiny(two);
+  a.push_back("threads=1");
+  b.push_back("threads=2");
+  a[2] = b[2] = "frames=320";
+  ASSERT_EQ(run(a), 0);
+  ASSERT_EQ(run(b), 0);
+  EXPECT_EQ(read_file((fs::path(one) / "eval.csv").string()),
+            read_file((fs::path(two) / "eval.csv").string()));
+  EXPECT_EQ(agent_params(one), agent_params(two));
+}
+
+TEST(Train, RefusesCorruptOrTruncatedCheckpoints) {
+  const std::string dir = fresh_dir("corrupt");
+  auto words = tiny(dir);
+  words.push_back("halt_at=200");
+  words[2] = "frames=320";
+  ASSERT_EQ(run(words), 143);
+  const fs::path ck = fs::path(dir) / "checkpoint.bin";
+  std::string bytes = read_file(ck.string());
+  const std::string good = bytes;
+  bytes[bytes.size() / 2] ^= 0x5a;
+  write_file_atomic(ck.string(), bytes);
+  try {
+    run({"resume=" + dir});
+    FAIL() << "a corrupt checkpoint was accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("corrupt"), std::string::npos) << e.what();
+  }
+  write_file_atomic(ck.string(), good.substr(0, good.size() / 3));
+  EXPECT_THROW(run({"resume=" + dir}), Error);
+  // The intact checkpoint still resumes.
+  write_file_atomic(ck.string(), good);
+  EXPECT_EQ(run({"resume=" + dir}), 0);
+}
+
+TEST(Train, ResumeRefusesChangedKeys) {
+  const std::string dir = fresh_dir("keys");
+  auto words = tiny(dir);
+  words.push_back("halt_at=200");
+  words[2] = "frames=320";
+  ASSERT_EQ(run(words), 143);
+  try {
+    run({"resume=" + dir, "agent=h+p"});
+    FAIL();
+  } catch (const ArgError& e) {
+    EXPECT_EQ(e.key(), "agent");
+  }
+}
+
+}  // namespace hands::tools
