@@ -33,3 +33,4 @@ TEST(Files, PngHasSignature) {
 }
 
 }  // namespace hands
+
