@@ -377,8 +377,8 @@ void register_all() {
     Case base;
     base.atlas = false;
     struct P { int contexts, flush, lp; bool cull, layer; };
-    for (P p : {P{1, 1, 0, true, true}, P{2, 1, 0, true, true}, P{1, 0, 1, true, true}, P{2, 0, 1, true, true},
-                P{2, 1, 1, true, true}, P{1, 1, 0, false, false}, P{2, 1, 0, false, false}}) {
+    for (P p : {P{2, 4, 0, true, true}, P{1, 4, 0, true, true}, P{1, 1, 0, true, true}, P{2, 1, 0, true, true}, P{1, 0, 1, true, true}, P{2, 0, 1, true, true},
+                P{2, 1, 1, true, true}, P{1, 4, 0, false, false}, P{2, 4, 0, false, false}}) {
       Case a;
       a.lp_threads = p.lp;
       a.cfg.contexts = p.contexts;

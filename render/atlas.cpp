@@ -75,10 +75,8 @@ Atlas::Atlas(const mjModel* model, int num_envs, std::vector<int> cameras, Atlas
     throw Error("render: bad tile size " + std::to_string(cfg_.width) + " x " + std::to_string(cfg_.height));
   }
   tiles_ = num_envs * c;
-  if (cfg_.contexts < 1 || cfg_.contexts > tiles_) {
-    throw Error("render: contexts must be in [1, " + std::to_string(tiles_) + "], got " +
-                std::to_string(cfg_.contexts));
-  }
+  if (cfg_.contexts < 1) throw Error("render: contexts must be >= 1, got " + std::to_string(cfg_.contexts));
+  cfg_.contexts = std::min(cfg_.contexts, tiles_);  // a context with no tile would only idle
 
   // Grid: as square as fits, then as many columns as the side limit allows.
   const int max_cols = kMaxSide / cfg_.width;

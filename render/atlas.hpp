@@ -16,7 +16,8 @@ namespace hands::render {
 struct AtlasConfig {
   int width = 84;                   // tile (observation) width
   int height = 84;                  // tile (observation) height
-  int contexts = 1;                 // render contexts, each on its own thread, each a share of tiles
+  int contexts = 2;                 // render contexts, each on its own thread, each a share of tiles
+                                    // (at most one per tile)
   Target target = Target::kWindow;  // draw into OSMesa's own buffer or MuJoCo's offscreen FBO
   // One mjv_updateScene per env and share of a context; its other cameras only re-aim the scene
   // camera (mjv_updateCamera). The geoms do not depend on the camera, so images are identical.
@@ -26,7 +27,7 @@ struct AtlasConfig {
   bool cull = true;
   // glFlush after every this many tiles of a context (0: never). llvmpipe's per-draw cost grows
   // with the draws queued since its last flush; measured in render/README.md.
-  int flush_every = 0;
+  int flush_every = 4;
   // Fixed cameras on static bodies see the static world (geoms of bodies without joints or mocap
   // ancestors) the same in every env and step: draw it once per tile into a cached colour + depth
   // layer, then per step draw only the moving geoms and composite by depth while de-tiling.

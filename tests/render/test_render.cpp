@@ -93,7 +93,7 @@ TEST(Atlas, ShapeAndTilesDiffer) {
 
 TEST(Atlas, DeterministicAcrossRunsContextsAndTargets) {
   World world(7);  // 14 tiles: shares split mid-env with 2 and 3 contexts
-  AtlasConfig base;
+  AtlasConfig base;  // defaults: 2 contexts, flush every 4 tiles, culling, static layer
   const std::vector<uint8_t> ref = draw_once(world, base);
 
   Atlas atlas(world.model.get(), 7, {world.camera("front"), world.camera("top_probe")}, base);
@@ -101,7 +101,7 @@ TEST(Atlas, DeterministicAcrossRunsContextsAndTargets) {
     atlas.draw(world.ptrs.data());
     EXPECT_EQ(std::memcmp(atlas.obs(), ref.data(), ref.size()), 0) << "run " << run;
   }
-  for (int contexts : {2, 3}) {
+  for (int contexts : {1, 3}) {
     AtlasConfig cfg = base;
     cfg.contexts = contexts;
     EXPECT_EQ(count_diff(draw_once(world, cfg), ref), 0) << contexts << " contexts";
@@ -224,8 +224,10 @@ TEST(Atlas, RejectsBadArguments) {
   EXPECT_THROW(Atlas(world.model.get(), 1, {99}), std::exception);
   EXPECT_THROW(Atlas(world.model.get(), 0, {0}), std::exception);
   AtlasConfig cfg;
-  cfg.contexts = 5;
+  cfg.contexts = 0;
   EXPECT_THROW(Atlas(world.model.get(), 1, {0, 1}, cfg), std::exception);
+  cfg.contexts = 5;
+  EXPECT_EQ(Atlas(world.model.get(), 1, {0, 1}, cfg).config().contexts, 2);
 }
 
 TEST(GridPng, WritesValidPngOfGridSize) {
