@@ -2,7 +2,8 @@
 //
 // Every kernel has an always-compiled scalar reference; the convolutions, Adam and the Linear
 // products also have AVX2+FMA and AVX-512 variants picked once per process from CPUID
-// (HANDS_KERNELS=reference|avx2|avx512 forces one). Threads (oneTBB) split the batch; weight
+// (HANDS_KERNELS=reference|avx2|avx512 forces one; HANDS_KERNELS=avx512bf16 opts in to bf16
+// convolution inputs with fp32 accumulation). Threads (oneTBB) split the batch; weight
 // gradients sum per-chunk partials over a fixed chunking in a fixed order, so results are
 // bit-identical for any thread count.
 //
