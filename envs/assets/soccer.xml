@@ -20,11 +20,11 @@
     <body name="goalbox" mocap="true" pos="-0.1 0.85 0">
       <site name="goal" pos="0 0 0" size="0.006" rgba="0 0 0 0"/>
       <geom name="net_back" type="box" pos="0 0.06 0.05" size="0.11 0.004 0.05"
-            rgba="0.9 0.9 0.95 0.5"/>
+            rgba="0.25 0.45 0.85 0.6"/>
       <geom name="net_left" type="box" pos="-0.11 0.01 0.05" size="0.004 0.05 0.05"
-            rgba="0.9 0.9 0.95 0.5"/>
+            rgba="0.25 0.45 0.85 0.6"/>
       <geom name="net_right" type="box" pos="0.11 0.01 0.05" size="0.004 0.05 0.05"
-            rgba="0.9 0.9 0.95 0.5"/>
+            rgba="0.25 0.45 0.85 0.6"/>
       <geom name="post_left" type="cylinder" fromto="-0.11 -0.04 0 -0.11 -0.04 0.1" size="0.006"
             rgba="1 1 1 1" contype="0" conaffinity="0"/>
       <geom name="post_right" type="cylinder" fromto="0.11 -0.04 0 0.11 -0.04 0.1" size="0.006"
@@ -32,7 +32,7 @@
       <geom name="crossbar" type="cylinder" fromto="-0.11 -0.04 0.1 0.11 -0.04 0.1" size="0.006"
             rgba="1 1 1 1" contype="0" conaffinity="0"/>
       <geom name="net_top" type="box" pos="0 0.01 0.1" size="0.11 0.05 0.002"
-            rgba="0.9 0.9 0.95 0.4" contype="0" conaffinity="0"/>
+            rgba="0.25 0.45 0.85 0.5" contype="0" conaffinity="0"/>
     </body>
   </worldbody>
 </mujoco>
