@@ -22,5 +22,6 @@ Command command_run();
 Command command_render();
 Command command_tasks();
 Command command_expert();
+Command command_export();
 
 }  // namespace hands::tools

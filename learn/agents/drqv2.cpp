@@ -12,15 +12,6 @@ namespace kn = hands::kernels;
 
 namespace {
 
-// Random streams: (purpose, camera, update) -> one Philox stream each, so every draw depends only
-// on the seed and on which update / act call it belongs to.
-enum Purpose : uint64_t {
-  kAugObs = 1, kAugNext, kVibObs, kVibNext, kTargetNoise, kActorNoise, kActNoise, kActVib,
-};
-uint64_t stream(Purpose p, int cam, int64_t index) {
-  return (uint64_t{p} << 56) | (uint64_t(cam & 0xff) << 48) | (uint64_t(index) & ((1ull << 48) - 1));
-}
-
 constexpr int kPad = 4;  // DrQ-v2's random-shift padding
 
 }  // namespace
@@ -232,6 +223,25 @@ std::vector<std::string> Agent::store_names() const {
   for (const auto& cam : config_.spec.cameras) out.push_back("encoder_" + (cam == "3'" ? std::string("3p") : cam));
   out.insert(out.end(), {"actor", "critic", "critic_target"});
   return out;
+}
+
+// Random streams: (purpose, camera, update) -> one Philox stream each, so every draw depends only
+// on the seed and on which update / act call it belongs to.
+uint64_t Agent::stream(Purpose p, int cam, int64_t index) {
+  return (uint64_t{p} << 56) | (uint64_t(cam & 0xff) << 48) | (uint64_t(index) & ((1ull << 48) - 1));
+}
+
+const Encoder& Agent::encoder(int cam) const { return *cams_.at(cam)->enc; }
+const Trunk& Agent::trunk(int cam) const { return *cams_.at(cam)->trunk; }
+
+Agent::BatchInputs Agent::batch_inputs() {
+  Batch& b = *batch_;
+  BatchInputs in{{}, {}, b.p_obs.data(), b.p_next.data(), b.action.data(), b.reward.data(), &b.discount};
+  for (auto& cam : cams_) {
+    in.obs.push_back(cam->obs_u8.data());
+    in.next.push_back(cam->next_u8.data());
+  }
+  return in;
 }
 
 // ---- stages -------------------------------------------------------------------------------------

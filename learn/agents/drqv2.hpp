@@ -98,9 +98,26 @@ class Agent {
   double critic_loss_backward(int64_t update_index, UpdateMetrics& m);
   Batch& batch() { return *batch_; }
 
+  // For export / import (tools/interchange): the layers (offsets into stores()), the gathered
+  // batch's inputs (writable, to replay an exported batch) and each draw's random stream
+  // (Philox with the config's seed): (purpose, camera, update or act counter).
+  const Encoder& encoder(int cam) const;
+  const Trunk& trunk(int cam) const;
+  const Mlp& actor() const { return *actor_; }
+  const Mlp& q(int head, bool target) const { return *(target ? (head ? q2_t_ : q1_t_) : (head ? q2_ : q1_)); }
+  struct BatchInputs {
+    std::vector<uint8_t*> obs, next;  // per camera: (B, H, W, 3 F) augmented stacks
+    float *p_obs, *p_next;            // (B, F * P)
+    float *action, *reward;           // (B, A), (B)
+    float* discount;                  // the bootstrap discount
+  };
+  BatchInputs batch_inputs();
+  enum Purpose : uint64_t { kAugObs = 1, kAugNext, kVibObs, kVibNext, kTargetNoise, kActorNoise, kActNoise, kActVib };
+  static uint64_t stream(Purpose p, int cam, int64_t index);
+
  private:
   struct Camera;
-  void encode(Camera& cam, const uint8_t* obs, int n, bool train_acts, uint64_t stream,
+  void encode(Camera& cam, const uint8_t* obs, int n, bool train_acts, uint64_t noise_stream,
               float* z);
   void encode_backward(Camera& cam, const float* dz, int n, UpdateMetrics& m);
   void critic_forward(const float* x, int n, float* q1, float* q2, bool target);

@@ -10,3 +10,4 @@ set_tests_properties(test_learn_reference_path PROPERTIES ENVIRONMENT HANDS_KERN
 
 hands_test(test_replay SOURCES test_replay.cpp LIBS hands::learn)
 hands_test(test_agent SOURCES test_agent.cpp LIBS hands::learn)
+hands_test(test_golden SOURCES test_golden.cpp LIBS hands_tools_lib)

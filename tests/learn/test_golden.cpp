@@ -1,0 +1,280 @@
+// The interchange with PyTorch (tools/interchange.hpp) and the golden test of one whole DrQ-v2
+// update: the committed inputs under tests/data/golden/<case>/input (parameters, one augmented
+// batch and its noise, written by `hands export`) go through our update_from_batch, and the losses,
+// every parameter after the update and the gradients left in the stores are compared with what an
+// independent PyTorch implementation (tools/golden/drqv2_update.py) wrote to <case>/expected.
+// Only the committed files are read: no PyTorch is needed to run this test.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "core/error.hpp"
+#include "core/files.hpp"
+#include "core/npy.hpp"
+#include "learn/agents/drqv2.hpp"
+#include "tools/interchange.hpp"
+
+namespace hands::tools {
+
+namespace {
+
+namespace fs = std::filesystem;
+using learn::Agent;
+using learn::AgentConfig;
+
+std::string temp_dir(const std::string& name) {
+  const fs::path p = fs::temp_directory_path() / ("hands_golden_" + name);
+  fs::remove_all(p);
+  fs::create_directories(p);
+  return p.string();
+}
+
+AgentConfig tiny(const std::string& preset, uint64_t seed) {
+  AgentConfig c;
+  c.spec = learn::agent_preset(preset, learn::task_regularisers("button-press"));
+  c.height = c.width = 24;
+  c.feature_dim = 6;
+  c.hidden = 16;
+  c.filters = 8;
+  c.batch = 5;
+  c.max_act_batch = 2;
+  c.seed = seed;
+  return c;
+}
+
+std::unique_ptr<learn::Replay> random_replay(const AgentConfig& a, const std::string& path) {
+  learn::ReplayConfig c;
+  c.capacity = 200;
+  c.num_envs = 2;
+  c.cameras = static_cast<int>(a.spec.cameras.size());
+  c.height = a.height;
+  c.width = a.width;
+  auto r = std::make_unique<learn::Replay>(c, path);
+  Rng rng(5, 5);
+  std::vector<uint8_t> frames(static_cast<size_t>(2) * std::max(c.cameras, 1) * 3 * c.height * c.width);
+  std::vector<float> p(8), act(8), rew(2);
+  for (int t = 0; t < 20; ++t) {
+    for (auto& v : frames) v = static_cast<uint8_t>(rng.below(256));
+    for (auto& v : p) v = rng.uniform() - 0.5f;
+    for (auto& v : act) v = 2 * rng.uniform() - 1;
+    for (auto& v : rew) v = 10 * rng.uniform();
+    const uint8_t first[2] = {uint8_t(t == 0), uint8_t(t == 0)};
+    r->add(frames.data(), p.data(), act.data(), rew.data(), first);
+  }
+  return r;
+}
+
+std::vector<float> all_params(Agent& agent) {
+  std::vector<float> out;
+  for (const TensorRef& t : agent_tensors(agent)) {
+    const auto v = to_torch(agent, t);
+    out.insert(out.end(), v.begin(), v.end());
+  }
+  return out;
+}
+
+// A message naming `what` for the exception `f` throws, or "" if it throws none.
+template <class F>
+std::string error_of(F&& f) {
+  try {
+    f();
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+}  // namespace
+
+TEST(Npy, RoundTripAndValidation) {
+  const std::string dir = temp_dir("npy");
+  const std::vector<float> f = {1.5f, -2.0f, 3.25f, 0.0f, 1e-8f, -7.0f};
+  write_npy(dir + "/f.npy", f.data(), {2, 3});
+  const NpyArray a = read_npy(dir + "/f.npy");
+  EXPECT_EQ(a.shape, (std::vector<int64_t>{2, 3}));
+  EXPECT_EQ(a.f32("f"), f);
+  EXPECT_THROW(a.u8("f"), Error);
+  const uint8_t u[4] = {0, 7, 255, 3};
+  write_npy(dir + "/u.npy", u, {4});
+  EXPECT_EQ(read_npy(dir + "/u.npy").u8("u"), (std::vector<uint8_t>{0, 7, 255, 3}));
+  const float s = 0.99f;
+  write_npy(dir + "/s.npy", &s, {});
+  EXPECT_TRUE(read_npy(dir + "/s.npy").shape.empty());
+  // The header is padded so the data starts on a 64-byte boundary, as NumPy writes it.
+  EXPECT_EQ(read_file(dir + "/s.npy").size() % 64, sizeof(float));
+
+  // Truncated data, bad magic, an unsupported dtype: refused, naming the file.
+  std::string bytes = read_file(dir + "/f.npy");
+  write_file_atomic(dir + "/short.npy", bytes.substr(0, bytes.size() - 1));
+  EXPECT_NE(error_of([&] { read_npy(dir + "/short.npy"); }).find("short.npy"), std::string::npos);
+  write_file_atomic(dir + "/magic.npy", "PK" + bytes.substr(2));
+  EXPECT_NE(error_of([&] { read_npy(dir + "/magic.npy"); }).find("magic"), std::string::npos);
+  std::string f8 = bytes;
+  f8.replace(f8.find("<f4"), 3, "<f8");
+  write_file_atomic(dir + "/f8.npy", f8);
+  EXPECT_NE(error_of([&] { read_npy(dir + "/f8.npy"); }).find("<f8"), std::string::npos);
+  EXPECT_NE(error_of([&] { read_npy(dir + "/missing.npy"); }).find("missing.npy"), std::string::npos);
+}
+
+TEST(Interchange, ParamsRoundTripAndRefusals) {
+  const std::string dir = temp_dir("params");
+  Agent a(tiny("h+3+p+vib3", 3));
+  export_agent(a, dir);
+  // Another seed: different parameters until imported.
+  Agent b(tiny("h+3+p+vib3", 4));
+  EXPECT_NE(all_params(a), all_params(b));
+  import_agent(b, dir);
+  EXPECT_EQ(all_params(a), all_params(b));
+  for (size_t s = 0; s < a.stores().size(); ++s) {
+    const learn::ParamStore& pa = *a.stores()[s];
+    const learn::ParamStore& pb = *b.stores()[s];
+    EXPECT_TRUE(std::equal(pa.params(), pa.params() + pa.size(), pb.params())) << a.store_names()[s];
+  }
+  const AgentConfig c = read_agent_config(dir);
+  EXPECT_EQ(c.spec.name, "h+3+p+vib3");
+  EXPECT_EQ(c.spec.cameras, a.config().spec.cameras);
+  EXPECT_EQ(c.spec.vib_beta, a.config().spec.vib_beta);
+  EXPECT_EQ(c.feature_dim, 6);
+  EXPECT_EQ(c.height, 24);
+  EXPECT_EQ(c.seed, 3u);
+
+  // PyTorch's shapes and names.
+  const NpyArray conv = read_npy(dir + "/encoder_h.convs.0.weight.npy");
+  EXPECT_EQ(conv.shape, (std::vector<int64_t>{8, 9, 3, 3}));
+  EXPECT_EQ(read_npy(dir + "/encoder_3.trunk.0.weight.npy").shape, (std::vector<int64_t>{12, 8 * 5 * 5}));
+  EXPECT_EQ(read_npy(dir + "/critic.Q2.4.weight.npy").shape, (std::vector<int64_t>{1, 16}));
+
+  // A wrong shape and a missing file are refused, naming the tensor.
+  Agent other(tiny("h+3+p", 3));  // no VIB: encoder_3's trunk is 6 wide, not 12
+  const std::string wrong = error_of([&] { import_agent(other, dir); });
+  EXPECT_NE(wrong.find("encoder_3.trunk.0.weight"), std::string::npos) << wrong;
+  fs::remove(dir + "/actor.policy.2.bias.npy");
+  const std::string missing = error_of([&] { import_agent(b, dir); });
+  EXPECT_NE(missing.find("actor.policy.2.bias"), std::string::npos) << missing;
+}
+
+TEST(Interchange, BatchRoundTripGivesTheSameUpdate) {
+  const std::string dir = temp_dir("batch");
+  const AgentConfig cfg = tiny("h+3+p+vib3", 3);
+  Agent a(cfg), b(cfg);
+  auto replay = random_replay(cfg, dir + "/replay.bin");
+  Rng rng(1, 2);
+  a.gather(*replay, rng, 11);
+  export_agent(a, dir);
+  export_batch(a, dir, 1234, 11);
+  const BatchIndex bi = import_batch(b, dir);
+  EXPECT_EQ(bi.step, 1234);
+  EXPECT_EQ(bi.update_index, 11);
+  const learn::UpdateMetrics ma = a.update_from_batch(1234, 11);
+  const learn::UpdateMetrics mb = b.update_from_batch(bi.step, bi.update_index);
+  EXPECT_EQ(ma.critic_loss, mb.critic_loss);
+  EXPECT_EQ(ma.actor_loss, mb.actor_loss);
+  EXPECT_EQ(all_params(a), all_params(b));
+  // The noise files hold N(0, 1) draws of the documented shapes.
+  const NpyArray eps = read_npy(dir + "/noise.vib_obs_3.npy");
+  EXPECT_EQ(eps.shape, (std::vector<int64_t>{5, 6}));
+  EXPECT_FALSE(fs::exists(dir + "/noise.vib_obs_h.npy"));  // camera h has no VIB
+  EXPECT_EQ(read_npy(dir + "/batch.obs_h.npy").shape, (std::vector<int64_t>{5, 9, 24, 24}));
+}
+
+// ---- golden -----------------------------------------------------------------------------------
+
+namespace {
+
+const std::string kGolden = std::string(HANDS_SOURCE_DIR) + "/tests/data/golden/";
+
+struct Worst {
+  double err = 0;
+  std::string where;
+  void see(double e, const std::string& w) {
+    if (e > err) {
+      err = e;
+      where = w;
+    }
+  }
+};
+
+void check_golden(const std::string& name) {
+  const std::string in = kGolden + name + "/input", ex = kGolden + name + "/expected";
+  Agent agent(read_agent_config(in));
+  import_agent(agent, in);
+  const BatchIndex bi = import_batch(agent, in);
+  const learn::UpdateMetrics m = agent.update_from_batch(bi.step, bi.update_index);
+  const double lr = agent.config().lr;
+
+  // Tolerances. Both sides compute in float32 but sum in different orders (our tiled / chunked
+  // kernels against PyTorch's), so values agree to a few float32 ulps of the largest terms summed:
+  // - losses: relative 1e-5 (they are sums of at most a few hundred products);
+  // - gradients: 1e-5 of the tensor's largest |gradient| (accumulation over batch and pixels
+  //   amplifies the per-term rounding), plus 1e-9 absolute;
+  // - parameters after one Adam step from zero moments: the step is lr * g / (|g| + eps), about
+  //   +-lr whatever |g|, so gradient errors barely move it; what remains is float32 rounding of
+  //   the parameter and of the target's soft update: 2.5e-7 absolute (two ulps at |p| = 1, a
+  //   quarter of a percent of the step). An element whose gradient is at the rounding floor
+  //   (|g| within the gradient tolerance of zero) may step either way and is allowed 2 lr; the
+  //   test reports how many did (none in the committed cases).
+  // Measured (reference, AVX2 and AVX-512 kernels): losses <= 8e-7 relative, gradients <= 3e-6
+  // of the tensor's max, parameters <= 4e-9.
+  const NpyArray losses_file = read_npy(ex + "/losses.npy");
+  const std::vector<float> want = losses_file.f32("losses");
+  ASSERT_EQ(want.size(), 7u);
+  const double got[7] = {m.critic_loss, m.actor_loss, m.q_mean, m.target_mean, m.kl, m.kl_weighted, m.l2};
+  const char* loss_names[7] = {"critic_loss", "actor_loss", "q_mean", "target_mean", "kl", "kl_weighted", "l2"};
+  Worst loss_err;
+  for (int i = 0; i < 7; ++i) {
+    const double tol = 1e-5 * std::fabs(want[i]) + 1e-6;
+    EXPECT_NEAR(got[i], want[i], tol) << name << " " << loss_names[i];
+    loss_err.see(std::fabs(got[i] - want[i]) / (std::fabs(want[i]) + 1e-6), loss_names[i]);
+  }
+
+  Worst param_err, grad_err;
+  int floor_steps = 0;
+  for (const TensorRef& t : agent_tensors(agent)) {
+    const std::vector<float> p = to_torch(agent, t);
+    const std::vector<float> p_want = read_npy(ex + "/" + t.name + ".npy").f32(t.name);
+    ASSERT_EQ(p.size(), p_want.size()) << t.name;
+    std::vector<float> g_want(p.size(), 1.0f);
+    double g_tol = 0;
+    const bool has_grad = t.name.rfind("critic_target.", 0) != 0;
+    if (has_grad) {
+      const std::vector<float> g = to_torch(agent, t, true);
+      g_want = read_npy(ex + "/grad." + t.name + ".npy").f32(t.name);
+      double g_max = 0;
+      for (float v : g_want) g_max = std::max(g_max, double(std::fabs(v)));
+      g_tol = 1e-5 * g_max + 1e-9;
+      for (size_t i = 0; i < g.size(); ++i) {
+        const double e = std::fabs(double(g[i]) - g_want[i]);
+        ASSERT_LE(e, g_tol) << name << " grad " << t.name << "[" << i << "] " << g[i] << " vs " << g_want[i];
+        grad_err.see(e / (g_max + 1e-30), t.name);
+      }
+    }
+    for (size_t i = 0; i < p.size(); ++i) {
+      const bool at_floor = has_grad && std::fabs(g_want[i]) <= g_tol;
+      const double e = std::fabs(double(p[i]) - p_want[i]);
+      if (at_floor) {
+        floor_steps += e > 2.5e-7;
+        ASSERT_LE(e, 2 * lr + 1e-6) << name << " " << t.name << "[" << i << "]";
+      } else {
+        ASSERT_LE(e, 2.5e-7) << name << " " << t.name << "[" << i << "] " << p[i] << " vs " << p_want[i];
+        param_err.see(e, t.name);
+      }
+    }
+  }
+  std::printf("%s: max loss rel err %.2e (%s), max param abs err %.2e (%s), max grad err %.2e of the "
+              "tensor's max (%s), %d elements at the gradient floor stepped apart\n",
+              name.c_str(), loss_err.err, loss_err.where.c_str(), param_err.err, param_err.where.c_str(),
+              grad_err.err, grad_err.where.c_str(), floor_steps);
+}
+
+}  // namespace
+
+TEST(Golden, Plain) { check_golden("h+3+p"); }
+TEST(Golden, Vib3) { check_golden("h+3+p+vib3"); }
+TEST(Golden, L2) { check_golden("h+3+p+l2"); }
+
+}  // namespace hands::tools

@@ -1,0 +1,116 @@
+// `hands export`: an agent's parameters and one sampled update batch as .npy files in PyTorch's
+// layout (tools/interchange.hpp), for the PyTorch reference (tools/golden/drqv2_update.py).
+// The agent is built from scratch from the preset and size keys and its batch is drawn from a
+// replay of random frames, proprioception, actions and rewards.
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+
+#include "core/error.hpp"
+#include "tools/commands.hpp"
+#include "tools/interchange.hpp"
+
+namespace hands::tools {
+
+namespace {
+
+namespace fs = std::filesystem;
+
+Args export_args() {
+  return Args("export", "Writes an agent's parameters and one sampled update batch as .npy files.",
+              {ArgSpec::string("out", "", "output directory (required)"),
+               ArgSpec::choice("agent", "h+3+p+vib3", learn::agent_preset_names(), "agent preset"),
+               ArgSpec::string("task", "button-press", "task whose regularisation weights the preset uses"),
+               ArgSpec::real("beta", -1, -1, 1e9, "override every VIB weight (-1: the preset's)"),
+               ArgSpec::real("l2_alpha", -1, -1, 1e12, "override the l2 weight (-1: the preset's)"),
+               ArgSpec::integer("size", 84, 8, 512, "image height and width"),
+               ArgSpec::integer("feature_dim", 50, 1, 4096, "trunk features per camera"),
+               ArgSpec::integer("hidden", 1024, 1, 8192, "actor and critic hidden width"),
+               ArgSpec::integer("filters", 32, 1, 512, "encoder filters"),
+               ArgSpec::integer("encoder_layers", 4, 1, 8, "encoder conv layers"),
+               ArgSpec::integer("batch", 256, 1, 4096, "transitions in the batch"),
+               ArgSpec::integer("proprio_dim", 4, 1, 64, "proprioception per frame"),
+               ArgSpec::integer("action_dim", 4, 1, 16, "action dimension"),
+               ArgSpec::integer("seed", 1, 0, int64_t{1} << 40, "agent and replay seed"),
+               ArgSpec::integer("step", 200000, 0, int64_t{1} << 40, "agent step (sets the policy std)"),
+               ArgSpec::integer("update_index", 0, 0, int64_t{1} << 40, "names the update's random streams"),
+               ArgSpec::real("actor_gain", 1, 0, 1e6,
+                             "scales the actor's output layer (> 1 saturates the tanh so that tests reach "
+                             "the policy sample's clamp)")});
+}
+
+// A replay of two envs with uniformly random frames, proprioception, actions and rewards (with
+// an episode boundary), enough for any batch to be drawn.
+std::unique_ptr<learn::Replay> random_replay(const learn::AgentConfig& a, const std::string& path, uint64_t seed) {
+  learn::ReplayConfig c;
+  c.capacity = 200;
+  c.num_envs = 2;
+  c.cameras = static_cast<int>(a.spec.cameras.size());
+  c.height = a.height;
+  c.width = a.width;
+  c.proprio_dim = a.proprio_dim;
+  c.action_dim = a.action_dim;
+  c.frame_stack = a.frame_stack;
+  auto r = std::make_unique<learn::Replay>(c, path);
+  Rng rng(seed, 0x45585054ull);
+  std::vector<uint8_t> frames(static_cast<size_t>(2) * std::max(c.cameras, 1) * 3 * c.height * c.width);
+  std::vector<float> p(2 * static_cast<size_t>(c.proprio_dim)), act(2 * static_cast<size_t>(c.action_dim)), rew(2);
+  for (int t = 0; t < 30; ++t) {
+    for (auto& v : frames) v = static_cast<uint8_t>(rng.below(256));
+    for (auto& v : p) v = rng.uniform() - 0.5f;
+    for (auto& v : act) v = 2 * rng.uniform() - 1;
+    for (auto& v : rew) v = 10 * rng.uniform();
+    const uint8_t first[2] = {uint8_t(t == 0 || t == 17), uint8_t(t == 0)};
+    r->add(frames.data(), p.data(), act.data(), rew.data(), first);
+  }
+  return r;
+}
+
+int run(const Args& a) {
+  const std::string out = a.get_string("out");
+  if (out.empty()) throw ArgError("out", "required: the directory to write");
+  learn::AgentConfig c;
+  c.spec = learn::agent_preset(a.get_string("agent"), learn::task_regularisers(a.get_string("task")));
+  if (a.get_float("beta") >= 0) {
+    for (float& b : c.spec.vib_beta) b = b >= 0 ? static_cast<float>(a.get_float("beta")) : b;
+  }
+  if (a.get_float("l2_alpha") >= 0 && c.spec.l2_from >= 0) c.spec.l2_alpha = static_cast<float>(a.get_float("l2_alpha"));
+  c.height = c.width = static_cast<int>(a.get_int("size"));
+  c.feature_dim = static_cast<int>(a.get_int("feature_dim"));
+  c.hidden = static_cast<int>(a.get_int("hidden"));
+  c.filters = static_cast<int>(a.get_int("filters"));
+  c.encoder_layers = static_cast<int>(a.get_int("encoder_layers"));
+  c.batch = static_cast<int>(a.get_int("batch"));
+  c.proprio_dim = static_cast<int>(a.get_int("proprio_dim"));
+  c.action_dim = static_cast<int>(a.get_int("action_dim"));
+  c.max_act_batch = 1;
+  c.seed = static_cast<uint64_t>(a.get_int("seed"));
+  learn::Agent agent(c);
+  {
+    const learn::Linear& out_layer = agent.actor().layer(2);
+    float* w = agent.stores()[static_cast<size_t>(agent.num_cameras())]->param(out_layer.w);
+    for (int i = 0; i < out_layer.in * out_layer.out; ++i) w[i] *= static_cast<float>(a.get_float("actor_gain"));
+  }
+
+  fs::create_directories(out);
+  const std::string replay_path = (fs::path(out) / "replay.tmp").string();
+  {
+    auto replay = random_replay(c, replay_path, c.seed);
+    Rng rng(c.seed, 0x42415443ull);
+    agent.gather(*replay, rng, a.get_int("update_index"));
+  }
+  fs::remove(replay_path);
+  export_agent(agent, out);
+  export_batch(agent, out, a.get_int("step"), a.get_int("update_index"));
+  std::printf("wrote %s: %zu tensors and one batch of %d\n", out.c_str(), agent_tensors(agent).size(), c.batch);
+  return 0;
+}
+
+}  // namespace
+
+Command command_export() {
+  return {"export", "write an agent's parameters and one update batch as .npy files (PyTorch layout)",
+          export_args, run};
+}
+
+}  // namespace hands::tools

@@ -1,0 +1,64 @@
+// The agent's parameters and one gathered update batch as .npy files in PyTorch's layout and
+// naming, so an independent PyTorch implementation (tools/golden/drqv2_update.py) can load them,
+// and so `hands train init=DIR` can start from parameters made elsewhere.
+//
+// A parameter directory holds one <name>.npy (float32) per tensor plus manifest.json (each file,
+// its shape and dtype, and the agent config). Names follow a PyTorch module tree:
+//   encoder_<cam>.convs.<2l>.weight (Cout, Cin, 3, 3), .bias (Cout)     (Sequential with ReLUs)
+//   encoder_<cam>.trunk.0.weight (W, in), .bias; trunk.1.weight / .bias  (Linear, LayerNorm)
+//   actor.policy.{0,2,4}.weight / .bias;  critic.Q1.{0,2,4}..., critic.Q2...; critic_target...
+// <cam> is h, 3 or 3p (for 3'). Our encoder flattens channels-last (y, x, f); PyTorch flattens
+// (f, y, x), so the trunk's input columns are permuted on the way out and back.
+//
+// A batch directory adds batch.json (step, update index, std, clip, seed) and the update's inputs:
+//   batch.obs_<cam>.npy, batch.next_obs_<cam>.npy  (B, 3 F, H, W) uint8, augmented
+//   batch.p_obs.npy, batch.p_next.npy (B, F * P); batch.action.npy (B, A); batch.reward.npy (B);
+//   batch.discount.npy ()
+//   noise.vib_obs_<cam>.npy, noise.vib_next_<cam>.npy (B, feature) for VIB cameras;
+//   noise.target.npy, noise.actor.npy (B, A): the standard normals of the two policy samples.
+#pragma once
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "learn/agents/drqv2.hpp"
+
+namespace hands::tools {
+
+// One parameter tensor of the agent: where it lives and how PyTorch sees it.
+struct TensorRef {
+  enum class Layout { Plain, Conv, TrunkWeight };
+  std::string name;              // PyTorch name, e.g. "critic.Q1.0.weight"
+  int store = 0;                 // index into agent.stores()
+  size_t offset = 0;             // into the store's buffers
+  std::vector<int64_t> shape;    // PyTorch's shape
+  Layout layout = Layout::Plain;
+  int cin = 0, cout = 0;         // Conv: ours (3, 3, Cin, Cout)
+  int oh = 0, ow = 0, maps = 0;  // TrunkWeight: the last conv's output (OH, OW, maps)
+};
+std::vector<TensorRef> agent_tensors(learn::Agent& agent);
+
+// A tensor's values in PyTorch's layout, read from the store's parameters (or gradients), and the
+// inverse.
+std::vector<float> to_torch(learn::Agent& agent, const TensorRef& t, bool grad = false);
+void from_torch(learn::Agent& agent, const TensorRef& t, const float* torch_values);
+
+// Writes every tensor and manifest.json into `dir` (created if missing).
+void export_agent(learn::Agent& agent, const std::string& dir);
+// Reads every tensor of `dir` into the agent's parameters (the Adam state is left alone); throws
+// hands::Error naming the tensor on a missing file or a wrong shape.
+void import_agent(learn::Agent& agent, const std::string& dir);
+// The agent config recorded in `dir`/manifest.json.
+learn::AgentConfig read_agent_config(const std::string& dir);
+
+// After agent.gather(...): the batch's inputs and the exact Gaussian noise update_from_batch(step,
+// update_index) will draw, into `dir`.
+void export_batch(learn::Agent& agent, const std::string& dir, int64_t step, int64_t update_index);
+// The inverse: fills the agent's batch from `dir` and returns its (step, update index). The noise
+// files are not read back: the agent redraws the same values from its streams.
+struct BatchIndex {
+  int64_t step = 0, update_index = 0;
+};
+BatchIndex import_batch(learn::Agent& agent, const std::string& dir);
+
+}  // namespace hands::tools
