@@ -1,0 +1,149 @@
+// The learner end to end: DrQ-v2 updates/s at batch 256 (84 x 84, the paper's sizes) for h+p,
+// h+3+p and h+3+p+vib3, next to the rate the update's FLOP count allows at the FMA peak measured
+// in the same run; batched acting (actor forward for N envs); and training frames/s end to end.
+//
+//   bench_update --benchmark_repetitions=3 --benchmark_report_aggregates_only=true
+//                --benchmark_out=update.json --benchmark_out_format=json
+// HANDS_BENCH_BATCH=<n> changes the update batch (default 256).
+//
+// Counters: updates_per_s; GFLOPS (update FLOPs x rate); peak_GFLOPS (FMA peak of the ISA in
+// use on the same threads, measured just before); bound_updates_per_s = peak / FLOPs per update;
+// pct_of_bound = updates_per_s / bound.
+#include <benchmark/benchmark.h>
+#include <tbb/parallel_for.h>
+
+#include <chrono>
+#include <cstdlib>
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "core/args.hpp"
+#include "core/rng.hpp"
+#include "core/threads.hpp"
+#include "core/timer.hpp"
+#include "learn/agents/drqv2.hpp"
+#include "learn/kernels/kernels.hpp"
+#include "learn/replay/replay.hpp"
+#include "tools/train.hpp"
+
+namespace {
+
+namespace fs = std::filesystem;
+using hands::learn::Agent;
+using hands::learn::AgentConfig;
+
+int bench_batch() {
+  const char* env = std::getenv("HANDS_BENCH_BATCH");
+  return env && *env ? std::atoi(env) : 256;
+}
+
+// GFLOP/s of the FMA peak microkernel of the process's ISA on `threads` oneTBB workers.
+double fma_peak(int threads) {
+  const auto& k = hands::kernels::table();
+  std::vector<double> flops(static_cast<size_t>(threads));
+  hands::Stopwatch w;
+  tbb::parallel_for(0, threads, [&](int t) { flops[static_cast<size_t>(t)] = k.fma_peak(20'000'000); },
+                    tbb::simple_partitioner());
+  const double s = w.seconds();
+  double total = 0;
+  for (double f : flops) total += f;
+  return total / s * 1e-9;
+}
+
+// A replay of 2 envs with random frames and rewards, enough for any batch.
+std::unique_ptr<hands::learn::Replay> random_replay(const AgentConfig& a) {
+  hands::learn::ReplayConfig c;
+  c.capacity = 2 * 300;
+  c.num_envs = 2;
+  c.cameras = static_cast<int>(a.spec.cameras.size());
+  c.height = a.height;
+  c.width = a.width;
+  auto r = std::make_unique<hands::learn::Replay>(c, (fs::temp_directory_path() / "hands_bench_update.bin").string());
+  hands::Rng rng(1, 1);
+  std::vector<uint8_t> frames(static_cast<size_t>(2) * std::max(c.cameras, 1) * 3 * c.height * c.width);
+  std::vector<float> p(8), act(8), rew(2);
+  for (int t = 0; t < 300; ++t) {
+    for (auto& v : frames) v = static_cast<uint8_t>(rng.below(256));
+    for (auto& v : p) v = rng.uniform();
+    for (auto& v : act) v = 2 * rng.uniform() - 1;
+    for (auto& v : rew) v = 10 * rng.uniform();
+    const uint8_t first[2] = {uint8_t(t % 100 == 0), uint8_t(t % 100 == 0)};
+    r->add(frames.data(), p.data(), act.data(), rew.data(), first);
+  }
+  return r;
+}
+
+const char* kPresets[] = {"h+p", "h+3+p", "h+3+p+vib3"};
+
+void BM_Update(benchmark::State& state) {
+  const int threads = static_cast<int>(state.range(1));
+  hands::ThreadLimit limit(threads);
+  AgentConfig cfg;
+  cfg.spec = hands::learn::agent_preset(kPresets[state.range(0)], hands::learn::task_regularisers("soccer"));
+  cfg.batch = bench_batch();
+  Agent agent(cfg);
+  auto replay = random_replay(cfg);
+  hands::Rng rng(2, 2);
+  const double peak = fma_peak(threads);
+  int64_t updates = 0;
+  for (auto _ : state) {
+    agent.update(*replay, rng, 100000, updates);
+    ++updates;
+  }
+  state.SetLabel(std::string(kPresets[state.range(0)]) + " " + hands::kernels::isa_name(hands::kernels::table().isa));
+  using benchmark::Counter;
+  const double flops = agent.update_flops();
+  state.counters["updates_per_s"] = Counter(double(updates), Counter::kIsRate);
+  state.counters["GFLOPS"] = Counter(double(updates) * flops * 1e-9, Counter::kIsRate);
+  state.counters["peak_GFLOPS"] = peak;
+  state.counters["GFLOP_per_update"] = flops * 1e-9;
+  state.counters["bound_updates_per_s"] = peak / (flops * 1e-9);
+}
+
+// Batched acting: one actor forward (encoders + trunk + policy) for N envs on their stacks.
+void BM_Act(benchmark::State& state) {
+  const int n = static_cast<int>(state.range(0));
+  hands::ThreadLimit limit(2);
+  AgentConfig cfg;
+  cfg.spec = hands::learn::agent_preset("h+3+p+vib3", hands::learn::task_regularisers("soccer"));
+  cfg.max_act_batch = n;
+  Agent agent(cfg);
+  const size_t frame = 3 * 84 * 84;
+  std::vector<uint8_t> frames(static_cast<size_t>(n) * 2 * 3 * frame, 77);
+  std::vector<const uint8_t*> ptrs(static_cast<size_t>(n) * 2 * 3);
+  for (size_t i = 0; i < ptrs.size(); ++i) ptrs[i] = frames.data() + i * frame;
+  std::vector<float> proprio(static_cast<size_t>(n) * 12, 0.1f), actions(static_cast<size_t>(n) * 4);
+  uint64_t counter = 0;
+  for (auto _ : state) {
+    agent.act(actions.data(), ptrs.data(), proprio.data(), n, 1000, false, counter++);
+    benchmark::DoNotOptimize(actions.data());
+  }
+  state.counters["env_actions_per_s"] = benchmark::Counter(double(n) * double(counter), benchmark::Counter::kIsRate);
+}
+
+// `hands train` end to end at the paper's sizes (84 x 84, batch HANDS_BENCH_BATCH, hidden 1024)
+// for h+3+p+vib3 over 400 seed frames and 400 learning frames (100 updates).
+void BM_TrainFrames(benchmark::State& state) {
+  const std::string dir = (fs::temp_directory_path() / "hands_bench_train").string();
+  double frames = 0;
+  for (auto _ : state) {
+    fs::remove_all(dir);
+    hands::Args a = hands::tools::train_args();
+    a.parse({"task=button-press", "agent=h+3+p+vib3", "frames=800", "seed_frames=400",
+             "eval_every=100000", "eval_episodes=1", "envs=" + std::to_string(state.range(0)),
+             "batch=" + std::to_string(bench_batch()), "replay_capacity=4000", "run_dir=" + dir});
+    hands::tools::train(a);
+    frames += 800;
+  }
+  state.counters["frames_per_s"] = benchmark::Counter(frames, benchmark::Counter::kIsRate);
+}
+
+BENCHMARK(BM_Update)->ArgNames({"preset", "threads"})->ArgsProduct({{0, 1, 2}, {2}})->Unit(benchmark::kMillisecond)->MinTime(5.0)->UseRealTime();
+BENCHMARK(BM_Act)->ArgName("envs")->Arg(8)->Arg(32)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_TrainFrames)->ArgName("envs")->Arg(8)->Iterations(1)->Unit(benchmark::kSecond)->UseRealTime();
+
+}  // namespace
+
+BENCHMARK_MAIN();
