@@ -456,6 +456,11 @@ double Agent::critic_loss_backward(int64_t update_index, UpdateMetrics& m) {
 }
 
 void Agent::update_actor(int64_t step, int64_t update_index, UpdateMetrics& m) {
+  actor_loss_backward(step, update_index, m);
+  actor_ps_.adam_step(kn::AdamConfig{config_.lr, 0.9, 0.999, 1e-8});
+}
+
+double Agent::actor_loss_backward(int64_t step, int64_t update_index, UpdateMetrics& m) {
   Batch& b = *batch_;
   const int B = b.n, A = config_.action_dim, R = repr_dim_;
   // -min(Q1, Q2)(z.detach(), a), a = mu(z) + clip(N(0, s^2), +-0.3) (straight-through clamp);
@@ -489,7 +494,7 @@ void Agent::update_actor(int64_t step, int64_t update_index, UpdateMetrics& m) {
   kn::tanh_backward(da.data(), da.data(), b.mu.data(), da.size());
   actor_ps_.zero_grad();
   actor_->backward(actor_ps_, *b.actor_acts, da.data(), nullptr);
-  actor_ps_.adam_step(kn::AdamConfig{config_.lr, 0.9, 0.999, 1e-8});
+  return m.actor_loss;
 }
 
 // ---- acting -------------------------------------------------------------------------------------

@@ -96,6 +96,9 @@ class Agent {
   // stores, without an optimiser step: what the gradient check differentiates.
   void critic_target(int64_t step, int64_t update_index, UpdateMetrics& m);
   double critic_loss_backward(int64_t update_index, UpdateMetrics& m);
+  // The actor objective -mean min(Q1, Q2)(z, a(mu)) on the batch's representation and its
+  // gradient in the actor's store (no optimiser step).
+  double actor_loss_backward(int64_t step, int64_t update_index, UpdateMetrics& m);
   Batch& batch() { return *batch_; }
 
   // For export / import (tools/interchange): the layers (offsets into stores()), the gathered

@@ -55,8 +55,10 @@ std::unique_ptr<Replay> random_replay(const AgentConfig& a, const char* name) {
 }
 
 // Checks d objective / d theta at a few coordinates of every store against central differences.
-void check_critic_gradient(const std::string& preset) {
+void check_critic_gradient(const std::string& preset, int hidden = 16, int batch = 5) {
   AgentConfig cfg = tiny(preset);
+  cfg.hidden = hidden;
+  cfg.batch = batch;
   Agent agent(cfg);
   auto replay = random_replay(cfg, ("hands_agent_fd_" + std::to_string(std::hash<std::string>()(preset)) + ".bin").c_str());
   Rng rng(7, 7);
@@ -123,6 +125,57 @@ TEST(Agent, CriticGradientPlain) { check_critic_gradient("h+3+p"); }
 TEST(Agent, CriticGradientWithBothVibs) { check_critic_gradient("h+3+p+vibh+vib3"); }
 TEST(Agent, CriticGradientWithL2) { check_critic_gradient("h+3+p+l2"); }
 TEST(Agent, CriticGradientProprioOnly) { check_critic_gradient("p"); }
+// Sizes past the kernels' register tiles, as training uses.
+TEST(Agent, CriticGradientWideLayers) { check_critic_gradient("p", 256, 64); }
+
+// The actor objective against central differences (after a critic step so Q depends on a).
+void check_actor_gradient(const std::string& preset, int hidden, int batch) {
+  AgentConfig cfg = tiny(preset);
+  cfg.hidden = hidden;
+  cfg.batch = batch;
+  Agent agent(cfg);
+  auto replay = random_replay(cfg, "hands_agent_actor_fd.bin");
+  Rng rng(7, 7);
+  agent.gather(*replay, rng, 0);
+  agent.update_from_batch(1000, 0);
+  UpdateMetrics m;
+  agent.critic_target(1000, 1, m);
+  agent.critic_loss_backward(1, m);  // fills the batch's representation
+  auto objective = [&] {
+    UpdateMetrics mm;
+    return agent.actor_loss_backward(1000, 1, mm);
+  };
+  objective();
+  ParamStore& ps = *agent.stores()[agent.stores().size() - 3];
+  std::vector<float> g(ps.grads(), ps.grads() + ps.size());
+  std::vector<size_t> order(ps.size());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::partial_sort(order.begin(), order.begin() + 20, order.end(),
+                    [&](size_t a, size_t b) { return std::fabs(g[a]) > std::fabs(g[b]); });
+  int compared = 0;
+  for (int j = 0; j < 20; ++j) {
+    const size_t i = order[j];
+    float& p = ps.params()[i];
+    const float p0 = p;
+    double fd[2];
+    const float hs[2] = {2e-3f, 1e-3f};
+    for (int h = 0; h < 2; ++h) {
+      p = p0 + hs[h];
+      const double up = objective();
+      p = p0 - hs[h];
+      const double down = objective();
+      fd[h] = (up - down) / (2.0 * hs[h]);
+    }
+    p = p0;
+    if (std::fabs(fd[0] - fd[1]) > 0.01 * std::fabs(fd[1]) + 1e-4) continue;
+    EXPECT_NEAR(g[i], fd[1], 0.03 * std::fabs(fd[1]) + 2e-4) << preset << " actor index " << i;
+    ++compared;
+  }
+  EXPECT_GT(compared, 10);
+}
+
+TEST(Agent, ActorGradient) { check_actor_gradient("h+3+p+vib3", 16, 5); }
+TEST(Agent, ActorGradientWideLayers) { check_actor_gradient("p", 256, 64); }
 
 TEST(Agent, UpdatesAreIdenticalForOneAndTwoThreads) {
   std::vector<float> params[2];
