@@ -175,7 +175,7 @@ TEST(Atlas, CullingAndStaticLayerKeepImagesOfRealScene) {
   }
   std::vector<int> cams;
   for (int c = 0; c < model->ncam; ++c) cams.push_back(c);
-  for (int w : {84, 120}) {
+  for (int w : {84, 120, 90}) {  // 90: grid rows of 360 px in a 368-px buffer
     AtlasConfig on;
     on.width = w;
     AtlasConfig off = on;
