@@ -1,14 +1,20 @@
 // `hands export`: an agent's parameters and one sampled update batch as .npy files in PyTorch's
 // layout (tools/interchange.hpp), for the PyTorch reference (tools/golden/drqv2_update.py).
-// The agent is built from scratch from the preset and size keys and its batch is drawn from a
-// replay of random frames, proprioception, actions and rewards.
+// The agent is either a trainer run's (run=DIR: its config.txt rebuilds the agent as `hands train`
+// does, checkpoint.bin's agent section fills it, the batch comes from the run's replay) or built
+// from scratch from the preset and size keys, with its batch drawn from a replay of random frames,
+// proprioception, actions and rewards.
 #include <cstdio>
 #include <filesystem>
 #include <memory>
 
+#include "core/checkpoint.hpp"
 #include "core/error.hpp"
+#include "core/files.hpp"
+#include "envs/task.hpp"
 #include "tools/commands.hpp"
 #include "tools/interchange.hpp"
+#include "tools/train.hpp"
 
 namespace hands::tools {
 
@@ -19,6 +25,8 @@ namespace fs = std::filesystem;
 Args export_args() {
   return Args("export", "Writes an agent's parameters and one sampled update batch as .npy files.",
               {ArgSpec::string("out", "", "output directory (required)"),
+               ArgSpec::string("run", "", "a `hands train` run directory to export (the keys below "
+                               "up to seed are then the run's)"),
                ArgSpec::choice("agent", "h+3+p+vib3", learn::agent_preset_names(), "agent preset"),
                ArgSpec::string("task", "button-press", "task whose regularisation weights the preset uses"),
                ArgSpec::real("beta", -1, -1, 1e9, "override every VIB weight (-1: the preset's)"),
@@ -66,9 +74,86 @@ std::unique_ptr<learn::Replay> random_replay(const learn::AgentConfig& a, const 
   return r;
 }
 
+// The trainer run in `dir`: an agent as `hands train` builds it (tools/train.cpp) with the
+// checkpoint's parameters and Adam state, and the run's replay with the checkpoint's cursors.
+// A layout that differs from the checkpoint's is refused by its length checks.
+struct RunState {
+  std::unique_ptr<learn::Agent> agent;
+  std::unique_ptr<learn::Replay> replay;
+};
+RunState load_run(const std::string& dir) {
+  Args t = train_args();
+  std::vector<std::string> words;
+  const std::string text = read_file((fs::path(dir) / "config.txt").string());
+  for (size_t at = 0; at < text.size();) {
+    const size_t end = std::min(text.find('\n', at), text.size());
+    if (end > at) words.push_back(text.substr(at, end - at));
+    at = end + 1;
+  }
+  t.parse(words);
+  const std::string task = t.get_string("task");
+  const envs::TaskInfo info = envs::make_task(task)->info();
+  learn::AgentConfig c;
+  c.spec = learn::agent_preset(t.get_string("agent"), learn::task_regularisers(task));
+  c.height = c.width = static_cast<int>(t.get_int("size"));
+  c.proprio_dim = info.proprio_dim;
+  c.action_dim = info.action_dim;
+  c.feature_dim = static_cast<int>(t.get_int("feature_dim"));
+  c.hidden = static_cast<int>(t.get_int("hidden"));
+  c.encoder_layers = static_cast<int>(t.get_int("encoder_layers"));
+  c.batch = static_cast<int>(t.get_int("batch"));
+  c.lr = t.get_float("lr");
+  c.std_steps = t.get_int("std_steps");
+  c.max_act_batch = 1;
+  c.seed = static_cast<uint64_t>(t.get_int("seed"));
+  RunState r;
+  r.agent = std::make_unique<learn::Agent>(c);
+
+  const std::string path = (fs::path(dir) / "checkpoint.bin").string();
+  const CheckpointFile ck = CheckpointFile::read(path);
+  {
+    ByteReader rd(ck.get("agent"), path + " [agent]");
+    for (learn::ParamStore* ps : r.agent->stores()) {
+      ps->set_step(rd.get<int64_t>());
+      rd.get_array(ps->params(), ps->size());
+      rd.get_array(ps->adam_m(), ps->size());
+      rd.get_array(ps->adam_v(), ps->size());
+    }
+    if (!rd.done()) throw Error(path + ": agent section has extra data (another agent?)");
+  }
+  learn::ReplayConfig rc;
+  rc.capacity = t.get_int("replay_capacity");
+  if (rc.capacity == 0) {
+    rc.capacity = (task == "handle-press-side" || task == "button-press" || task == "reach-hard") ? 100000 : 400000;
+  }
+  rc.num_envs = static_cast<int>(t.get_int("envs"));
+  rc.cameras = static_cast<int>(c.spec.cameras.size());
+  rc.height = rc.width = c.height;
+  rc.proprio_dim = c.proprio_dim;
+  rc.action_dim = c.action_dim;
+  r.replay = std::make_unique<learn::Replay>(rc, (fs::path(dir) / "replay.bin").string(), true);
+  ByteReader rd(ck.get("replay"), path + " [replay]");
+  learn::Replay::State st;
+  st.written = rd.get_vector<int64_t>();
+  st.episode_start = rd.get_vector<int64_t>();
+  r.replay->restore(st);
+  return r;
+}
+
 int run(const Args& a) {
   const std::string out = a.get_string("out");
   if (out.empty()) throw ArgError("out", "required: the directory to write");
+  if (!a.get_string("run").empty()) {
+    RunState r = load_run(a.get_string("run"));
+    if (r.replay->size() < 1) throw Error(a.get_string("run") + ": the replay holds no transition yet");
+    Rng rng(r.agent->config().seed, 0x42415443ull);
+    r.agent->gather(*r.replay, rng, a.get_int("update_index"));
+    export_agent(*r.agent, out);
+    export_batch(*r.agent, out, a.get_int("step"), a.get_int("update_index"));
+    std::printf("wrote %s: %s's %zu tensors and one batch of %d from its replay\n", out.c_str(),
+                a.get_string("run").c_str(), agent_tensors(*r.agent).size(), r.agent->config().batch);
+    return 0;
+  }
   learn::AgentConfig c;
   c.spec = learn::agent_preset(a.get_string("agent"), learn::task_regularisers(a.get_string("task")));
   if (a.get_float("beta") >= 0) {

@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -199,8 +200,9 @@ struct Worst {
   }
 };
 
-void check_golden(const std::string& name) {
-  const std::string in = kGolden + name + "/input", ex = kGolden + name + "/expected";
+// `dir` holds input/ (from `hands export`) and expected/ (from drqv2_update.py); `name` labels it.
+void check_golden(const std::string& dir, const std::string& name) {
+  const std::string in = dir + "/input", ex = dir + "/expected";
   Agent agent(read_agent_config(in));
   import_agent(agent, in);
   const BatchIndex bi = import_batch(agent, in);
@@ -273,8 +275,16 @@ void check_golden(const std::string& name) {
 
 }  // namespace
 
-TEST(Golden, Plain) { check_golden("h+3+p"); }
-TEST(Golden, Vib3) { check_golden("h+3+p+vib3"); }
-TEST(Golden, L2) { check_golden("h+3+p+l2"); }
+TEST(Golden, Plain) { check_golden(kGolden + "h+3+p", "h+3+p"); }
+TEST(Golden, Vib3) { check_golden(kGolden + "h+3+p+vib3", "h+3+p+vib3"); }
+TEST(Golden, L2) { check_golden(kGolden + "h+3+p+l2", "h+3+p+l2"); }
+
+// Any other case, e.g. a trainer run's agent and batch (`hands export run=RUN out=D/input`, then
+// drqv2_update.py D/input D/expected): HANDS_GOLDEN_CASE=D.
+TEST(Golden, FromEnvironment) {
+  const char* dir = std::getenv("HANDS_GOLDEN_CASE");
+  if (!dir) GTEST_SKIP() << "HANDS_GOLDEN_CASE not set";
+  check_golden(dir, dir);
+}
 
 }  // namespace hands::tools

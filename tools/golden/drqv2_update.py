@@ -11,7 +11,9 @@ one augmented batch + batch.json, and the exact standard normals the C++ update 
 with one Adam per encoder and one each for actor and critic (lr from the manifest, betas 0.9 /
 0.999, eps 1e-8), and writes into OUT: every parameter after the update (same names as the
 input), `grad.<name>.npy` for the gradients left in the encoders, actor and critic, and
-`losses.npy` = [critic_loss, actor_loss, q_mean, target_mean, kl, kl_weighted, l2].
+`losses.npy` = [critic_loss, actor_loss, q_mean, target_mean, kl, kl_weighted, l2]. It warns
+when some ReLU input lies within 1e-5 of zero: there float32 rounding may send the two
+implementations down different branches, so pick cases that stay clear of kinks.
 
 Regenerate the committed cases (from the repository root, with Debian's python3-torch:
 `apt-get install -y python3-torch`; run /usr/bin/python3, not another interpreter):
@@ -130,6 +132,19 @@ def main(inp, out):
             assert tuple(v.shape) == tuple(params[n].shape), n
             params[n].copy_(v)
 
+    # How close any ReLU input of the update comes to the kink: fp32 rounding differs between
+    # implementations by ~1e-7 of the values summed, so an input within that of zero may take the
+    # other branch in C++ and move a gradient visibly (a real case at 84 x 84, batch 16: one
+    # conv input at 6e-9 moved a filter's gradient by 0.3 %). Cases should stay well clear.
+    kink = [float("inf")]
+
+    def relu_input(module, inputs):
+        kink[0] = min(kink[0], inputs[0].detach().abs().min().item())
+
+    for m in root.modules():
+        if isinstance(m, nn.ReLU):
+            m.register_forward_pre_hook(relu_input)
+
     lr = cfg["lr"]
     enc_opts = [torch.optim.Adam(e.parameters(), lr=lr, betas=(0.9, 0.999), eps=1e-8) for e in encs]
     actor_opt = torch.optim.Adam(root.actor.parameters(), lr=lr, betas=(0.9, 0.999), eps=1e-8)
@@ -215,7 +230,10 @@ def main(inp, out):
     losses = [critic_loss.item(), actor_loss.item(), 0.5 * (q1 + q2).mean().item(), y.mean().item(),
               kl_sum, kl_weighted, l2]
     np.save(os.path.join(out, "losses.npy"), np.array(losses, dtype=np.float32))
-    print(out, "clamped actions:", policy_sample.clamped, dict(zip(["critic_loss", "actor_loss", "q_mean", "target_mean", "kl", "kl_weighted", "l2"], losses)))
+    if kink[0] < 1e-5:
+        print("warning: a ReLU input is within %.3g of its kink: the C++ gradients may differ there "
+              "(choose another seed or update_index)" % kink[0], file=sys.stderr)
+    print(out, "clamped actions:", policy_sample.clamped, "closest ReLU input to 0: %.3g" % kink[0], dict(zip(["critic_loss", "actor_loss", "q_mean", "target_mean", "kl", "kl_weighted", "l2"], losses)))
 
 
 if __name__ == "__main__":
