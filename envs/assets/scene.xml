@@ -9,7 +9,8 @@
   <statistic extent="2" center="0 0.5 0"/>
   <visual>
     <global offwidth="672" offheight="672"/>
-    <quality shadowsize="0" offsamples="0"/>
+    <!-- Coarser tessellation of round geoms: llvmpipe time is mostly vertex work (render/README.md). -->
+    <quality shadowsize="0" offsamples="0" numslices="12" numstacks="6" numquads="1"/>
     <headlight ambient="0.35 0.35 0.35" diffuse="0.55 0.55 0.55" specular="0.05 0.05 0.05"/>
     <!-- Near and far planes are fractions of the extent: 1 cm (the wrist camera sees fingertips
          5 cm away) to 12 m. -->

@@ -6,10 +6,13 @@
 #include <cmath>
 
 #include "envs/reward.hpp"
+#include "envs/tasks/common.hpp"
 
 namespace hands::envs {
 
 namespace {
+
+constexpr double kSuccessDistance = 0.02;  // button within 2 cm of the hole target (y)
 
 class ButtonPress final : public Task {
  public:
@@ -52,11 +55,11 @@ class ButtonPress final : public Task {
     const double pressed = tolerance(button_to_hole, 0, 0.005, memo.v[1]);
     double r = 2.0 * hamacher(closed, near);
     if (tcp_to_button <= 0.05) r += 8.0 * pressed;
-    return static_cast<float>(std::clamp(r, 0.0, 10.0));
+    return top_band(r, button_to_hole <= kSuccessDistance);
   }
 
   bool success(const mjModel*, const mjData* d, const Robot&) const override {
-    return std::abs(hole(d)[1] - button(d)[1]) <= 0.02;
+    return std::abs(hole(d)[1] - button(d)[1]) <= kSuccessDistance;
   }
 
   void expert(const mjModel*, const mjData* d, const Robot& robot, EpisodeMemo& memo,

@@ -151,8 +151,6 @@ TEST(RotationVariants, ActionProprioAndStartPoses) {
 
 // Rewards of every env step under the expert, with noise so the episodes also wander, and under
 // random actions: "reward >= 9.9" holds exactly when the success test does, and then it is 10.
-// button-press keeps its own reward (success within 0.02 of the target, full reward within 0.005),
-// so for it only "top band implies success" is checked.
 class TopBandTest : public ::testing::TestWithParam<std::string> {};
 
 TEST_P(TopBandTest, SuccessIsTheRewardsTopBand) {
@@ -161,7 +159,6 @@ TEST_P(TopBandTest, SuccessIsTheRewardsTopBand) {
   const int a_dim = batch.action_dim();
   std::vector<float> a(static_cast<size_t>(kEnvs) * a_dim);
   Rng rng(3, 1);
-  const bool two_way = GetParam() != "button-press";
   int successes = 0, checked = 0;
   for (int t = 0; t < 2 * batch.config().episode_steps; ++t) {
     batch.expert_actions(a.data());
@@ -181,7 +178,7 @@ TEST_P(TopBandTest, SuccessIsTheRewardsTopBand) {
       if (r >= 9.9f) {
         EXPECT_TRUE(s) << "env " << i << " step " << t << " reward " << r;
       }
-      if (s && two_way) {
+      if (s) {
         EXPECT_EQ(r, 10.f) << "env " << i << " step " << t;
       }
       successes += s;
