@@ -220,7 +220,8 @@ void check_golden(const std::string& dir, const std::string& name) {
   //   quarter of a percent of the step). An element whose gradient is at the rounding floor
   //   (|g| within the gradient tolerance of zero) may step either way and is allowed 2 lr; the
   //   test reports how many did (none in the committed cases).
-  // Measured (reference, AVX2 and AVX-512 kernels): losses <= 8e-7 relative, gradients <= 3e-6
+  // Measured (reference, AVX2 and AVX-512 kernels): losses <= 3e-6 relative (the actor loss of
+  // `p`, a mean of Q values that nearly cancel), gradients <= 3e-6
   // of the tensor's max, parameters <= 4e-9.
   const NpyArray losses_file = read_npy(ex + "/losses.npy");
   const std::vector<float> want = losses_file.f32("losses");
@@ -277,7 +278,9 @@ void check_golden(const std::string& dir, const std::string& name) {
 
 TEST(Golden, Plain) { check_golden(kGolden + "h+3+p", "h+3+p"); }
 TEST(Golden, Vib3) { check_golden(kGolden + "h+3+p+vib3", "h+3+p+vib3"); }
+TEST(Golden, BothVibs) { check_golden(kGolden + "h+3+p+vibh+vib3", "h+3+p+vibh+vib3"); }
 TEST(Golden, L2) { check_golden(kGolden + "h+3+p+l2", "h+3+p+l2"); }
+TEST(Golden, ProprioOnly) { check_golden(kGolden + "p", "p"); }
 
 // Any other case, e.g. a trainer run's agent and batch (`hands export run=RUN out=D/input`, then
 // drqv2_update.py D/input D/expected): HANDS_GOLDEN_CASE=D.

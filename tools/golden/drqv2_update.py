@@ -19,7 +19,7 @@ Regenerate the committed cases (from the repository root, with Debian's python3-
 `apt-get install -y python3-torch`; run /usr/bin/python3, not another interpreter):
 
   cmake --build build/release --target hands
-  for c in "h+3+p" "h+3+p+vib3" "h+3+p+l2"; do
+  for c in "h+3+p" "h+3+p+vib3" "h+3+p+vibh+vib3" "h+3+p+l2" "p"; do
     d=tests/data/golden/$c
     ./build/release/hands export out=$d/input agent=$c size=24 feature_dim=6 hidden=16 \
         filters=8 batch=5 seed=3 step=200000 update_index=7 l2_alpha=3 \
