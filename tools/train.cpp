@@ -20,6 +20,7 @@
 #include "render/atlas.hpp"
 #include "tools/cameras.hpp"
 #include "tools/common.hpp"
+#include "tools/interchange.hpp"
 
 namespace hands::tools {
 
@@ -144,6 +145,7 @@ Args train_args() {
                        "agent steps of the exploration std schedule 1.0 -> 0.1"),
       ArgSpec::string("run_dir", "", "run directory (default runs/<task>/<agent>/seed<seed>)"),
       ArgSpec::string("resume", "", "continue the run in this directory from its checkpoint"),
+      ArgSpec::string("init", "", "start from the parameters in this `hands export` directory"),
       ArgSpec::integer("halt_at", 0, 0, int64_t{1} << 40,
                        "checkpoint and stop at this frame, as a preempted job would (0: never)"),
       split_key(),
@@ -265,6 +267,10 @@ Trainer::Trainer(const Args& given) : args_(given) {
   ac.max_act_batch = std::max(n_, 2 * ev);
   ac.seed = seed;
   agent_ = std::make_unique<learn::Agent>(ac);
+  if (!a.get_string("init").empty() && a.get_string("resume").empty()) {
+    import_agent(*agent_, a.get_string("init"));
+    std::printf("initialised the agent from %s\n", a.get_string("init").c_str());
+  }
 
   act_rng_.reseed(seed, 0x41435400ull);
   sample_rng_.reseed(seed, 0x53414d50ull);

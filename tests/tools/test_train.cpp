@@ -10,6 +10,7 @@
 #include "core/checkpoint.hpp"
 #include "core/error.hpp"
 #include "core/files.hpp"
+#include "tools/commands.hpp"
 #include "tools/train.hpp"
 
 namespace hands::tools {
@@ -113,6 +114,46 @@ TEST(Train, ResumeRefusesChangedKeys) {
   } catch (const ArgError& e) {
     EXPECT_EQ(e.key(), "agent");
   }
+}
+
+}  // namespace hands::tools
+
+namespace hands::tools {
+
+// Parameters only (step, params, m, v per store -> params per store).
+std::vector<std::vector<float>> params_of(const std::string& dir) {
+  const std::string bytes = agent_params(dir);
+  ByteReader r(bytes, "agent");
+  std::vector<std::vector<float>> out;
+  while (!r.done()) {
+    r.get<int64_t>();
+    out.push_back(r.get_vector<float>());
+    r.get_vector<float>();
+    r.get_vector<float>();
+  }
+  return out;
+}
+
+TEST(Train, ExportThenInitStartsFromTheSameParameters) {
+  const std::string first = fresh_dir("export_src"), second = fresh_dir("export_dst");
+  const std::string exported = fresh_dir("export_npy");
+  auto words = tiny(first);
+  words[2] = "frames=320";
+  ASSERT_EQ(run(words), 0);
+  for (const auto& c : commands()) {
+    if (c.name == "export") {
+      Args a = c.make_args();
+      a.parse({"run=" + first, "out=" + exported});
+      ASSERT_EQ(c.run(a), 0);
+    }
+  }
+  ASSERT_TRUE(fs::exists(fs::path(exported) / "manifest.json"));
+  // frames = seed_frames: no update runs, so the checkpoint holds the imported parameters.
+  auto again = tiny(second);
+  again[2] = "frames=160";
+  again.push_back("init=" + exported);
+  ASSERT_EQ(run(again), 0);
+  EXPECT_EQ(params_of(first), params_of(second));
 }
 
 }  // namespace hands::tools
