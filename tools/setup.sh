@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Sets everything up on a Debian 12 machine (as root) and then runs one thing:
-#   bash tools/setup.sh run [key=value ...]   the main job on its defaults (hands run ...)
+#   bash tools/setup.sh run [key=value ...]   the main job on its defaults (hands train ...)
 #   bash tools/setup.sh test                  the test suite (ctest)
 #   bash tools/setup.sh build                 only install + configure + build
 # "Sets up" = installs the Debian packages below if any is missing, configures and builds the
@@ -29,7 +29,7 @@ cmake --build --preset release -j "$(nproc)"
 what="${1:-run}"
 shift || true
 case "$what" in
-  run) exec ./build/release/hands run "$@" ;;
+  run) exec ./build/release/hands train "$@" ;;
   test) exec ctest --preset release -j "$(nproc)" "$@" ;;
   build) ;;
   *) echo "usage: bash tools/setup.sh run|test|build" >&2; exit 2 ;;

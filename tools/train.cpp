@@ -123,7 +123,7 @@ Args train_args() {
       task_key(),
       ArgSpec::choice("agent", "h+3+p+vib3", learn::agent_preset_names(), "agent preset"),
       ArgSpec::integer("seed", 1, 0, INT64_MAX, "run seed (envs, init, noise, sampling)"),
-      ArgSpec::integer("frames", 12000, 1, int64_t{1} << 40,
+      ArgSpec::integer("frames", 6000, 1, int64_t{1} << 40,
                        "env frames to train for (agent steps x 2); the paper: frames=2000000"),
       ArgSpec::integer("envs", 4, 1, 256, "envs stepped together (1 = the paper's serial schedule)"),
       ArgSpec::integer("batch", 256, 1, 8192, "update batch size"),
