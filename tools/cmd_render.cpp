@@ -14,13 +14,10 @@ namespace {
 
 int run(const Args& args) {
   ThreadLimit limit(static_cast<int>(args.get_int("threads")));
-  envs::BatchConfig bc = batch_config(args);
-  bc.num_envs = static_cast<int>(args.get_int("envs"));
-  envs::Batch batch(bc);
-  const std::vector<int> cams = parse_cameras(batch.model(), "cameras", args.get_string("cameras"));
-  render::AtlasConfig rc;
-  rc.width = rc.height = static_cast<int>(args.get_int("size"));
-  render::Atlas atlas(batch.model(), batch.size(), cams, rc);
+  Viewed v = make_viewed(args);
+  envs::Batch& batch = *v.batch;
+  const render::AtlasConfig& rc = v.atlas;
+  render::Atlas atlas(batch.model(), batch.size(), v.cameras, rc);
   // Optionally let the scripted expert act first, to see the task in progress.
   std::vector<float> actions(static_cast<size_t>(batch.size()) * batch.action_dim());
   for (int64_t t = 0; t < args.get_int("steps"); ++t) {

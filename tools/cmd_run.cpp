@@ -19,12 +19,10 @@ namespace {
 
 int run(const Args& args) {
   ThreadLimit limit(static_cast<int>(args.get_int("threads")));
-  envs::BatchConfig bc = batch_config(args);
-  bc.num_envs = static_cast<int>(args.get_int("envs"));
-  envs::Batch batch(bc);
-  const std::vector<int> cams = parse_cameras(batch.model(), "cameras", args.get_string("cameras"));
-  render::AtlasConfig rc;
-  rc.width = rc.height = static_cast<int>(args.get_int("size"));
+  Viewed v = make_viewed(args);
+  envs::Batch& batch = *v.batch;
+  const std::vector<int>& cams = v.cameras;
+  render::AtlasConfig& rc = v.atlas;
   rc.contexts = static_cast<int>(args.get_int("contexts"));
   const bool draw = args.get_bool("render");
   std::unique_ptr<render::Atlas> atlas;

@@ -1,5 +1,7 @@
 #include "tools/common.hpp"
 
+#include "tools/cameras.hpp"
+
 namespace hands::tools {
 
 ArgSpec task_key() {
@@ -26,6 +28,16 @@ envs::BatchConfig batch_config(const Args& args) {
   c.seed = static_cast<uint64_t>(args.get_int("seed"));
   c.split = parse_split(args);
   return c;
+}
+
+Viewed make_viewed(const Args& args) {
+  envs::BatchConfig bc = batch_config(args);
+  bc.num_envs = static_cast<int>(args.get_int("envs"));
+  Viewed v;
+  v.batch = std::make_unique<envs::Batch>(bc);
+  v.cameras = parse_cameras(v.batch->model(), "cameras", args.get_string("cameras"));
+  v.atlas.width = v.atlas.height = static_cast<int>(args.get_int("size"));
+  return v;
 }
 
 }  // namespace hands::tools

@@ -3,6 +3,7 @@
 // parameter, determinism across thread counts, presets.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <vector>
@@ -54,6 +55,41 @@ std::unique_ptr<Replay> random_replay(const AgentConfig& a, const char* name) {
   return r;
 }
 
+// Compares the analytic gradient g (a copy of ps's gradients) at the `top` largest coordinates
+// with central differences of `objective`; returns how many coordinates were compared.
+// Two step sizes: where they disagree a ReLU kink lies inside the step and the coordinate is
+// skipped; fp32 noise makes tiny gradients meaningless, so those are skipped too.
+template <class Objective>
+int compare_with_differences(ParamStore& ps, const std::vector<float>& g, int top,
+                             Objective objective, const std::string& what) {
+  std::vector<size_t> order(ps.size());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+  const size_t k = std::min(order.size(), static_cast<size_t>(top));
+  std::partial_sort(order.begin(), order.begin() + static_cast<std::ptrdiff_t>(k), order.end(),
+                    [&](size_t a, size_t b) { return std::fabs(g[a]) > std::fabs(g[b]); });
+  int compared = 0;
+  for (size_t j = 0; j < k; ++j) {
+    const size_t i = order[j];
+    if (std::fabs(g[i]) < 1e-4f) continue;
+    float& p = ps.params()[i];
+    const float p0 = p;
+    double fd[2];
+    const float hs[2] = {2e-3f, 1e-3f};
+    for (int h = 0; h < 2; ++h) {
+      p = p0 + hs[h];
+      const double up = objective();
+      p = p0 - hs[h];
+      const double down = objective();
+      fd[h] = (up - down) / (2.0 * hs[h]);
+    }
+    p = p0;
+    if (std::fabs(fd[0] - fd[1]) > 0.01 * std::fabs(fd[1]) + 1e-4) continue;
+    EXPECT_NEAR(g[i], fd[1], 0.03 * std::fabs(fd[1]) + 2e-4) << what << " index " << i;
+    ++compared;
+  }
+  return compared;
+}
+
 // Checks d objective / d theta at a few coordinates of every store against central differences.
 void check_critic_gradient(const std::string& preset, int hidden = 16, int batch = 5) {
   AgentConfig cfg = tiny(preset);
@@ -86,35 +122,9 @@ void check_critic_gradient(const std::string& preset, int hidden = 16, int batch
   for (int s : checked) grads.emplace_back(stores[s]->grads(), stores[s]->grads() + stores[s]->size());
   int compared = 0;
   for (size_t k = 0; k < checked.size(); ++k) {
-    ParamStore& ps = *stores[checked[k]];
     skip_l2 = cfg.spec.l2_from >= 0 && checked[k] == cfg.spec.l2_to;
-    // The coordinates with the largest gradients (ties and tiny ones are all noise in fp32).
-    std::vector<size_t> order(ps.size());
-    for (size_t i = 0; i < order.size(); ++i) order[i] = i;
-    std::partial_sort(order.begin(), order.begin() + 12, order.end(), [&](size_t a, size_t b) {
-      return std::fabs(grads[k][a]) > std::fabs(grads[k][b]);
-    });
-    for (int j = 0; j < 12; ++j) {
-      const size_t i = order[j];
-      const float g = grads[k][i];
-      if (std::fabs(g) < 1e-4f) continue;
-      float& p = ps.params()[i];
-      const float p0 = p;
-      // Two step sizes: where they disagree a ReLU kink lies inside the step; skip it.
-      double fd[2];
-      const float hs[2] = {2e-3f, 1e-3f};
-      for (int h = 0; h < 2; ++h) {
-        p = p0 + hs[h];
-        const double up = objective();
-        p = p0 - hs[h];
-        const double down = objective();
-        fd[h] = (up - down) / (2.0 * hs[h]);
-      }
-      p = p0;
-      if (std::fabs(fd[0] - fd[1]) > 0.01 * std::fabs(fd[1]) + 1e-4) continue;
-      EXPECT_NEAR(g, fd[1], 0.03 * std::fabs(fd[1]) + 2e-4) << preset << " store " << names[checked[k]] << " index " << i;
-      ++compared;
-    }
+    compared += compare_with_differences(*stores[checked[k]], grads[k], 12, objective,
+                                         preset + " store " + names[checked[k]]);
   }
   EXPECT_GT(compared, 10 * static_cast<int>(checked.size()) / 2) << preset;
 }
@@ -147,30 +157,8 @@ void check_actor_gradient(const std::string& preset, int hidden, int batch) {
   };
   objective();
   ParamStore& ps = *agent.stores()[agent.stores().size() - 3];
-  std::vector<float> g(ps.grads(), ps.grads() + ps.size());
-  std::vector<size_t> order(ps.size());
-  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
-  std::partial_sort(order.begin(), order.begin() + 20, order.end(),
-                    [&](size_t a, size_t b) { return std::fabs(g[a]) > std::fabs(g[b]); });
-  int compared = 0;
-  for (int j = 0; j < 20; ++j) {
-    const size_t i = order[j];
-    float& p = ps.params()[i];
-    const float p0 = p;
-    double fd[2];
-    const float hs[2] = {2e-3f, 1e-3f};
-    for (int h = 0; h < 2; ++h) {
-      p = p0 + hs[h];
-      const double up = objective();
-      p = p0 - hs[h];
-      const double down = objective();
-      fd[h] = (up - down) / (2.0 * hs[h]);
-    }
-    p = p0;
-    if (std::fabs(fd[0] - fd[1]) > 0.01 * std::fabs(fd[1]) + 1e-4) continue;
-    EXPECT_NEAR(g[i], fd[1], 0.03 * std::fabs(fd[1]) + 2e-4) << preset << " actor index " << i;
-    ++compared;
-  }
+  const std::vector<float> g(ps.grads(), ps.grads() + ps.size());
+  const int compared = compare_with_differences(ps, g, 20, objective, preset + " actor");
   EXPECT_GT(compared, 10);
 }
 
