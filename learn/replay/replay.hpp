@@ -9,6 +9,9 @@
 //
 // The file (header + rings) lives in the run directory, so a restarted run finds its data; the
 // cursors (how much each ring holds) are part of the trainer's checkpoint (state()/restore()).
+// Limit: steps written after a checkpoint and before a kill stay in the file; once a ring has
+// wrapped, they may have overwritten the oldest steps the checkpoint's cursors still count, so a
+// resume is exact only while every ring holds less than its capacity.
 #pragma once
 #include <cstddef>
 #include <cstdint>
