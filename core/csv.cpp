@@ -4,6 +4,7 @@
 
 #include <cerrno>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 
@@ -57,6 +58,39 @@ void CsvLog::truncate(uint64_t bytes) {
   }
   std::fseek(f_, 0, SEEK_END);
   bytes_ = bytes;
+}
+
+std::map<std::string, std::vector<double>> read_csv_columns(const std::string& path) {
+  std::FILE* f = std::fopen(path.c_str(), "rb");
+  if (!f) throw Error(path + ": cannot open: " + std::strerror(errno));
+  std::vector<std::string> names;
+  std::map<std::string, std::vector<double>> cols;
+  char buf[8192];
+  bool header = true;
+  while (std::fgets(buf, sizeof(buf), f)) {
+    std::string line(buf);
+    while (!line.empty() && (line.back() == '\n' || line.back() == '\r')) line.pop_back();
+    if (line.empty()) continue;
+    std::vector<std::string> cells;
+    size_t at = 0;
+    while (true) {
+      const size_t comma = line.find(',', at);
+      cells.push_back(line.substr(at, comma - at));
+      if (comma == std::string::npos) break;
+      at = comma + 1;
+    }
+    if (header) {
+      names = cells;
+      for (const auto& n : names) cols[n];
+      header = false;
+      continue;
+    }
+    for (size_t i = 0; i < names.size() && i < cells.size(); ++i) {
+      cols[names[i]].push_back(std::strtod(cells[i].c_str(), nullptr));
+    }
+  }
+  std::fclose(f);
+  return cols;
 }
 
 }  // namespace hands

@@ -2,6 +2,7 @@
 // resumed run can cut a log back to what its checkpoint had seen.
 #pragma once
 #include <cstdio>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -27,5 +28,8 @@ class CsvLog {
   std::FILE* f_ = nullptr;
   uint64_t bytes_ = 0;
 };
+
+// Reads a CSV of numbers with a header line into columns by name (for plots and reports).
+std::map<std::string, std::vector<double>> read_csv_columns(const std::string& path);
 
 }  // namespace hands

@@ -11,6 +11,7 @@
 #include "core/csv.hpp"
 #include "core/error.hpp"
 #include "core/files.hpp"
+#include "core/plot.hpp"
 #include "core/progress.hpp"
 #include "core/rng.hpp"
 #include "core/threads.hpp"
@@ -73,6 +74,25 @@ struct FrameStacks {
     return frames.data() + ((static_cast<size_t>(e) * c + cam) * f + j) * frame;
   }
 };
+
+// learning_curves.png: train and test success of the evaluations and the training episodes'
+// success, EWMA-smoothed (alpha 0.5, as the paper's DrQ-v2 plots), against frames.
+void plot_curves(const std::string& dir, const std::string& title) {
+  const auto ev = read_csv_columns((fs::path(dir) / "eval.csv").string());
+  const auto tr = read_csv_columns((fs::path(dir) / "train.csv").string());
+  std::vector<PlotSeries> series;
+  if (!tr.at("frame").empty()) {
+    series.push_back({"train episodes", tr.at("frame"), ewma(tr.at("success"), 0.05), {170, 170, 170}});
+  }
+  series.push_back({"eval train", ev.at("frame"), ewma(ev.at("train_success"), 0.5), {31, 119, 180}});
+  series.push_back({"eval test", ev.at("frame"), ewma(ev.at("test_success"), 0.5), {214, 39, 40}});
+  PlotSpec spec;
+  spec.title = title;
+  spec.x_label = "frames";
+  spec.y_label = "success";
+  spec.y_percent = true;
+  write_line_plot((fs::path(dir) / "learning_curves.png").string(), spec, series);
+}
 
 class Trainer {
  public:
@@ -371,6 +391,8 @@ void Trainer::evaluate() {
   loop_.evals += 1;
   eval_csv_->row({double(loop_.agent_steps * kActionRepeat), double(loop_.agent_steps),
                   double(loop_.episodes), succ[0] / ev, succ[1] / ev, rew[0] / ev, rew[1] / ev});
+  plot_curves(dir_, args_.get_string("task") + " " + args_.get_string("agent") + " seed " +
+                        std::to_string(args_.get_int("seed")));
 }
 
 std::string Trainer::progress_line(double fps, double ups) const {

@@ -63,6 +63,7 @@ TEST(Train, WritesLogsAndResumesExactly) {
   EXPECT_GE(std::count(train.begin(), train.end(), '\n'), 5);
   EXPECT_TRUE(fs::exists(fs::path(straight) / "config.txt"));
   EXPECT_TRUE(fs::exists(fs::path(straight) / "summary.txt"));
+  EXPECT_TRUE(fs::exists(fs::path(straight) / "learning_curves.png"));
 }
 
 TEST(Train, SameResultsForOneAndTwoThreads) {
