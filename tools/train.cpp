@@ -1,6 +1,7 @@
 #include "tools/train.hpp"
 
 #include <csignal>
+#include <deque>
 #include <cstring>
 #include <cstdio>
 #include <filesystem>
@@ -439,10 +440,22 @@ int Trainer::run() {
   Stopwatch clock;
   const double elapsed0 = loop_.elapsed;
   const int64_t frames0 = loop_.agent_steps * kActionRepeat, updates0 = loop_.updates;
+  // Rates over the last ~30 s (the seed phase runs far faster than learning, so a whole-run
+  // average would promise too early an end), sampled once a second.
+  struct Sample {
+    double t;
+    int64_t frames, updates;
+  };
+  std::deque<Sample> window{{0.0, frames0, updates0}};
   auto rates = [&](double& fps, double& ups) {
-    const double t = std::max(1e-9, clock.seconds());
-    fps = double(loop_.agent_steps * kActionRepeat - frames0) / t;
-    ups = double(loop_.updates - updates0) / t;
+    const double now = clock.seconds();
+    const Sample cur{now, loop_.agent_steps * kActionRepeat, loop_.updates};
+    if (now - window.back().t >= 1.0) window.push_back(cur);
+    while (window.size() > 2 && now - window[1].t >= 30.0) window.pop_front();
+    const Sample& old = window.front();
+    const double dt = std::max(1e-9, now - old.t);
+    fps = double(cur.frames - old.frames) / dt;
+    ups = double(cur.updates - old.updates) / dt;
   };
   int exit_code = 0;
   while (loop_.agent_steps * kActionRepeat < total_frames_) {
