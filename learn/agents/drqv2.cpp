@@ -353,8 +353,6 @@ UpdateMetrics Agent::update_from_batch(int64_t step, int64_t update_index) {
   return m;
 }
 
-double Agent::kl_weighted(const UpdateMetrics& m) const { return m.kl_weighted; }
-
 namespace {
 // repr (n, R) = [z_0 | z_1 | ... | p] per row.
 void build_repr(float* repr, const float* z, int cams, const float* p, int p_cols, int n, int F) {
@@ -452,7 +450,7 @@ double Agent::critic_loss_backward(int64_t update_index, UpdateMetrics& m) {
       encode_backward(*cam, b.dz.data() + static_cast<size_t>(cam->index) * B * F, B, m);
     }
   }
-  return m.critic_loss + m.l2 * config_.spec.l2_alpha + kl_weighted(m);
+  return m.critic_loss + m.l2 * config_.spec.l2_alpha + m.kl_weighted;
 }
 
 void Agent::update_actor(int64_t step, int64_t update_index, UpdateMetrics& m) {

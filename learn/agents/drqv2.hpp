@@ -125,7 +125,6 @@ class Agent {
   void encode_backward(Camera& cam, const float* dz, int n, UpdateMetrics& m);
   void critic_forward(const float* x, int n, float* q1, float* q2, bool target);
   void update_critic(int64_t step, int64_t update_index, UpdateMetrics& m);
-  double kl_weighted(const UpdateMetrics& m) const;
   void update_actor(int64_t step, int64_t update_index, UpdateMetrics& m);
 
   AgentConfig config_;
