@@ -3,16 +3,58 @@
 #include <cmath>
 #include <cstring>
 
+#include <emmintrin.h>
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+
 #include "learn/kernels/kernels.hpp"
 
 namespace hands::kernels {
 
-void relu_forward(float* y, const float* x, size_t n) {
-  for (size_t i = 0; i < n; ++i) y[i] = x[i] > 0.0f ? x[i] : 0.0f;
+namespace {
+
+// Large elementwise passes (the encoder's ReLU gradients are ~14M values per layer at batch 256)
+// run over fixed chunks in parallel; each element is computed alone, so results never depend on
+// the thread count.
+constexpr size_t kChunk = size_t{1} << 16;
+
+template <class F>
+void for_chunks(size_t n, F f) {
+  if (n <= kChunk) {
+    f(size_t{0}, n);
+    return;
+  }
+  tbb::parallel_for(size_t{0}, (n + kChunk - 1) / kChunk, [&](size_t c) {
+    f(c * kChunk, std::min(n, (c + 1) * kChunk));
+  });
 }
 
+}  // namespace
+
+void relu_forward(float* y, const float* x, size_t n) {
+  for_chunks(n, [&](size_t b, size_t e) {
+    const __m128 zero = _mm_setzero_ps();
+    size_t i = b;
+    // max(x, 0) returns 0 for NaN, like the scalar tail.
+    for (; i + 4 <= e; i += 4) _mm_storeu_ps(y + i, _mm_max_ps(_mm_loadu_ps(x + i), zero));
+    for (; i < e; ++i) y[i] = x[i] > 0.0f ? x[i] : 0.0f;
+  });
+}
+
+// Branch-free with SSE2 masks (baseline x86-64): the compiler's code for the plain loop kept a
+// data-dependent branch that mispredicts on half the elements of real gradients, which made the
+// encoder's backward twice as slow as on constant data.
 void relu_backward(float* dx, const float* dy, const float* y, size_t n) {
-  for (size_t i = 0; i < n; ++i) dx[i] = y[i] > 0.0f ? dy[i] : 0.0f;
+  for_chunks(n, [&](size_t b, size_t e) {
+    const __m128 zero = _mm_setzero_ps();
+    size_t i = b;
+    for (; i + 4 <= e; i += 4) {
+      const __m128 mask = _mm_cmpgt_ps(_mm_loadu_ps(y + i), zero);
+      _mm_storeu_ps(dx + i, _mm_and_ps(mask, _mm_loadu_ps(dy + i)));
+    }
+    for (; i < e; ++i) dx[i] = y[i] > 0.0f ? dy[i] : 0.0f;
+  });
 }
 
 void tanh_forward(float* y, const float* x, size_t n) {
