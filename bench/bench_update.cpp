@@ -62,16 +62,7 @@ std::unique_ptr<hands::learn::Replay> random_replay(const AgentConfig& a) {
   c.width = a.width;
   auto r = std::make_unique<hands::learn::Replay>(c, (fs::temp_directory_path() / "hands_bench_update.bin").string());
   hands::Rng rng(1, 1);
-  std::vector<uint8_t> frames(static_cast<size_t>(2) * std::max(c.cameras, 1) * 3 * c.height * c.width);
-  std::vector<float> p(8), act(8), rew(2);
-  for (int t = 0; t < 300; ++t) {
-    for (auto& v : frames) v = static_cast<uint8_t>(rng.below(256));
-    for (auto& v : p) v = rng.uniform();
-    for (auto& v : act) v = 2 * rng.uniform() - 1;
-    for (auto& v : rew) v = 10 * rng.uniform();
-    const uint8_t first[2] = {uint8_t(t % 100 == 0), uint8_t(t % 100 == 0)};
-    r->add(frames.data(), p.data(), act.data(), rew.data(), first);
-  }
+  hands::learn::fill_random(*r, rng, 300, {100, 200});
   return r;
 }
 

@@ -61,16 +61,7 @@ std::unique_ptr<learn::Replay> random_replay(const learn::AgentConfig& a, const 
   c.frame_stack = a.frame_stack;
   auto r = std::make_unique<learn::Replay>(c, path);
   Rng rng(seed, 0x45585054ull);
-  std::vector<uint8_t> frames(static_cast<size_t>(2) * std::max(c.cameras, 1) * 3 * c.height * c.width);
-  std::vector<float> p(2 * static_cast<size_t>(c.proprio_dim)), act(2 * static_cast<size_t>(c.action_dim)), rew(2);
-  for (int t = 0; t < 30; ++t) {
-    for (auto& v : frames) v = static_cast<uint8_t>(rng.below(256));
-    for (auto& v : p) v = rng.uniform() - 0.5f;
-    for (auto& v : act) v = 2 * rng.uniform() - 1;
-    for (auto& v : rew) v = 10 * rng.uniform();
-    const uint8_t first[2] = {uint8_t(t == 0 || t == 17), uint8_t(t == 0)};
-    r->add(frames.data(), p.data(), act.data(), rew.data(), first);
-  }
+  learn::fill_random(*r, rng, 30, {17});
   return r;
 }
 

@@ -253,6 +253,23 @@ void Replay::restore(const State& s) {
   episode_start_ = s.episode_start;
 }
 
+void fill_random(Replay& replay, Rng& rng, int steps, const std::vector<int>& env0_restarts) {
+  const ReplayConfig& c = replay.config();
+  const size_t n = static_cast<size_t>(c.num_envs);
+  std::vector<uint8_t> frames(n * std::max(c.cameras, 1) * 3 * c.height * c.width);
+  std::vector<float> p(n * c.proprio_dim), act(n * c.action_dim), rew(n);
+  std::vector<uint8_t> first(n);
+  for (int t = 0; t < steps; ++t) {
+    for (auto& v : frames) v = static_cast<uint8_t>(rng.below(256));
+    for (auto& v : p) v = rng.uniform() - 0.5f;
+    for (auto& v : act) v = 2 * rng.uniform() - 1;
+    for (auto& v : rew) v = 10 * rng.uniform();
+    for (size_t e = 0; e < n; ++e) first[e] = t == 0;
+    first[0] = t == 0 || std::find(env0_restarts.begin(), env0_restarts.end(), t) != env0_restarts.end();
+    replay.add(frames.data(), p.data(), act.data(), rew.data(), first.data());
+  }
+}
+
 std::string replay_budget(const ReplayConfig& c, const std::string& dir) {
   struct statvfs fs {};
   const double disk = ::statvfs(dir.c_str(), &fs) == 0 ? double(fs.f_bavail) * double(fs.f_frsize) : 0;

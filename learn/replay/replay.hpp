@@ -117,6 +117,12 @@ class Replay {
   std::vector<int64_t> episode_start_;  // (N) seq of the current episode's first step
 };
 
+// Fills `replay` with `steps` uniformly random steps per env — frames, proprioception in
+// [-0.5, 0.5), actions in [-1, 1), rewards in [0, 10) — for tests, benchmarks and exports that
+// need data without a simulator. Every env starts an episode at step 0; env 0 also at each step
+// listed in `env0_restarts`.
+void fill_random(Replay& replay, Rng& rng, int steps, const std::vector<int>& env0_restarts = {});
+
 // A human-readable memory budget for a replay configuration and the machine it runs on.
 std::string replay_budget(const ReplayConfig& config, const std::string& dir);
 
