@@ -76,6 +76,7 @@ class ByteReader {
  private:
   void take(void* out, size_t n) {
     if (n > bytes_.size() - pos_) throw Error(what_ + ": truncated");
+    if (n == 0) return;  // an empty array may have no storage (memcpy needs valid pointers)
     std::memcpy(out, bytes_.data() + pos_, n);
     pos_ += n;
   }
