@@ -68,25 +68,23 @@ json read_json(const std::string& path) {
   }
 }
 
-// The float32 array `name` of `dir` with exactly `shape`.
-std::vector<float> read_f32(const std::string& dir, const std::string& name, const std::vector<int64_t>& shape) {
+// The array `name` of `dir`, which must exist with exactly `shape`.
+NpyArray read_checked(const std::string& dir, const std::string& name, const std::vector<int64_t>& shape) {
   const std::string path = path_in(dir, name + ".npy");
   if (!fs::exists(path)) throw Error(name + ": missing " + path);
-  const NpyArray a = read_npy(path);
+  NpyArray a = read_npy(path);
   if (a.shape != shape) {
     throw Error(name + ": shape " + shape_string(a.shape) + " in " + path + " where the agent has " + shape_string(shape));
   }
-  return a.f32(name + " (" + path + ")");
+  return a;
+}
+
+std::vector<float> read_f32(const std::string& dir, const std::string& name, const std::vector<int64_t>& shape) {
+  return read_checked(dir, name, shape).f32(name + " (" + path_in(dir, name + ".npy") + ")");
 }
 
 std::vector<uint8_t> read_u8(const std::string& dir, const std::string& name, const std::vector<int64_t>& shape) {
-  const std::string path = path_in(dir, name + ".npy");
-  if (!fs::exists(path)) throw Error(name + ": missing " + path);
-  const NpyArray a = read_npy(path);
-  if (a.shape != shape) {
-    throw Error(name + ": shape " + shape_string(a.shape) + " in " + path + " where the agent has " + shape_string(shape));
-  }
-  return a.u8(name + " (" + path + ")");
+  return read_checked(dir, name, shape).u8(name + " (" + path_in(dir, name + ".npy") + ")");
 }
 
 }  // namespace

@@ -57,18 +57,16 @@ struct FrameStacks {
   }
   // Appends env e's newest observation; at an episode start it fills the whole stack with it.
   void push(int e, const uint8_t* obs, const float* prop, bool first) {
-    for (int k = first ? 0 : f - 1; k < f; ++k) {
-      if (!first) {  // shift older frames down
-        for (int cam = 0; cam < c; ++cam) {
-          for (int j = 0; j + 1 < f; ++j) {
-            std::memcpy(slot(e, cam, j), slot(e, cam, j + 1), frame);
-          }
-        }
-        std::memmove(&proprio[static_cast<size_t>(e) * f * p], &proprio[(static_cast<size_t>(e) * f + 1) * p],
-                     sizeof(float) * p * (f - 1));
+    float* pe = &proprio[static_cast<size_t>(e) * f * p];
+    if (!first) {  // drop the oldest entry: slot j takes slot j + 1
+      for (int cam = 0; cam < c; ++cam) {
+        for (int j = 0; j + 1 < f; ++j) std::memcpy(slot(e, cam, j), slot(e, cam, j + 1), frame);
       }
+      std::memmove(pe, pe + p, sizeof(float) * p * (f - 1));
+    }
+    for (int k = first ? 0 : f - 1; k < f; ++k) {
       for (int cam = 0; cam < c; ++cam) std::memcpy(slot(e, cam, k), obs + cam * frame, frame);
-      std::memcpy(&proprio[(static_cast<size_t>(e) * f + k) * p], prop, sizeof(float) * p);
+      std::memcpy(pe + static_cast<size_t>(k) * p, prop, sizeof(float) * p);
     }
   }
   uint8_t* slot(int e, int cam, int j) {

@@ -38,6 +38,14 @@ int run(std::vector<std::string> words) {
   return train(a);
 }
 
+// A 320-frame run stopped at frame 200 as a preempted job would be (checkpoint, exit 143).
+int run_halted(const std::string& dir) {
+  auto words = tiny(dir);
+  words[2] = "frames=320";
+  words.push_back("halt_at=200");
+  return run(words);
+}
+
 std::string agent_params(const std::string& dir) {
   return CheckpointFile::read((fs::path(dir) / "checkpoint.bin").string()).get("agent");
 }
@@ -81,10 +89,7 @@ TEST(Train, SameResultsForOneAndTwoThreads) {
 
 TEST(Train, RefusesCorruptOrTruncatedCheckpoints) {
   const std::string dir = fresh_dir("corrupt");
-  auto words = tiny(dir);
-  words.push_back("halt_at=200");
-  words[2] = "frames=320";
-  ASSERT_EQ(run(words), 143);
+  ASSERT_EQ(run_halted(dir), 143);
   const fs::path ck = fs::path(dir) / "checkpoint.bin";
   std::string bytes = read_file(ck.string());
   const std::string good = bytes;
@@ -105,10 +110,7 @@ TEST(Train, RefusesCorruptOrTruncatedCheckpoints) {
 
 TEST(Train, ResumeRefusesChangedKeys) {
   const std::string dir = fresh_dir("keys");
-  auto words = tiny(dir);
-  words.push_back("halt_at=200");
-  words[2] = "frames=320";
-  ASSERT_EQ(run(words), 143);
+  ASSERT_EQ(run_halted(dir), 143);
   try {
     run({"resume=" + dir, "agent=h+p"});
     FAIL();
