@@ -34,7 +34,6 @@ volatile std::sig_atomic_t g_signal = 0;
 void on_signal(int sig) { g_signal = sig; }
 
 constexpr int kActionRepeat = 2;
-constexpr int kUpdateEvery = 2;  // agent steps per update, counted over all envs
 
 // Keys that may differ between a run and its resumption (they do not change what is computed).
 bool resumable_key(const std::string& k) {
@@ -110,13 +109,14 @@ class Trainer {
   std::string dir_;
   envs::Split split_ = envs::Split::Train;
   int n_ = 0, a_dim_ = 0, p_dim_ = 0, stack_ = 3, size_ = 84;
-  int64_t total_frames_ = 0, seed_steps_ = 0, eval_every_ = 0, ckpt_every_ = 0, halt_at_ = 0;
+  int64_t total_frames_ = 0, seed_steps_ = 0, update_every_ = 2, eval_every_ = 0, ckpt_every_ = 0;
+  int64_t halt_at_ = 0;
   std::unique_ptr<ThreadLimit> threads_;
   std::unique_ptr<envs::Batch> batch_, eval_train_, eval_test_;
   std::unique_ptr<render::Atlas> atlas_, eval_atlas_;
   std::unique_ptr<learn::Replay> replay_;
   std::unique_ptr<learn::Agent> agent_;
-  std::unique_ptr<CsvLog> train_csv_, eval_csv_;
+  std::unique_ptr<CsvLog> train_csv_, eval_csv_, episodes_csv_;
   std::vector<uint8_t> no_frames_;
 
   // Loop state (all of it is in the checkpoint).
@@ -132,7 +132,7 @@ class Trainer {
   learn::UpdateMetrics last_metrics_;
   std::vector<float> actions_, pstack_;
   std::vector<const uint8_t*> ptrs_;
-  uint64_t csv_bytes_[2] = {0, 0};  // log sizes a resumed run cuts back to
+  uint64_t csv_bytes_[3] = {0, 0, 0};  // log sizes a resumed run cuts back to
 };
 
 }  // namespace
@@ -156,6 +156,8 @@ Args train_args() {
       ArgSpec::integer("replay_capacity", 0, 0, int64_t{1} << 32,
                        "replay steps (0: the task's, 100000 or 400000)"),
       ArgSpec::integer("episode_steps", 0, 0, 100000, "agent steps per episode (0: the task's 250)"),
+      ArgSpec::integer("update_every", 2, 1, 1000,
+                       "agent steps per update, counted over all envs (the paper: 2)"),
       ArgSpec::real("lr", 1e-4, 1e-8, 1, "Adam learning rate"),
       ArgSpec::integer("feature_dim", 50, 1, 4096, "trunk output (z) size per camera"),
       ArgSpec::integer("hidden", 1024, 1, 8192, "actor and critic hidden width"),
@@ -222,6 +224,7 @@ Trainer::Trainer(const Args& given) : args_(given) {
   size_ = static_cast<int>(a.get_int("size"));
   total_frames_ = a.get_int("frames");
   seed_steps_ = a.get_int("seed_frames") / kActionRepeat;
+  update_every_ = a.get_int("update_every");
   eval_every_ = a.get_int("eval_every");
   ckpt_every_ = a.get_int("checkpoint_every");
   halt_at_ = a.get_int("halt_at");
@@ -305,11 +308,15 @@ Trainer::Trainer(const Args& given) : args_(given) {
                                                "wall_s"};
   const std::vector<std::string> eval_cols = {"frame", "step", "episode", "train_success",
                                               "test_success", "train_reward", "test_reward"};
+  // One row per evaluation episode: which fixed layout (split 0 = train, 1 = test), whether it
+  // succeeded, its return and the first agent step (from 1) at which it succeeded (-1: never).
+  const std::vector<std::string> episode_cols = {"frame", "split", "layout", "success", "reward",
+                                                 "first_success_step"};
   if (resuming) {
     load_checkpoint();
   } else {
     // A fresh run: never mix with an older run's logs.
-    for (const char* f : {"train.csv", "eval.csv", "checkpoint.bin"}) fs::remove(fs::path(dir_) / f);
+    for (const char* f : {"train.csv", "eval.csv", "eval_episodes.csv", "checkpoint.bin"}) fs::remove(fs::path(dir_) / f);
     write_file_atomic((fs::path(dir_) / "config.txt").string(), args_.resolved());
     // The first observations of every env.
     if (atlas_) atlas_->draw(batch_->data());
@@ -320,9 +327,11 @@ Trainer::Trainer(const Args& given) : args_(given) {
   }
   train_csv_ = std::make_unique<CsvLog>((fs::path(dir_) / "train.csv").string(), train_cols);
   eval_csv_ = std::make_unique<CsvLog>((fs::path(dir_) / "eval.csv").string(), eval_cols);
+  episodes_csv_ = std::make_unique<CsvLog>((fs::path(dir_) / "eval_episodes.csv").string(), episode_cols);
   if (resuming) {
     train_csv_->truncate(csv_bytes_[0]);
     eval_csv_->truncate(csv_bytes_[1]);
+    episodes_csv_->truncate(csv_bytes_[2]);
   }
 }
 
@@ -370,6 +379,7 @@ void Trainer::evaluate() {
   };
   observe(true);
   std::vector<double> reward(2 * ev, 0.0);
+  std::vector<int> first_success(2 * ev, -1);
   const int steps = eval_train_->config().episode_steps;
   for (int t = 0; t < steps; ++t) {
     agent_->act(actions_.data(), stacks.ptrs.data(), stacks.proprio.data(), 2 * ev,
@@ -377,13 +387,19 @@ void Trainer::evaluate() {
     eval_train_->step(actions_.data());
     eval_test_->step(actions_.data() + static_cast<size_t>(ev) * a_dim_);
     observe(false);
-    for (int e = 0; e < 2 * ev; ++e) reward[e] += (e < ev ? *eval_train_ : *eval_test_).reward()[e % ev];
+    for (int e = 0; e < 2 * ev; ++e) {
+      const envs::Batch& b = e < ev ? *eval_train_ : *eval_test_;
+      reward[e] += b.reward()[e % ev];
+      if (first_success[e] < 0 && b.success()[e % ev]) first_success[e] = t + 1;
+    }
   }
   double succ[2] = {0, 0}, rew[2] = {0, 0};
   for (int e = 0; e < 2 * ev; ++e) {
     const envs::Batch& b = e < ev ? *eval_train_ : *eval_test_;
     succ[e >= ev] += b.episode_success()[e % ev];
     rew[e >= ev] += reward[e];
+    episodes_csv_->row({double(loop_.agent_steps * kActionRepeat), double(e >= ev), double(e % ev),
+                        double(b.episode_success()[e % ev]), reward[e], double(first_success[e])});
   }
   loop_.last_train_eval = succ[0] / ev;
   loop_.last_test_success = succ[1] / ev;
@@ -475,10 +491,10 @@ int Trainer::run() {
         ep_reward_[e] = 0;
       }
     }
-    while (loop_.update_credit >= kUpdateEvery) {
+    while (loop_.update_credit >= update_every_) {
       last_metrics_ = agent_->update(*replay_, sample_rng_, loop_.agent_steps, loop_.updates);
       loop_.updates += 1;
-      loop_.update_credit -= kUpdateEvery;
+      loop_.update_credit -= update_every_;
     }
     loop_.elapsed = elapsed0 + clock.seconds();
     double fps = 0, ups = 0;
@@ -540,6 +556,7 @@ void Trainer::save_checkpoint() {
     w.put(last_metrics_);
     w.put<uint64_t>(train_csv_->bytes());
     w.put<uint64_t>(eval_csv_->bytes());
+    w.put<uint64_t>(episodes_csv_->bytes());
     ck.set("loop", std::move(w.bytes()));
   }
   {
@@ -581,6 +598,7 @@ void Trainer::load_checkpoint() {
     last_metrics_ = r.get<learn::UpdateMetrics>();
     csv_bytes_[0] = r.get<uint64_t>();
     csv_bytes_[1] = r.get<uint64_t>();
+    csv_bytes_[2] = r.get<uint64_t>();
   }
   {
     ByteReader r(ck.get("batch"), path + " [batch]");

@@ -6,3 +6,6 @@ add_dependencies(test_cli hands)
 hands_test(test_views SOURCES test_views.cpp LIBS hands::envs hands::render)
 
 hands_test(test_train SOURCES test_train.cpp LIBS hands_tools_lib)
+
+# The learning test (minutes, not seconds): 3+p learns reduced reach-hard from pixels, p cannot.
+hands_test(test_learning SOURCES test_learning.cpp LIBS hands_tools_lib hands::core)

@@ -1,0 +1,72 @@
+// The learning test: on a reduced reach-hard, the agent that sees the third-person camera
+// (3+p) learns to reach the goal on both sides, while the agent without images (p) cannot do
+// better than committing to one side — so the pixels are what it learns from.
+//
+// reach-hard's train layouts put the goal at one of two points (coin flip, left or right of the
+// hand, 0.25 away); the hand camera never sees it and proprioception carries no hint of the
+// side, so a blind agent succeeds on at most the side it commits to (60 % of the 10 fixed train
+// layouts on the majority side, seeds 0..9). 30-step episodes are too short to visit both goals
+// (the expert needs ~12 steps for one side; a sweep would need ~40).
+//
+// The reduced configuration (documented in README "Learning test"): 32x32 images, batch 64,
+// hidden 256, lr 3e-4, 2000 seed frames, std schedule over 4000 agent steps, one update per
+// agent step, 30-step episodes, 40 000 frames, evaluation every 5 000 frames on 10 fixed train
+// and 10 fixed test layouts. The criterion is the paper's "reaches": the best evaluation of the
+// run. Same seed and config give the same run for any thread count, so this is not a flaky test
+// on a given kernel set; it was checked on several seeds (README).
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cstdio>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "core/csv.hpp"
+#include "tools/train.hpp"
+
+namespace hands::tools {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+std::vector<std::string> reduced_reach_hard(const std::string& agent, const std::string& dir) {
+  return {"task=reach-hard", "agent=" + agent,  "seed=1",           "frames=40000",
+          "seed_frames=2000", "batch=64",        "hidden=256",       "size=32",
+          "lr=3e-4",          "std_steps=4000",  "eval_every=5000",  "eval_episodes=10",
+          "episode_steps=30", "update_every=1",  "envs=4",           "replay_capacity=40000",
+          "checkpoint_every=0", "run_dir=" + dir};
+}
+
+// Best train-layout success over the run's evaluations; prints the evaluations.
+double best_train_success(const std::string& agent, std::vector<std::string> extra = {}) {
+  const fs::path dir = fs::temp_directory_path() / ("hands_learning_" + agent);
+  fs::remove_all(dir);
+  auto words = reduced_reach_hard(agent, dir.string());
+  words.insert(words.end(), extra.begin(), extra.end());
+  Args a = train_args();
+  a.parse(words);
+  EXPECT_EQ(train(a), 0);
+  const auto ev = read_csv_columns((dir / "eval.csv").string());
+  double best = 0;
+  for (size_t i = 0; i < ev.at("frame").size(); ++i) {
+    std::printf("%s: frame %6.0f  train success %3.0f%%  test success %3.0f%%\n", agent.c_str(),
+                ev.at("frame")[i], 100 * ev.at("train_success")[i], 100 * ev.at("test_success")[i]);
+    best = std::max(best, ev.at("train_success")[i]);
+  }
+  std::fflush(stdout);
+  return best;
+}
+
+}  // namespace
+
+TEST(Learning, ThirdPersonAgentReachesBothGoals) {
+  EXPECT_GE(best_train_success("3+p"), 0.8) << "3+p should reach >= 80% train success";
+}
+
+TEST(Learning, BlindAgentCannotTellTheSide) {
+  EXPECT_LE(best_train_success("p"), 0.6) << "p (no images) should stay <= 60% train success";
+}
+
+}  // namespace hands::tools
