@@ -1,11 +1,12 @@
-# hands::learn — the learner: kernels (scalar reference + AVX2 + AVX-512, chosen at run time) and
-# layers with explicit forward/backward.
+# hands::learn — the learner: kernels (scalar reference + AVX2 + AVX-512 + AVX-512-BF16 + AMX,
+# chosen at run time) and layers with explicit forward/backward.
 add_library(hands_learn
   kernels/dispatch.cpp
   kernels/reference.cpp
   kernels/avx2.cpp
   kernels/avx512.cpp
   kernels/avx512bf16.cpp
+  kernels/amx.cpp
   kernels/conv.cpp
   kernels/linear.cpp
   kernels/elementwise.cpp
@@ -25,3 +26,7 @@ set_source_files_properties(kernels/avx512.cpp PROPERTIES
   COMPILE_OPTIONS "-mavx512f;-mavx512vl;-mavx512bw;-mavx512dq;-mavx2;-mfma")
 set_source_files_properties(kernels/avx512bf16.cpp PROPERTIES
   COMPILE_OPTIONS "-mavx512f;-mavx512vl;-mavx512bw;-mavx512dq;-mavx512bf16;-mavx2;-mfma")
+# AMX: compiled everywhere, run only where dispatch.cpp's probe (CPUID, arch_prctl, self-check)
+# allows it.
+set_source_files_properties(kernels/amx.cpp PROPERTIES
+  COMPILE_OPTIONS "-mavx512f;-mavx512vl;-mavx512bw;-mavx512dq;-mavx512bf16;-mavx2;-mfma;-mamx-tile;-mamx-bf16")

@@ -1,8 +1,8 @@
-// AVX-512-BF16 convolution (VDPBF16PS: bf16 pairs in, fp32 accumulate), compiled with
-// -mavx512bf16 on top of the AVX-512 flags. Everything else in its table is the fp32 AVX-512
-// code. Opt-in only (HANDS_KERNELS=avx512bf16): it changes the forward's and the input
-// gradient's precision (inputs and weights rounded to bf16, 8-bit mantissa); weight gradients,
-// Linear and Adam stay fp32.
+// AVX-512-BF16 kernels, compiled with -mavx512bf16 on top of the AVX-512 flags. The table's fp32
+// entries are the AVX-512 ones (fill_avx512_table), so fp32 results equal the avx512 table's bit
+// for bit; its bf16 entries round operands to bf16 (VCVTNEPS2BF16: round to nearest even, inputs
+// below 2^-126 flushed to zero) and multiply pairs with VDPBF16PS (fp32 accumulation). The
+// operand formats are the ones isa_table.hpp states for every ISA with bf16.
 #include <immintrin.h>
 
 #include <cstddef>
@@ -11,66 +11,89 @@
 #include "learn/kernels/isa_table.hpp"
 
 #include "learn/kernels/avx512_traits.hpp"
-#include "learn/kernels/simd_impl.hpp"
 
 namespace hands::kernels {
 namespace {
 
-// Scratch bounds (on the stack, per call): paired weights for Cin, Cout <= 64, and the input rows
-// one call converts. Larger shapes fall back to the fp32 kernel.
-constexpr int kMaxC = 64;
-constexpr int kMaxPairs = 3 * ((3 * kMaxC + 1) / 2) * kMaxC;  // (3, T, Cout) 32-bit pairs
-constexpr int kMaxX = 32768;                                   // bf16 input elements
+using M16 = __mmask16;
 
-// 16 floats -> bf16 bits (round to nearest even) in the low half of each 32-bit lane.
-inline __m512i bf16_bits(__m512 v) {
-  const __m512i u = _mm512_castps_si512(v);
-  // The zero-masked shifts: GCC 12's unmasked forms trip -Wmaybe-uninitialized (bug 105593).
-  const __m512i lsb =
-      _mm512_and_si512(_mm512_maskz_srli_epi32(0xFFFF, u, 16), _mm512_set1_epi32(1));
-  const __m512i rounded = _mm512_add_epi32(u, _mm512_add_epi32(_mm512_set1_epi32(0x7FFF), lsb));
-  return _mm512_maskz_srli_epi32(0xFFFF, rounded, 16);
+inline M16 mask16(int n) { return Avx512::mask(n); }
+
+// ---- conversions ------------------------------------------------------------------------------
+
+// 16 floats -> 16 bf16 (round to nearest even).
+inline __m256i cvt16(__m512 v) { return (__m256i)_mm512_cvtneps_pbh(v); }
+
+// 16 pairs (lo[i], hi[i]) from two vectors of 16 floats.
+inline __m512i pairs16(__m512 lo, __m512 hi) {
+  const __m512i l = _mm512_maskz_cvtepu16_epi32(0xFFFF, cvt16(lo));
+  const __m512i h = _mm512_maskz_cvtepu16_epi32(0xFFFF, cvt16(hi));
+  return _mm512_or_si512(l, _mm512_maskz_slli_epi32(0xFFFF, h, 16));
 }
 
-// dst (n) bf16 = src (n) float.
-inline void to_bf16(uint16_t* dst, const float* src, size_t n) {
+// 16 uint8 -> x / 255 - 0.5 as u8_to_centered computes it (IEEE division, then subtraction).
+inline __m512 centered16(const uint8_t* p, M16 m) {
+  const __m128i b = _mm_maskz_loadu_epi8(m, p);
+  const __m512 f = _mm512_maskz_cvtepi32_ps(0xFFFF, _mm512_maskz_cvtepu8_epi32(0xFFFF, b));
+  return _mm512_sub_ps(_mm512_div_ps(f, _mm512_set1_ps(255.0f)), _mm512_set1_ps(0.5f));
+}
+
+void to_bf16_avx512bf16(uint16_t* dst, const float* src, size_t n) {
+  size_t i = 0;
+  for (; i + 16 <= n; i += 16) {
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(dst + i), cvt16(_mm512_loadu_ps(src + i)));
+  }
+  if (i < n) {
+    const M16 m = mask16(static_cast<int>(n - i));
+    _mm256_mask_storeu_epi16(dst + i, m, cvt16(_mm512_maskz_loadu_ps(m, src + i)));
+  }
+}
+
+void u8_to_bf16_avx512bf16(uint16_t* dst, const uint8_t* src, size_t n) {
   for (size_t i = 0; i < n; i += 16) {
-    const __mmask16 m = Avx512::mask(static_cast<int>(n - i < 16 ? n - i : 16));
-    _mm512_mask_cvtepi32_storeu_epi16(dst + i, m, bf16_bits(_mm512_maskz_loadu_ps(m, src + i)));
+    const M16 m = mask16(static_cast<int>(n - i < 16 ? n - i : 16));
+    _mm256_mask_storeu_epi16(dst + i, m, cvt16(centered16(src + i, m)));
   }
 }
 
-// wp (3, T, Cout) pairs (w[ky, 2t], w[ky, 2t + 1]) of the (3, 3 Cin, Cout) weight; a missing
-// odd partner is zero.
-inline void pair_weights(uint32_t* wp, const float* w, int cin, int cout) {
-  const int run = 3 * cin, pairs = (run + 1) / 2;
-  for (int ky = 0; ky < 3; ++ky) {
-    for (int t = 0; t < pairs; ++t) {
-      const float* lo = w + (static_cast<size_t>(ky) * run + 2 * t) * cout;
-      const bool has_hi = 2 * t + 1 < run;
-      for (int oc0 = 0; oc0 < cout; oc0 += 16) {
-        const __mmask16 m = Avx512::mask(cout - oc0);
-        const __m512i a = bf16_bits(_mm512_maskz_loadu_ps(m, lo + oc0));
-        const __m512i b =
-            has_hi ? bf16_bits(_mm512_maskz_loadu_ps(m, lo + cout + oc0)) : _mm512_setzero_si512();
-        _mm512_mask_storeu_epi32(wp + (static_cast<size_t>(ky) * pairs + t) * cout + oc0, m,
-                                 _mm512_or_si512(a, _mm512_maskz_slli_epi32(0xFFFF, b, 16)));
-      }
-    }
+void pack_pairs_avx512bf16(uint32_t* dst, const float* lo, const float* hi, size_t n) {
+  for (size_t i = 0; i < n; i += 16) {
+    const M16 m = mask16(static_cast<int>(n - i < 16 ? n - i : 16));
+    const __m512 h = hi ? _mm512_maskz_loadu_ps(m, hi + i) : _mm512_setzero_ps();
+    _mm512_mask_storeu_epi32(dst + i, m, pairs16(_mm512_maskz_loadu_ps(m, lo + i), h));
   }
 }
 
-inline __m512bh pair_at(const uint16_t* p) {
+void pack_pairs_u8_avx512bf16(uint32_t* dst, const uint8_t* lo, const uint8_t* hi, size_t n) {
+  for (size_t i = 0; i < n; i += 16) {
+    const M16 m = mask16(static_cast<int>(n - i < 16 ? n - i : 16));
+    const __m512 h = hi ? centered16(hi + i, m) : _mm512_setzero_ps();
+    _mm512_mask_storeu_epi32(dst + i, m, pairs16(centered16(lo + i, m), h));
+  }
+}
+
+// The pair at p (two bf16, maybe 2-byte aligned only) broadcast to 16 lanes.
+inline __m512bh bcast_pair(const uint16_t* p) {
   uint32_t v;
   __builtin_memcpy(&v, p, 4);
   return (__m512bh)_mm512_set1_epi32(static_cast<int>(v));
 }
+inline __m512bh bcast_pair(const uint32_t* p) { return (__m512bh)_mm512_set1_epi32(static_cast<int>(*p)); }
+inline __m512bh ld_pairs(const void* p, M16 m) { return (__m512bh)_mm512_maskz_loadu_epi32(m, p); }
+inline __m512 dp(__m512 acc, __m512bh a, __m512bh b) { return _mm512_dpbf16_ps(acc, a, b); }
 
-// P output pixels x 32 output channels. x: bf16 input at (row of oy * S, pixel ox0 * S).
-template <int P>
-inline void conv3x3_fwd_bf16_tile(float* out, const uint16_t* x, const uint32_t* wp,
-                                  const float* bias, int pairs, size_t xs, size_t rs, int cout,
-                                  int oc0, __mmask16 m0, __mmask16 m1, bool relu) {
+// ---- conv3x3 forward: P output pixels x 32 output channels ------------------------------------
+
+// x: bf16 input at (row oy * S, pixel ox0 * S); CIN / S compile-time when non-zero.
+template <int P, int CIN, int S>
+inline void conv_fwd_tile(float* out, const uint16_t* x, const uint32_t* wp, const float* bias,
+                          const Conv3x3Dims& d, int kp, int coutp, int oc0, M16 m0, M16 m1,
+                          bool relu) {
+  const int cin = CIN ? CIN : d.cin;
+  const size_t xs = static_cast<size_t>(S ? S : d.stride) * cin;
+  const size_t rs = static_cast<size_t>(d.iw) * cin;
+  const int pairs = (3 * cin + 1) / 2;
+  const size_t cout = d.cout;
   __m512 acc0[P], acc1[P];
   const __m512 b0 = bias ? _mm512_maskz_loadu_ps(m0, bias + oc0) : _mm512_setzero_ps();
   const __m512 b1 = bias ? _mm512_maskz_loadu_ps(m1, bias + oc0 + 16) : _mm512_setzero_ps();
@@ -81,17 +104,17 @@ inline void conv3x3_fwd_bf16_tile(float* out, const uint16_t* x, const uint32_t*
   }
   for (int ky = 0; ky < 3; ++ky) {
     const uint16_t* xr = x + ky * rs;
-    const uint32_t* wk = wp + static_cast<size_t>(ky) * pairs * cout + oc0;
+    const uint32_t* wk = wp + static_cast<size_t>(ky) * kp * coutp + oc0;
     for (int t = 0; t < pairs; ++t) {
-      const __m512bh w0 = (__m512bh)_mm512_maskz_loadu_epi32(m0, wk);
-      const __m512bh w1 = (__m512bh)_mm512_maskz_loadu_epi32(m1, wk + 16);
+      const __m512bh w0 = ld_pairs(wk, m0);
+      const __m512bh w1 = ld_pairs(wk + 16, m1);
 #pragma GCC unroll 16
       for (int p = 0; p < P; ++p) {
-        const __m512bh xv = pair_at(xr + p * xs + 2 * t);
-        acc0[p] = _mm512_dpbf16_ps(acc0[p], xv, w0);
-        acc1[p] = _mm512_dpbf16_ps(acc1[p], xv, w1);
+        const __m512bh xv = bcast_pair(xr + p * xs + 2 * t);
+        acc0[p] = dp(acc0[p], xv, w0);
+        acc1[p] = dp(acc1[p], xv, w1);
       }
-      wk += cout;
+      wk += coutp;
     }
   }
 #pragma GCC unroll 16
@@ -106,81 +129,287 @@ inline void conv3x3_fwd_bf16_tile(float* out, const uint16_t* x, const uint32_t*
   }
 }
 
-template <int P>
-inline void conv3x3_fwd_bf16_pick(int p, float* out, const uint16_t* x, const uint32_t* wp,
-                                  const float* bias, int pairs, size_t xs, size_t rs, int cout,
-                                  int oc0, __mmask16 m0, __mmask16 m1, bool relu) {
+template <int P, int CIN, int S>
+inline void conv_fwd_pick(int p, float* out, const uint16_t* x, const uint32_t* wp,
+                          const float* bias, const Conv3x3Dims& d, int kp, int coutp, int oc0,
+                          M16 m0, M16 m1, bool relu) {
   if (p == P) {
-    conv3x3_fwd_bf16_tile<P>(out, x, wp, bias, pairs, xs, rs, cout, oc0, m0, m1, relu);
+    conv_fwd_tile<P, CIN, S>(out, x, wp, bias, d, kp, coutp, oc0, m0, m1, relu);
   } else if constexpr (P > 1) {
-    conv3x3_fwd_bf16_pick<P - 1>(p, out, x, wp, bias, pairs, xs, rs, cout, oc0, m0, m1, relu);
+    conv_fwd_pick<P - 1, CIN, S>(p, out, x, wp, bias, d, kp, coutp, oc0, m0, m1, relu);
   }
 }
 
-void conv3x3_fwd_bf16_avx512_oc32(float* out, const float* in, const float* w, const float* bias,
-                                  const Conv3x3Dims& d, int oy0, int oy1, bool relu) {
+template <int CIN, int S>
+void conv_fwd_rows(float* out, const uint16_t* in, const uint32_t* wp, const float* bias,
+                   const Conv3x3Dims& d, int rows, bool relu) {
+  constexpr int PMAX = Avx512::kConvP;  // 12 pixels x 2 vectors = 24 accumulators
+  const int kp = ((3 * d.cin + 1) / 2 + 15) / 16 * 16, coutp = (d.cout + 15) / 16 * 16;
   const size_t row = static_cast<size_t>(d.iw) * d.cin;
-  const int rows_per_group = static_cast<int>((kMaxX - 2) / row) - 3;  // input rows beyond 3
-  if (d.cin > kMaxC || d.cout > kMaxC || rows_per_group < 1) {
-    conv3x3_fwd_impl<Avx512>(out, in, w, bias, d, oy0, oy1, relu);
-    return;
-  }
-  alignas(64) uint32_t wp[kMaxPairs];
-  alignas(64) uint16_t xb[kMaxX];
-  pair_weights(wp, w, d.cin, d.cout);
-  const int pairs = (3 * d.cin + 1) / 2;
-  const int group = rows_per_group / d.stride > 0 ? rows_per_group / d.stride : 1;
-  constexpr int PMAX = Avx512::kConvP;
-  const int nb = (d.ow + PMAX - 1) / PMAX;
-  for (int g0 = oy0; g0 < oy1; g0 += group) {
-    const int g1 = g0 + group < oy1 ? g0 + group : oy1;
-    // Convert the input rows this group reads; two zeros after them absorb the overreach of an
-    // odd (kx, ci) run's last pair (its weight partner is zero).
-    const int iy0 = g0 * d.stride, iy1 = (g1 - 1) * d.stride + 3;
-    const size_t n = static_cast<size_t>(iy1 - iy0) * row;
-    to_bf16(xb, in + iy0 * row, n);
-    xb[n] = 0;
-    xb[n + 1] = 0;
-    for (int oy = g0; oy < g1; ++oy) {
-      float* orow = out + static_cast<size_t>(oy) * d.ow * d.cout;
-      const uint16_t* xrow = xb + static_cast<size_t>(oy * d.stride - iy0) * row;
-      for (int blk = 0; blk < nb; ++blk) {
-        const int ox0 = blk * d.ow / nb, ox1 = (blk + 1) * d.ow / nb;
-        for (int oc0 = 0; oc0 < d.cout; oc0 += 32) {
-          conv3x3_fwd_bf16_pick<PMAX>(ox1 - ox0, orow + static_cast<size_t>(ox0) * d.cout,
-                                      xrow + static_cast<size_t>(ox0) * d.stride * d.cin, wp,
-                                      bias, pairs, static_cast<size_t>(d.stride) * d.cin, row,
-                                      d.cout, oc0, Avx512::mask(d.cout - oc0),
-                                      Avx512::mask(d.cout - oc0 - 16), relu);
-        }
+  const int nb = (d.ow + PMAX - 1) / PMAX;  // balanced pixel blocks along W
+  for (int oy = 0; oy < rows; ++oy) {
+    float* orow = out + static_cast<size_t>(oy) * d.ow * d.cout;
+    const uint16_t* xrow = in + static_cast<size_t>(oy) * d.stride * row;
+    for (int blk = 0; blk < nb; ++blk) {
+      const int ox0 = blk * d.ow / nb, ox1 = (blk + 1) * d.ow / nb;
+      for (int oc0 = 0; oc0 < d.cout; oc0 += 32) {
+        conv_fwd_pick<PMAX, CIN, S>(ox1 - ox0, orow + static_cast<size_t>(ox0) * d.cout,
+                                    xrow + static_cast<size_t>(ox0) * d.stride * d.cin, wp, bias,
+                                    d, kp, coutp, oc0, mask16(d.cout - oc0),
+                                    mask16(d.cout - oc0 - 16), relu);
       }
     }
   }
 }
 
-void conv3x3_wgrad_f32_avx512bf16_oc32(float* dw, float* db, const float* in, const float* dout,
-                                       const Conv3x3Dims& d) {
-  conv3x3_wgrad_impl<Avx512>(dw, db, in, dout, d);
+void conv3x3_fwd_bf16_avx512bf16(float* out, const uint16_t* in, const uint32_t* wp,
+                                 const float* bias, const Conv3x3Dims& d, int rows, bool relu) {
+  if (d.cin == 32 && d.stride == 1) {
+    conv_fwd_rows<32, 1>(out, in, wp, bias, d, rows, relu);
+  } else if (d.cin == 9 && d.stride == 2) {
+    conv_fwd_rows<9, 2>(out, in, wp, bias, d, rows, relu);
+  } else {
+    conv_fwd_rows<0, 0>(out, in, wp, bias, d, rows, relu);
+  }
 }
-void adam_f32_avx512bf16(float* p, float* m, float* v, const float* g, size_t n,
-                         const AdamStep& s) {
-  adam_impl<Avx512>(p, m, v, g, n, s);
+
+// ---- conv3x3 weight gradient over a sample pair: C input positions x 32 output channels ---------
+
+// dw: row (ky, j0) of the (3, 3 Cin, Cout) view + oc0; in: pairs at pixel (ky, 0) + j0;
+// g: dout pairs + oc0.
+template <int C>
+inline void conv_wgrad_tile(float* dw, const uint32_t* in, const uint32_t* g,
+                            const Conv3x3Dims& d, M16 m0, M16 m1) {
+  const size_t cout = d.cout;
+  const size_t xs = static_cast<size_t>(d.stride) * d.cin;
+  const size_t rs = static_cast<size_t>(d.stride) * d.iw * d.cin;
+  __m512 a0[C], a1[C];
+#pragma GCC unroll 16
+  for (int c = 0; c < C; ++c) {
+    a0[c] = _mm512_maskz_loadu_ps(m0, dw + c * cout);
+    a1[c] = _mm512_maskz_loadu_ps(m1, dw + c * cout + 16);
+  }
+  for (int oy = 0; oy < d.oh; ++oy) {
+    const uint32_t* x = in + oy * rs;
+    const uint32_t* gr = g + static_cast<size_t>(oy) * d.ow * cout;
+    for (int ox = 0; ox < d.ow; ++ox) {
+      const __m512bh g0 = ld_pairs(gr, m0);
+      const __m512bh g1 = ld_pairs(gr + 16, m1);
+#pragma GCC unroll 16
+      for (int c = 0; c < C; ++c) {
+        const __m512bh xv = bcast_pair(x + c);
+        a0[c] = dp(a0[c], xv, g0);
+        a1[c] = dp(a1[c], xv, g1);
+      }
+      x += xs;
+      gr += cout;
+    }
+  }
+#pragma GCC unroll 16
+  for (int c = 0; c < C; ++c) {
+    _mm512_mask_storeu_ps(dw + c * cout, m0, a0[c]);
+    _mm512_mask_storeu_ps(dw + c * cout + 16, m1, a1[c]);
+  }
 }
-void linear_fwd_f32_avx512bf16(float* y, const float* x, const float* w, const float* b, int rows,
-                               int k, int n) {
-  linear_fwd_impl<Avx512>(y, x, w, b, rows, k, n);
+
+template <int C>
+inline void conv_wgrad_pick(int c, float* dw, const uint32_t* in, const uint32_t* g,
+                            const Conv3x3Dims& d, M16 m0, M16 m1) {
+  if (c == C) {
+    conv_wgrad_tile<C>(dw, in, g, d, m0, m1);
+  } else if constexpr (C > 1) {
+    conv_wgrad_pick<C - 1>(c, dw, in, g, d, m0, m1);
+  }
 }
-void linear_bwd_input_f32_avx512bf16(float* dx, const float* dy, const float* w, int rows, int k,
-                                     int n) {
-  linear_bwd_input_impl<Avx512>(dx, dy, w, rows, k, n);
+
+void conv3x3_wgrad_bf16_avx512bf16(float* dw, const uint32_t* in, const uint32_t* dout,
+                                   const Conv3x3Dims& d, uint32_t* /*scratch*/) {
+  constexpr int CMAX = Avx512::kWgradC;  // 14 positions x 2 vectors = 28 accumulators
+  const int run = 3 * d.cin;
+  const int nb = (run + CMAX - 1) / CMAX;
+  for (int ky = 0; ky < 3; ++ky) {
+    const uint32_t* xk = in + static_cast<size_t>(ky) * d.iw * d.cin;
+    for (int blk = 0; blk < nb; ++blk) {
+      const int c0 = blk * run / nb, c1 = (blk + 1) * run / nb;
+      for (int oc0 = 0; oc0 < d.cout; oc0 += 32) {
+        conv_wgrad_pick<CMAX>(c1 - c0, dw + (static_cast<size_t>(ky) * run + c0) * d.cout + oc0,
+                              xk + c0, dout + oc0, d, mask16(d.cout - oc0),
+                              mask16(d.cout - oc0 - 16));
+      }
+    }
+  }
 }
-void linear_bwd_weight_f32_avx512bf16(float* dw, const float* dy, const float* x, int rows, int k,
-                                      int n, int col0, int cols) {
-  linear_bwd_weight_impl<Avx512>(dw, dy, x, rows, k, n, col0, cols);
+
+// ---- Linear forward: R rows x N outputs as dot products over k (32 bf16 per step) --------------
+
+template <int R, int N>
+inline void lin_fwd_tile(float* y, int n, const uint16_t* x, int ldx, const uint16_t* w, int ldw,
+                         int k) {
+  __m512 acc[R][N];
+#pragma GCC unroll 8
+  for (int r = 0; r < R; ++r) {
+#pragma GCC unroll 8
+    for (int j = 0; j < N; ++j) acc[r][j] = _mm512_setzero_ps();
+  }
+  for (int i = 0; i < k; i += 32) {
+    __m512bh xv[R];
+#pragma GCC unroll 8
+    for (int r = 0; r < R; ++r) xv[r] = (__m512bh)_mm512_loadu_si512(x + static_cast<size_t>(r) * ldx + i);
+#pragma GCC unroll 8
+    for (int j = 0; j < N; ++j) {
+      const __m512bh wv = (__m512bh)_mm512_loadu_si512(w + static_cast<size_t>(j) * ldw + i);
+#pragma GCC unroll 8
+      for (int r = 0; r < R; ++r) acc[r][j] = dp(acc[r][j], xv[r], wv);
+    }
+  }
+#pragma GCC unroll 8
+  for (int r = 0; r < R; ++r) {
+#pragma GCC unroll 8
+    for (int j = 0; j < N; ++j) y[static_cast<size_t>(r) * n + j] += Avx512::hsum(acc[r][j]);
+  }
 }
-void u8_to_centered_avx512bf16(float* out, const uint8_t* in, size_t n) {
-  u8_to_centered_impl<Avx512>(out, in, n);
+
+template <int R, int N>
+inline void lin_fwd_pick(int r, int nn, float* y, int n, const uint16_t* x, int ldx,
+                         const uint16_t* w, int ldw, int k) {
+  if (r == R) {
+    if (nn == N) {
+      lin_fwd_tile<R, N>(y, n, x, ldx, w, ldw, k);
+    } else if constexpr (N > 1) {
+      lin_fwd_pick<R, N - 1>(r, nn, y, n, x, ldx, w, ldw, k);
+    }
+  } else if constexpr (R > 1) {
+    lin_fwd_pick<R - 1, N>(r, nn, y, n, x, ldx, w, ldw, k);
+  }
 }
+
+void linear_fwd_bf16_avx512bf16(float* y, const uint16_t* x, int ldx, const uint16_t* w, int ldw,
+                                int rows, int k, int n) {
+  constexpr int R = 4, N = 6;  // 24 accumulators, 4 + 1 operand registers
+  for (int r0 = 0; r0 < rows; r0 += R) {
+    const int rr = rows - r0 < R ? rows - r0 : R;
+    for (int j0 = 0; j0 < n; j0 += N) {
+      const int nn = n - j0 < N ? n - j0 : N;
+      lin_fwd_pick<R, N>(rr, nn, y + static_cast<size_t>(r0) * n + j0, n,
+                         x + static_cast<size_t>(r0) * ldx, ldx, w + static_cast<size_t>(j0) * ldw,
+                         ldw, k);
+    }
+  }
+}
+
+// ---- Linear backward: outer products of broadcast pairs with 6 vectors of 16 columns -----------
+
+constexpr int kKv = 6;
+
+// dx: R rows x (<= 96) columns starting at i0 (`cols` valid): sums over the n / 2 pairs of dy.
+template <int R>
+inline void lin_bwd_in_tile(float* dx, int k, const uint16_t* dy, int ldy, const uint32_t* wp,
+                            int ldw, int n, int cols) {
+  M16 mk[kKv];
+#pragma GCC unroll 8
+  for (int v = 0; v < kKv; ++v) mk[v] = mask16(cols - 16 * v);
+  __m512 acc[R][kKv];
+#pragma GCC unroll 8
+  for (int r = 0; r < R; ++r) {
+#pragma GCC unroll 8
+    for (int v = 0; v < kKv; ++v) acc[r][v] = _mm512_setzero_ps();
+  }
+  for (int t = 0; t < n / 2; ++t) {
+    __m512bh wv[kKv];
+#pragma GCC unroll 8
+    for (int v = 0; v < kKv; ++v) wv[v] = ld_pairs(wp + static_cast<size_t>(t) * ldw + 16 * v, mk[v]);
+#pragma GCC unroll 8
+    for (int r = 0; r < R; ++r) {
+      const __m512bh g = bcast_pair(dy + static_cast<size_t>(r) * ldy + 2 * t);
+#pragma GCC unroll 8
+      for (int v = 0; v < kKv; ++v) acc[r][v] = dp(acc[r][v], g, wv[v]);
+    }
+  }
+#pragma GCC unroll 8
+  for (int r = 0; r < R; ++r) {
+#pragma GCC unroll 8
+    for (int v = 0; v < kKv; ++v) _mm512_mask_storeu_ps(dx + static_cast<size_t>(r) * k + 16 * v, mk[v], acc[r][v]);
+  }
+}
+
+template <int R>
+inline void lin_bwd_in_pick(int r, float* dx, int k, const uint16_t* dy, int ldy,
+                            const uint32_t* wp, int ldw, int n, int cols) {
+  if (r == R) {
+    lin_bwd_in_tile<R>(dx, k, dy, ldy, wp, ldw, n, cols);
+  } else if constexpr (R > 1) {
+    lin_bwd_in_pick<R - 1>(r, dx, k, dy, ldy, wp, ldw, n, cols);
+  }
+}
+
+void linear_bwd_input_bf16_avx512bf16(float* dx, const uint16_t* dy, int ldy, const uint32_t* wp,
+                                      int ldw, int rows, int k, int n) {
+  constexpr int R = 4, KW = kKv * 16;
+  for (int i0 = 0; i0 < k; i0 += KW) {
+    const int cols = k - i0 < KW ? k - i0 : KW;
+    for (int r0 = 0; r0 < rows; r0 += R) {
+      const int rr = rows - r0 < R ? rows - r0 : R;
+      lin_bwd_in_pick<R>(rr, dx + static_cast<size_t>(r0) * k + i0, k,
+                         dy + static_cast<size_t>(r0) * ldy, ldy, wp + i0, ldw, n, cols);
+    }
+  }
+}
+
+// dw: J rows x (<= 96) columns (`cols` valid), accumulated over the rows / 2 pairs of x.
+template <int J>
+inline void lin_bwd_w_tile(float* dw, int ldw, const uint16_t* dyt, int ldt, const uint32_t* xp,
+                           int ldx, int rows, int cols) {
+  M16 mk[kKv];
+#pragma GCC unroll 8
+  for (int v = 0; v < kKv; ++v) mk[v] = mask16(cols - 16 * v);
+  __m512 acc[J][kKv];
+#pragma GCC unroll 8
+  for (int j = 0; j < J; ++j) {
+#pragma GCC unroll 8
+    for (int v = 0; v < kKv; ++v) acc[j][v] = _mm512_maskz_loadu_ps(mk[v], dw + static_cast<size_t>(j) * ldw + 16 * v);
+  }
+  for (int t = 0; t < rows / 2; ++t) {
+    __m512bh xv[kKv];
+#pragma GCC unroll 8
+    for (int v = 0; v < kKv; ++v) xv[v] = ld_pairs(xp + static_cast<size_t>(t) * ldx + 16 * v, mk[v]);
+#pragma GCC unroll 8
+    for (int j = 0; j < J; ++j) {
+      const __m512bh g = bcast_pair(dyt + static_cast<size_t>(j) * ldt + 2 * t);
+#pragma GCC unroll 8
+      for (int v = 0; v < kKv; ++v) acc[j][v] = dp(acc[j][v], g, xv[v]);
+    }
+  }
+#pragma GCC unroll 8
+  for (int j = 0; j < J; ++j) {
+#pragma GCC unroll 8
+    for (int v = 0; v < kKv; ++v) _mm512_mask_storeu_ps(dw + static_cast<size_t>(j) * ldw + 16 * v, mk[v], acc[j][v]);
+  }
+}
+
+template <int J>
+inline void lin_bwd_w_pick(int j, float* dw, int ldw, const uint16_t* dyt, int ldt,
+                           const uint32_t* xp, int ldx, int rows, int cols) {
+  if (j == J) {
+    lin_bwd_w_tile<J>(dw, ldw, dyt, ldt, xp, ldx, rows, cols);
+  } else if constexpr (J > 1) {
+    lin_bwd_w_pick<J - 1>(j, dw, ldw, dyt, ldt, xp, ldx, rows, cols);
+  }
+}
+
+void linear_bwd_weight_bf16_avx512bf16(float* dw, int ldw, const uint16_t* dyt, int ldt,
+                                       const uint32_t* xp, int ldx, int rows, int n, int cols) {
+  constexpr int J = 4, KW = kKv * 16;
+  for (int c0 = 0; c0 < cols; c0 += KW) {
+    const int cc = cols - c0 < KW ? cols - c0 : KW;
+    for (int j0 = 0; j0 < n; j0 += J) {
+      const int jj = n - j0 < J ? n - j0 : J;
+      lin_bwd_w_pick<J>(jj, dw + static_cast<size_t>(j0) * ldw + c0, ldw,
+                        dyt + static_cast<size_t>(j0) * ldt, ldt, xp + c0, ldx, rows, cc);
+    }
+  }
+}
+
+// ---- peak -----------------------------------------------------------------------------------
 
 // The bf16 dot-product peak: 24 independent VDPBF16PS chains (64 flops each).
 double dpbf16_peak_avx512_24chains(int64_t iters) {
@@ -204,16 +433,19 @@ double dpbf16_peak_avx512_24chains(int64_t iters) {
 }  // namespace
 
 void fill_avx512bf16_table(Table& t) {
+  fill_avx512_table(t);  // the fp32 entries, bit for bit
   t.isa = Isa::avx512bf16;
   t.name = "avx512bf16";
-  t.conv3x3_fwd = conv3x3_fwd_bf16_avx512_oc32;
-  t.conv3x3_wgrad = conv3x3_wgrad_f32_avx512bf16_oc32;
-  t.adam = adam_f32_avx512bf16;
-  t.linear_fwd = linear_fwd_f32_avx512bf16;
-  t.linear_bwd_input = linear_bwd_input_f32_avx512bf16;
-  t.linear_bwd_weight = linear_bwd_weight_f32_avx512bf16;
-  t.u8_to_centered = u8_to_centered_avx512bf16;
-  t.fma_peak = dpbf16_peak_avx512_24chains;
+  t.to_bf16 = to_bf16_avx512bf16;
+  t.u8_to_bf16 = u8_to_bf16_avx512bf16;
+  t.pack_pairs = pack_pairs_avx512bf16;
+  t.pack_pairs_u8 = pack_pairs_u8_avx512bf16;
+  t.conv3x3_fwd_bf16 = conv3x3_fwd_bf16_avx512bf16;
+  t.conv3x3_wgrad_bf16 = conv3x3_wgrad_bf16_avx512bf16;
+  t.linear_fwd_bf16 = linear_fwd_bf16_avx512bf16;
+  t.linear_bwd_input_bf16 = linear_bwd_input_bf16_avx512bf16;
+  t.linear_bwd_weight_bf16 = linear_bwd_weight_bf16_avx512bf16;
+  t.bf16_peak = dpbf16_peak_avx512_24chains;
 }
 
 }  // namespace hands::kernels

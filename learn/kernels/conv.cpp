@@ -1,5 +1,8 @@
 // Threaded drivers of the 3x3 convolutions: split the batch (and output rows) over oneTBB tasks,
 // call the table's per-image microkernels, and reduce weight-gradient partials in a fixed order.
+// bf16: weights are packed to pairs once per call on the calling thread; each task converts the
+// input rows (forward), dout rows (input gradient) or sample pairs (weight gradient) it reads
+// into per-thread scratch just before its microkernel uses them.
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
@@ -10,6 +13,7 @@
 #include <vector>
 
 #include "core/error.hpp"
+#include "learn/kernels/driver_util.hpp"
 #include "learn/kernels/kernels.hpp"
 
 namespace hands::kernels {
@@ -17,13 +21,9 @@ namespace {
 
 constexpr int kRowBlock = 4;  // output rows per forward / input-gradient task
 
-// Per-thread scratch that grows to the largest request and is then reused (no steady-state
-// allocation).
-float* thread_scratch(size_t n) {
-  thread_local std::vector<float> buf;
-  if (buf.size() < n) buf.resize(n);
-  return buf.data();
-}
+using detail::round16;
+
+float* thread_scratch(size_t n) { return detail::thread_scratch<0, float>(n); }
 
 size_t image_size(int h, int w, int c) { return static_cast<size_t>(h) * w * c; }
 
@@ -52,9 +52,60 @@ ConvWorkspace::ConvWorkspace(const Conv3x3Dims& d, int max_batch)
                 (static_cast<size_t>(9) * d.cin * d.cout + d.cout)),
       max_batch_(max_batch) {}
 
+namespace {
+
+// Readable elements a bf16 microkernel may touch past the input rows it is given.
+size_t bf16_slack(const Conv3x3Dims& d) { return static_cast<size_t>(16) * d.stride * d.cin + 64; }
+
+// The packed bf16 weight pairs (3, KP, COUTP) of w (3, 3, Cin, Cout) (isa_table.hpp).
+std::vector<uint32_t> pack_weights(const float* w, const Conv3x3Dims& d, const Table& k) {
+  const int run = 3 * d.cin, pairs = (run + 1) / 2;
+  const size_t kp = round16(static_cast<size_t>(pairs)), coutp = round16(static_cast<size_t>(d.cout));
+  std::vector<uint32_t> wp(3 * kp * coutp, 0u);
+  for (int ky = 0; ky < 3; ++ky) {
+    for (int t = 0; t < pairs; ++t) {
+      const float* lo = w + (static_cast<size_t>(ky) * run + 2 * t) * d.cout;
+      const float* hi = 2 * t + 1 < run ? lo + d.cout : nullptr;
+      k.pack_pairs(wp.data() + (ky * kp + t) * coutp, lo, hi, static_cast<size_t>(d.cout));
+    }
+  }
+  return wp;
+}
+
+// The bf16 forward: `convert` turns n input pixels values into bf16.
+template <class Pixel, class Convert>
+void forward_bf16(float* out, const Pixel* in, const float* w, const float* bias,
+                  const Conv3x3Dims& d, int batch, bool relu, const Table& k, Convert convert) {
+  const std::vector<uint32_t> wp = pack_weights(w, d, k);
+  const int blocks = (d.oh + kRowBlock - 1) / kRowBlock;
+  const size_t isz = image_size(d.ih, d.iw, d.cin), osz = image_size(d.oh, d.ow, d.cout);
+  const size_t row = image_size(1, d.iw, d.cin), slack = bf16_slack(d);
+  tbb::parallel_for(tbb::blocked_range<int>(0, batch * blocks), [&](const tbb::blocked_range<int>& r) {
+    for (int t = r.begin(); t < r.end(); ++t) {
+      const int b = t / blocks, oy0 = (t % blocks) * kRowBlock;
+      const int oy1 = std::min(oy0 + kRowBlock, d.oh);
+      const int iy0 = oy0 * d.stride, iy1 = (oy1 - 1) * d.stride + 3;
+      const size_t n = static_cast<size_t>(iy1 - iy0) * row;
+      uint16_t* buf = detail::thread_scratch<1, uint16_t>(n + slack);
+      convert(buf, in + b * isz + iy0 * row, n);
+      std::memset(buf + n, 0, sizeof(uint16_t) * slack);
+      k.conv3x3_fwd_bf16(out + b * osz + static_cast<size_t>(oy0) * d.ow * d.cout, buf, wp.data(),
+                         bias, d, oy1 - oy0, relu);
+    }
+  });
+}
+
+}  // namespace
+
 void conv3x3_forward(float* out, const float* in, const float* w, const float* bias,
-                     const Conv3x3Dims& d, int batch, bool relu, const Table& k) {
+                     const Conv3x3Dims& d, int batch, bool relu, const Table& k, Precision p) {
   check_batch(batch, "conv3x3_forward", d);
+  if (p == Precision::bf16) {
+    detail::require_bf16(k, "conv3x3_forward");
+    forward_bf16(out, in, w, bias, d, batch, relu, k,
+                 [&k](uint16_t* dst, const float* src, size_t n) { k.to_bf16(dst, src, n); });
+    return;
+  }
   const int blocks = (d.oh + kRowBlock - 1) / kRowBlock;
   const size_t isz = image_size(d.ih, d.iw, d.cin), osz = image_size(d.oh, d.ow, d.cout);
   tbb::parallel_for(tbb::blocked_range<int>(0, batch * blocks), [&](const tbb::blocked_range<int>& r) {
@@ -67,8 +118,14 @@ void conv3x3_forward(float* out, const float* in, const float* w, const float* b
 }
 
 void conv3x3_forward_u8(float* out, const uint8_t* in, const float* w, const float* bias,
-                        const Conv3x3Dims& d, int batch, bool relu, const Table& k) {
+                        const Conv3x3Dims& d, int batch, bool relu, const Table& k, Precision p) {
   check_batch(batch, "conv3x3_forward_u8", d);
+  if (p == Precision::bf16) {
+    detail::require_bf16(k, "conv3x3_forward_u8");
+    forward_bf16(out, in, w, bias, d, batch, relu, k,
+                 [&k](uint16_t* dst, const uint8_t* src, size_t n) { k.u8_to_bf16(dst, src, n); });
+    return;
+  }
   const int blocks = (d.oh + kRowBlock - 1) / kRowBlock;
   const size_t isz = image_size(d.ih, d.iw, d.cin), osz = image_size(d.oh, d.ow, d.cout);
   const size_t row = image_size(1, d.iw, d.cin);
@@ -87,8 +144,10 @@ void conv3x3_forward_u8(float* out, const uint8_t* in, const float* w, const flo
 }
 
 void conv3x3_backward_input(float* din, const float* dout, const float* w, const Conv3x3Dims& d,
-                            int batch, ConvWorkspace& ws, const Table& k) {
+                            int batch, ConvWorkspace& ws, const Table& k, Precision p) {
   check_batch(batch, "conv3x3_backward_input", d);
+  const bool bf16 = p == Precision::bf16;
+  if (bf16) detail::require_bf16(k, "conv3x3_backward_input");
   // din is the valid correlation of dout, zero-padded by 2 (and zero-dilated by the stride),
   // with the flipped, transposed kernel wt (3, 3, Cout, Cin): the forward microkernel does it.
   float* wt = ws.wt();
@@ -102,18 +161,40 @@ void conv3x3_backward_input(float* din, const float* dout, const float* w, const
     }
   }
   const Conv3x3Dims dp{d.ih + 2, d.iw + 2, d.cout, d.cin, 1, d.ih, d.iw};
+  const std::vector<uint32_t> wp = bf16 ? pack_weights(wt, dp, k) : std::vector<uint32_t>();
   const int blocks = (d.ih + kRowBlock - 1) / kRowBlock;
   const size_t isz = image_size(d.ih, d.iw, d.cin), osz = image_size(d.oh, d.ow, d.cout);
-  const size_t prow = image_size(1, dp.iw, d.cout);
+  const size_t prow = image_size(1, dp.iw, d.cout), slack = bf16_slack(dp);
   tbb::parallel_for(tbb::blocked_range<int>(0, batch * blocks), [&](const tbb::blocked_range<int>& r) {
     for (int t = r.begin(); t < r.end(); ++t) {
       const int b = t / blocks, r0 = (t % blocks) * kRowBlock;
       const int r1 = std::min(r0 + kRowBlock, d.ih);
       // Padded rows r0 .. r1 + 2 of the padded, dilated dout.
       const int np = r1 - r0 + 2;
+      const float* g = dout + b * osz;
+      float* dst_din = din + b * isz + static_cast<size_t>(r0) * d.iw * d.cin;
+      if (bf16) {
+        uint16_t* strip = detail::thread_scratch<1, uint16_t>(np * prow + slack);
+        std::memset(strip, 0, sizeof(uint16_t) * (np * prow + slack));
+        for (int j = 0; j < np; ++j) {
+          const int q = r0 + j - 2;
+          if (q < 0 || q % d.stride != 0 || q / d.stride >= d.oh) continue;
+          const float* src = g + static_cast<size_t>(q / d.stride) * d.ow * d.cout;
+          uint16_t* dst = strip + j * prow + static_cast<size_t>(2) * d.cout;
+          if (d.stride == 1) {
+            k.to_bf16(dst, src, static_cast<size_t>(d.ow) * d.cout);
+          } else {
+            for (int ox = 0; ox < d.ow; ++ox) {
+              k.to_bf16(dst + static_cast<size_t>(ox) * d.stride * d.cout, src + ox * d.cout,
+                        static_cast<size_t>(d.cout));
+            }
+          }
+        }
+        k.conv3x3_fwd_bf16(dst_din, strip, wp.data(), nullptr, dp, r1 - r0, false);
+        continue;
+      }
       float* strip = thread_scratch(static_cast<size_t>(np) * prow);
       std::memset(strip, 0, sizeof(float) * np * prow);
-      const float* g = dout + b * osz;
       for (int j = 0; j < np; ++j) {
         const int q = r0 + j - 2;
         if (q < 0 || q % d.stride != 0 || q / d.stride >= d.oh) continue;
@@ -124,8 +205,7 @@ void conv3x3_backward_input(float* din, const float* dout, const float* w, const
                       sizeof(float) * d.cout);
         }
       }
-      k.conv3x3_fwd(din + b * isz + static_cast<size_t>(r0) * d.iw * d.cin, strip, wt, nullptr,
-                    dp, 0, r1 - r0, false);
+      k.conv3x3_fwd(dst_din, strip, wt, nullptr, dp, 0, r1 - r0, false);
     }
   });
 }
@@ -172,16 +252,72 @@ void wgrad_driver(float* dw, float* db, const Pixel* in, const float* dout, cons
   reduce_partials(dw, db, partials, chunks, d);
 }
 
+// bf16: the chunk's samples two at a time, interleaved into pairs (the reduction runs over
+// samples and pixels); `pack` builds the input pairs (hi null: zeros for an odd last sample).
+// db is summed in fp32 from the fp32 dout, per sample in pixel order.
+template <class Pixel, class Pack>
+void wgrad_driver_bf16(float* dw, float* db, const Pixel* in, const float* dout,
+                       const Conv3x3Dims& d, int batch, ConvWorkspace& ws, const Table& k,
+                       Pack pack) {
+  check_batch(batch, "conv3x3_backward_weight", d);
+  detail::require_bf16(k, "conv3x3_backward_weight");
+  if (batch > ws.max_batch()) throw Error("conv3x3_backward_weight: batch exceeds workspace");
+  const int chunks = (batch + kWgradChunk - 1) / kWgradChunk;
+  const size_t nw = static_cast<size_t>(9) * d.cin * d.cout, stride = nw + d.cout;
+  const size_t isz = image_size(d.ih, d.iw, d.cin), osz = image_size(d.oh, d.ow, d.cout);
+  const size_t slack = bf16_slack(d);
+  const size_t nscratch = round16(static_cast<size_t>(d.cout)) * d.oh * round16(static_cast<size_t>(d.ow));
+  float* partials = ws.partials();
+  tbb::parallel_for(0, chunks, [&](int c) {
+    float* p = partials + c * stride;
+    std::memset(p, 0, sizeof(float) * stride);
+    uint32_t* xin = detail::thread_scratch<2, uint32_t>(isz + slack);
+    uint32_t* gout = detail::thread_scratch<3, uint32_t>(osz);
+    uint32_t* scratch = detail::thread_scratch<4, uint32_t>(nscratch);
+    std::memset(xin + isz, 0, sizeof(uint32_t) * slack);
+    const int b1 = std::min(batch, (c + 1) * kWgradChunk);
+    for (int b = c * kWgradChunk; b < b1; b += 2) {
+      const bool two = b + 1 < b1;
+      pack(xin, in + b * isz, two ? in + (b + 1) * isz : nullptr, isz);
+      k.pack_pairs(gout, dout + b * osz, two ? dout + (b + 1) * osz : nullptr, osz);
+      k.conv3x3_wgrad_bf16(p, xin, gout, d, scratch);
+      for (int s = b; s < (two ? b + 2 : b + 1); ++s) {
+        const float* g = dout + s * osz;
+        float* pb = p + nw;
+        for (size_t i = 0; i < osz; i += d.cout) {
+          for (int co = 0; co < d.cout; ++co) pb[co] += g[i + co];
+        }
+      }
+    }
+  });
+  reduce_partials(dw, db, partials, chunks, d);
+}
+
 }  // namespace
 
 void conv3x3_backward_weight(float* dw, float* db, const float* in, const float* dout,
-                             const Conv3x3Dims& d, int batch, ConvWorkspace& ws, const Table& k) {
+                             const Conv3x3Dims& d, int batch, ConvWorkspace& ws, const Table& k,
+                             Precision p) {
+  if (p == Precision::bf16) {
+    wgrad_driver_bf16(dw, db, in, dout, d, batch, ws, k,
+                      [&k](uint32_t* dst, const float* lo, const float* hi, size_t n) {
+                        k.pack_pairs(dst, lo, hi, n);
+                      });
+    return;
+  }
   wgrad_driver(dw, db, in, dout, d, batch, ws, k, [](const float* x, size_t) { return x; });
 }
 
 void conv3x3_backward_weight_u8(float* dw, float* db, const uint8_t* in, const float* dout,
                                 const Conv3x3Dims& d, int batch, ConvWorkspace& ws,
-                                const Table& k) {
+                                const Table& k, Precision p) {
+  if (p == Precision::bf16) {
+    wgrad_driver_bf16(dw, db, in, dout, d, batch, ws, k,
+                      [&k](uint32_t* dst, const uint8_t* lo, const uint8_t* hi, size_t n) {
+                        k.pack_pairs_u8(dst, lo, hi, n);
+                      });
+    return;
+  }
   wgrad_driver(dw, db, in, dout, d, batch, ws, k, [&k](const uint8_t* x, size_t n) {
     float* buf = thread_scratch(n);
     k.u8_to_centered(buf, x, n);

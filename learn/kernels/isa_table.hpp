@@ -7,8 +7,9 @@
 
 namespace hands::kernels {
 
-// avx512bf16: the AVX-512 table with a bf16-input convolution (opt-in, never picked by CPUID).
-enum class Isa { reference, avx2, avx512, avx512bf16 };
+// avx512bf16: the AVX-512 table (same fp32 entries) plus bf16 entries on VDPBF16PS.
+// amx: the avx512bf16 table with its bf16 products on AMX tiles (TDPBF16PS).
+enum class Isa { reference, avx2, avx512, avx512bf16, amx };
 
 // One 3x3 valid (no padding) convolution over one channels-last image. Output size is
 // oh = (ih - 3) / stride + 1, ow = (iw - 3) / stride + 1.
@@ -52,9 +53,56 @@ struct Table {
                             int col0, int cols);
   // out (n) = in (n) / 255 - 0.5 (IEEE division, so every ISA gives the same floats).
   void (*u8_to_centered)(float* out, const uint8_t* in, size_t n);
-  // Runs `iters` iterations of independent FMA chains (VDPBF16PS for avx512bf16); returns the
-  // flops executed.
+  // Runs `iters` iterations of independent fp32 FMA chains; returns the flops executed.
   double (*fma_peak)(int64_t iters);
+
+  // ---- bf16 entries (null in tables without bf16) ------------------------------------------
+  // bf16 here means: every product's two operands rounded to bfloat16 (round to nearest even),
+  // products summed in fp32, results fp32. Operand formats, shared by every ISA with bf16:
+  //   bf16    uint16_t, the high half of the float's bits after rounding;
+  //   pair    uint32_t holding two bf16 that are consecutive along the reduction (low half = the
+  //           first): the "VNNI" layout VDPBF16PS and TDPBF16PS multiply. A pair array
+  //           (K / 2, N) is B of a product A (M, K) . B (K, N).
+  // R16(x), R32(x) below round x up to a multiple of 16 / 32. Where an entry asks for padding
+  // ("zero to R32"), the padded elements must be readable and zero; "readable" padding only has
+  // to hold finite values (it is multiplied by zeros or its results are discarded).
+  //
+  // dst (n) = bf16(src (n)); u8: bf16(in / 255 - 0.5) with the fp32 division of u8_to_centered.
+  void (*to_bf16)(uint16_t* dst, const float* src, size_t n);
+  void (*u8_to_bf16)(uint16_t* dst, const uint8_t* src, size_t n);
+  // dst (n) pairs = (bf16(lo[i]), bf16(hi[i])); hi null means zeros.
+  void (*pack_pairs)(uint32_t* dst, const float* lo, const float* hi, size_t n);
+  void (*pack_pairs_u8)(uint32_t* dst, const uint8_t* lo, const uint8_t* hi, size_t n);
+  // Output rows [0, rows) of a 3x3 convolution (out at output row 0 of the block) from bf16 input
+  // rows (rows - 1) * stride + 3 of (IW, Cin) (in at the block's first input row), followed by at
+  // least 16 * stride * Cin + 64 readable bf16. wp: pairs (3, KP, COUTP) with KP = R16((3 Cin +
+  // 1) / 2), COUTP = R16(Cout): wp[ky][t][co] = (w[ky][2t][co], w[ky][2t + 1][co]) of the weight
+  // viewed as (3, 3 Cin, Cout), zero beyond. bias may be null.
+  void (*conv3x3_fwd_bf16)(float* out, const uint16_t* in, const uint32_t* wp, const float* bias,
+                           const Conv3x3Dims& d, int rows, bool relu);
+  // dw (3, 3, Cin, Cout) += the weight gradient of two samples at once: in pairs (IH, IW, Cin) =
+  // (sample a, sample b) per element, followed by at least 16 * stride * Cin + 64 readable
+  // pairs; dout pairs (OH, OW, Cout) likewise. scratch: COUTP * OH * R16(OW) pairs (AMX). No db.
+  void (*conv3x3_wgrad_bf16)(float* dw, const uint32_t* in, const uint32_t* dout,
+                             const Conv3x3Dims& d, uint32_t* scratch);
+  // y (rows, n) += x (rows, :k) . w (n, :k)^T; k a multiple of 32; x (R16(rows), ldx) and
+  // w (R16(n), ldw) bf16, rows beyond rows / n readable.
+  void (*linear_fwd_bf16)(float* y, const uint16_t* x, int ldx, const uint16_t* w, int ldw,
+                          int rows, int k, int n);
+  // dx (rows, k) = dy (rows, :n) . w (n, k) (overwrites); n a multiple of 32 (dy's columns and
+  // wp's pair rows zero beyond the real n); dy (R16(rows), ldy) bf16 (rows beyond readable);
+  // wp pairs (n / 2, ldw), ldw >= R16(k), columns beyond k readable:
+  // wp[t][i] = (w[2t][i], w[2t + 1][i]).
+  void (*linear_bwd_input_bf16)(float* dx, const uint16_t* dy, int ldy, const uint32_t* wp,
+                                int ldw, int rows, int k, int n);
+  // dw (n, :cols) with row stride ldw += dyt (n, :rows) . x (rows, :cols); rows a multiple of 32
+  // (dyt's columns and xp's pair rows zero beyond the real batch); dyt (R16(n), ldt) bf16 = dy
+  // transposed (rows beyond n readable); xp pairs (rows / 2, ldx), ldx >= R16(cols), columns
+  // beyond cols readable: xp[t][c] = (x[2t][c], x[2t + 1][c]).
+  void (*linear_bwd_weight_bf16)(float* dw, int ldw, const uint16_t* dyt, int ldt,
+                                 const uint32_t* xp, int ldx, int rows, int n, int cols);
+  // Independent bf16 dot-product chains (VDPBF16PS / TDPBF16PS); returns the flops executed.
+  double (*bf16_peak)(int64_t iters);
 };
 
 // Filled by each ISA's translation unit.
@@ -62,5 +110,7 @@ void fill_reference_table(Table& t);
 void fill_avx2_table(Table& t);
 void fill_avx512_table(Table& t);
 void fill_avx512bf16_table(Table& t);
+// The avx512bf16 table with its bf16 products (convolutions, Linear, peak) on AMX tiles.
+void fill_amx_table(Table& t);
 
 }  // namespace hands::kernels

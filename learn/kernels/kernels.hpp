@@ -1,11 +1,16 @@
-// The learner's kernels: float32, channels-last images (B, H, W, C), outputs first.
+// The learner's kernels: float32 tensors, channels-last images (B, H, W, C), outputs first.
 //
 // Every kernel has an always-compiled scalar reference; the convolutions, Adam and the Linear
 // products also have AVX2+FMA and AVX-512 variants picked once per process from CPUID
-// (HANDS_KERNELS=reference|avx2|avx512 forces one; HANDS_KERNELS=avx512bf16 opts in to bf16
-// convolution inputs with fp32 accumulation). Threads (oneTBB) split the batch; weight
-// gradients sum per-chunk partials over a fixed chunking in a fixed order, so results are
-// bit-identical for any thread count.
+// (HANDS_KERNELS=reference|avx2|avx512|avx512bf16|amx forces one). Threads (oneTBB) split the
+// batch; weight gradients sum per-chunk partials over a fixed chunking in a fixed order, so
+// results are bit-identical for any thread count.
+//
+// Precision: the convolutions and Linear products take a Precision (default fp32). bf16 rounds
+// both operands of every product to bfloat16 (round to nearest even) and sums in fp32; inputs,
+// outputs, biases and bias gradients stay fp32. It needs a table with bf16 entries (avx512bf16:
+// VDPBF16PS, amx: TDPBF16PS); calling with Precision::bf16 on another table throws hands::Error.
+// The avx512bf16 table's fp32 entries are the avx512 ones, so picking it changes no fp32 result.
 //
 // Gradient convention: parameter gradients accumulate (+=) into buffers the caller zeroes;
 // activation (input) gradients are written (=).
@@ -21,18 +26,30 @@ namespace hands::kernels {
 // ---- dispatch -------------------------------------------------------------------------------
 
 const char* isa_name(Isa isa);
-// Whether this CPU (and OS) can run `isa`.
+// Whether this CPU (and OS) can run `isa`. For amx: CPUID reports AMX-TILE and AMX-BF16, Linux
+// granted the tile data state (arch_prctl ARCH_REQ_XCOMP_PERM, requested once) and the AMX
+// kernels passed a self-check against the avx512bf16 ones on fixed inputs; if the CPU has AMX
+// but a step fails, one line on stderr says why.
 bool isa_supported(Isa isa);
-// The best ISA this CPU supports.
+// The best ISA this CPU supports: amx > avx512bf16 > avx512 > avx2 > reference.
 Isa best_isa();
-// Parses "reference" | "avx2" | "avx512" | "avx512bf16"; throws hands::Error naming the value otherwise.
+// Parses "reference" | "avx2" | "avx512" | "avx512bf16" | "amx"; throws hands::Error naming the
+// value otherwise.
 Isa parse_isa(const char* name);
 // The table for `isa`; throws hands::Error if the CPU lacks it.
 const Table& table_for(Isa isa);
-// The process table: HANDS_KERNELS if set (throws if unknown or unsupported), else best_isa()
-// (never avx512bf16, whose convolutions round to bf16: that one is opt-in).
+// The process table: HANDS_KERNELS if set (throws if unknown or unsupported), else best_isa().
 // Filled once per process.
 const Table& table();
+
+// ---- precision ------------------------------------------------------------------------------
+
+enum class Precision { fp32, bf16 };
+const char* precision_name(Precision p);
+// Parses "fp32" | "bf16"; throws hands::Error naming the value otherwise.
+Precision parse_precision(const char* name);
+// Whether table `k` has every bf16 entry (the convolutions and Linear products can run in bf16).
+bool bf16_supported(const Table& k);
 
 // ---- convolution ----------------------------------------------------------------------------
 
@@ -58,30 +75,36 @@ class ConvWorkspace {
 
 // out (B, OH, OW, Cout) = [relu](conv(in (B, IH, IW, Cin), w (3, 3, Cin, Cout)) + bias (Cout)).
 void conv3x3_forward(float* out, const float* in, const float* w, const float* bias,
-                     const Conv3x3Dims& d, int batch, bool relu, const Table& k = table());
+                     const Conv3x3Dims& d, int batch, bool relu, const Table& k = table(),
+                     Precision p = Precision::fp32);
 // The same on uint8 pixels in (B, IH, IW, Cin), applying x / 255 - 0.5 on the fly.
 void conv3x3_forward_u8(float* out, const uint8_t* in, const float* w, const float* bias,
-                        const Conv3x3Dims& d, int batch, bool relu, const Table& k = table());
+                        const Conv3x3Dims& d, int batch, bool relu, const Table& k = table(),
+                        Precision p = Precision::fp32);
 // din (B, IH, IW, Cin) = gradient w.r.t. the input given dout (B, OH, OW, Cout) (overwrites).
 void conv3x3_backward_input(float* din, const float* dout, const float* w, const Conv3x3Dims& d,
-                            int batch, ConvWorkspace& ws, const Table& k = table());
+                            int batch, ConvWorkspace& ws, const Table& k = table(),
+                            Precision p = Precision::fp32);
 // dw (3, 3, Cin, Cout) += ..., db (Cout) += ... from in (B, IH, IW, Cin), dout (B, OH, OW, Cout).
+// In bf16, db is still summed in fp32 from the fp32 dout.
 void conv3x3_backward_weight(float* dw, float* db, const float* in, const float* dout,
                              const Conv3x3Dims& d, int batch, ConvWorkspace& ws,
-                             const Table& k = table());
+                             const Table& k = table(), Precision p = Precision::fp32);
 // The same with uint8 input (B, IH, IW, Cin) read as x / 255 - 0.5.
 void conv3x3_backward_weight_u8(float* dw, float* db, const uint8_t* in, const float* dout,
                                 const Conv3x3Dims& d, int batch, ConvWorkspace& ws,
-                                const Table& k = table());
+                                const Table& k = table(), Precision p = Precision::fp32);
 
 // ---- linear (rows = batch) ------------------------------------------------------------------
 
 // y (B, N) = x (B, K) . w (N, K)^T + b (N)   (b may be null).
 void linear_forward(float* y, const float* x, const float* w, const float* b, int batch, int k,
-                    int n, const Table& kt = table());
-// dx (B, K) = dy . w (dx may be null: skipped); dw (N, K) += dy^T . x; db (N) += sum_b dy.
+                    int n, const Table& kt = table(), Precision p = Precision::fp32);
+// dx (B, K) = dy . w (dx may be null: skipped); dw (N, K) += dy^T . x; db (N) += sum_b dy
+// (db in fp32 in either precision).
 void linear_backward(float* dx, float* dw, float* db, const float* dy, const float* x,
-                     const float* w, int batch, int k, int n, const Table& kt = table());
+                     const float* w, int batch, int k, int n, const Table& kt = table(),
+                     Precision p = Precision::fp32);
 
 // ---- elementwise, normalisation, losses -----------------------------------------------------
 

@@ -103,44 +103,7 @@ TEST(Conv3x3, SimdMatchesReference) {
   }
 }
 
-// The opt-in bf16 convolution (forward and input gradient) against fp32 with the bound bf16
-// rounding allows: bf16 keeps 8 significant bits, so inputs and weights each round with relative
-// error <= 2^-8, every product is off by <= ~2^-7 |x w| and an output by <= 2^-7 sum |x| |w|
-// (fp32 accumulation adds far less).
-TEST(Conv3x3, Bf16WithinRoundingBound) {
-  if (!isa_supported(Isa::avx512bf16)) GTEST_SKIP() << "no AVX512_BF16 on this CPU";
-  const Table& ref = table_for(Isa::reference);
-  const Table& bf = table_for(Isa::avx512bf16);
-  auto abs_of = [](std::vector<float> v) {
-    for (float& x : v) x = std::fabs(x);
-    return v;
-  };
-  for (const Shape& s : shapes()) {
-    SCOPED_TRACE(name(s));
-    const Data x(s);
-    const Results a = run_all(x, bf), e = run_all(x, ref);
-    // Bounds from the reference on absolute values.
-    std::vector<float> bound(x.out_size()), bound8(x.out_size()), bound_din(x.in.size());
-    const auto aw = abs_of(x.w);
-    conv3x3_forward(bound.data(), abs_of(x.in).data(), aw.data(), nullptr, x.d, x.batch, false, ref);
-    std::vector<float> in8(x.in8.size());
-    for (size_t i = 0; i < in8.size(); ++i) in8[i] = std::fabs(static_cast<float>(x.in8[i]) / 255.0f - 0.5f);
-    conv3x3_forward(bound8.data(), in8.data(), aw.data(), nullptr, x.d, x.batch, false, ref);
-    ConvWorkspace ws(x.d, x.batch);
-    conv3x3_backward_input(bound_din.data(), abs_of(x.dout).data(), aw.data(), x.d, x.batch, ws, ref);
-    const double k = 1.01 / 128.0;
-    for (size_t i = 0; i < bound.size(); ++i) {
-      ASSERT_LE(std::fabs(a.fwd[i] - e.fwd[i]), k * bound[i] + 1e-6) << i;
-      ASSERT_LE(std::fabs(a.fwd_nobias[i] - e.fwd_nobias[i]), k * bound[i] + 1e-6) << i;
-      ASSERT_LE(std::fabs(a.fwd8[i] - e.fwd8[i]), k * bound8[i] + 1e-6) << i;
-    }
-    for (size_t i = 0; i < bound_din.size(); ++i) {
-      ASSERT_LE(std::fabs(a.din[i] - e.din[i]), k * bound_din[i] + 1e-6) << i;
-    }
-    // Weight gradients stay fp32.
-    EXPECT_LE(max_err(a.dw, e.dw, 1e-4, 1e-5), 1.0);
-  }
-}
+// The bf16 convolutions are tested in test_bf16.cpp.
 
 // The reference backward against the definition written as a scatter in double precision.
 TEST(Conv3x3, ReferenceBackwardMatchesScatter) {

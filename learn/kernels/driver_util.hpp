@@ -1,0 +1,27 @@
+// Helpers of the threaded drivers (conv.cpp, linear.cpp): baseline code only, never included by
+// the ISA translation units.
+#pragma once
+#include <cstddef>
+#include <vector>
+
+#include "learn/kernels/kernels.hpp"
+
+namespace hands::kernels::detail {
+
+// Per-thread scratch that grows to the largest request and is then reused (no steady-state
+// allocation). Each (Slot, T) is its own buffer, so one task can hold several at once. Safe in
+// oneTBB tasks that call no parallel code while they hold the buffer.
+template <int Slot, class T>
+T* thread_scratch(size_t n) {
+  thread_local std::vector<T> buf;
+  if (buf.size() < n) buf.resize(n);
+  return buf.data();
+}
+
+inline size_t round16(size_t x) { return (x + 15) / 16 * 16; }
+inline size_t round32(size_t x) { return (x + 31) / 32 * 32; }
+
+// Throws hands::Error naming `what` and the table unless `k` has every bf16 entry.
+void require_bf16(const Table& k, const char* what);
+
+}  // namespace hands::kernels::detail
