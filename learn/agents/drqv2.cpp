@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <string>
 
 #include "core/error.hpp"
 
@@ -122,6 +123,16 @@ Agent::Agent(const AgentConfig& config) : config_(config) {
   if (spec.vib_beta.size() != spec.cameras.size()) throw Error("agent: vib_beta per camera");
   repr_dim_ = C * F + (spec.proprio ? stack * config_.proprio_dim : 0);
   if (repr_dim_ == 0) throw Error("agent: no cameras and no proprioception: nothing to act on");
+  const kn::Precision prec = config_.precision;
+  if (prec == kn::Precision::bf16 && !kn::bf16_supported(kn::table())) {
+    const bool cpu = kn::isa_supported(kn::Isa::avx512bf16);
+    throw Error(std::string("precision=bf16: ") +
+                (cpu ? "this CPU has bf16 kernels but HANDS_KERNELS selects the '" +
+                           std::string(kn::table().name) +
+                           "' table, which has none (unset HANDS_KERNELS or use avx512bf16|amx)"
+                     : "this CPU has neither AVX512_BF16 nor AMX (kernels: " +
+                           std::string(kn::table().name) + "); use precision=fp32"));
+  }
 
   Encoder::Config ec;
   ec.height = config_.height;
@@ -129,6 +140,7 @@ Agent::Agent(const AgentConfig& config) : config_(config) {
   ec.channels = 3 * stack;
   ec.filters = config_.filters;
   ec.layers = config_.encoder_layers;
+  ec.precision = prec;
   const size_t img = static_cast<size_t>(config_.height) * config_.width * 3 * stack;
   for (int c = 0; c < C; ++c) {
     auto cam = std::make_unique<Camera>();
@@ -136,7 +148,7 @@ Agent::Agent(const AgentConfig& config) : config_(config) {
     cam->beta = spec.vib_beta[c];
     cam->enc = std::make_unique<Encoder>(cam->ps, ec);
     const int width = cam->vib() ? 2 * F : F;
-    cam->trunk = std::make_unique<Trunk>(cam->ps, cam->enc->out_dim(), width);
+    cam->trunk = std::make_unique<Trunk>(cam->ps, cam->enc->out_dim(), width, prec);
     cam->ps.finalize();
     cam->enc->init(cam->ps, config_.seed, 100 + 2 * static_cast<uint64_t>(c));
     cam->trunk->init(cam->ps, config_.seed, 101 + 2 * static_cast<uint64_t>(c));
@@ -154,16 +166,16 @@ Agent::Agent(const AgentConfig& config) : config_(config) {
     cams_.push_back(std::move(cam));
   }
   const int A = config_.action_dim, H = config_.hidden;
-  actor_ = std::make_unique<Mlp>(actor_ps_, repr_dim_, H, A);
+  actor_ = std::make_unique<Mlp>(actor_ps_, repr_dim_, H, A, prec);
   actor_ps_.finalize();
   actor_->init(actor_ps_, config_.seed, 200);
-  q1_ = std::make_unique<Mlp>(critic_ps_, repr_dim_ + A, H, 1);
-  q2_ = std::make_unique<Mlp>(critic_ps_, repr_dim_ + A, H, 1);
+  q1_ = std::make_unique<Mlp>(critic_ps_, repr_dim_ + A, H, 1, prec);
+  q2_ = std::make_unique<Mlp>(critic_ps_, repr_dim_ + A, H, 1, prec);
   critic_ps_.finalize();
   q1_->init(critic_ps_, config_.seed, 300);
   q2_->init(critic_ps_, config_.seed, 301);
-  q1_t_ = std::make_unique<Mlp>(target_ps_, repr_dim_ + A, H, 1);
-  q2_t_ = std::make_unique<Mlp>(target_ps_, repr_dim_ + A, H, 1);
+  q1_t_ = std::make_unique<Mlp>(target_ps_, repr_dim_ + A, H, 1, prec);
+  q2_t_ = std::make_unique<Mlp>(target_ps_, repr_dim_ + A, H, 1, prec);
   target_ps_.finalize();
   target_ps_.copy_params_from(critic_ps_);
 

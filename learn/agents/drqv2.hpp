@@ -49,6 +49,10 @@ struct AgentConfig {
   int64_t std_steps = 500000;  // agent steps of the linear std schedule
   int max_act_batch = 64;      // most envs act() is called for at once
   uint64_t seed = 1;
+  // Of every encoder, trunk, actor and critic (and target critic) product: bf16 operands with
+  // fp32 accumulation needs a kernel table with bf16 (kernels::bf16_supported); parameters,
+  // Adam, LayerNorm, Tanh, the losses and the VIB terms are fp32 either way.
+  kernels::Precision precision = kernels::Precision::fp32;
 };
 
 struct UpdateMetrics {

@@ -48,11 +48,12 @@ void ConvRelu::init(ParamStore& ps, float gain, uint64_t seed, uint64_t stream) 
   std::fill(ps.param(b), ps.param(b) + dims.cout, 0.0f);
 }
 
-Linear::Linear(ParamStore& ps, int in_dim, int out_dim)
+Linear::Linear(ParamStore& ps, int in_dim, int out_dim, kn::Precision p)
     : in(in_dim),
       out(out_dim),
       w(ps.reserve(static_cast<size_t>(in_dim) * out_dim)),
-      b(ps.reserve(static_cast<size_t>(out_dim))) {
+      b(ps.reserve(static_cast<size_t>(out_dim))),
+      precision(p) {
   if (in_dim < 1 || out_dim < 1) throw Error("Linear: sizes must be >= 1");
 }
 
@@ -63,12 +64,13 @@ void Linear::init(ParamStore& ps, float gain, uint64_t seed, uint64_t stream) co
 
 void Linear::forward(const ParamStore& ps, float* y, const float* x, int batch,
                      const kn::Table& k) const {
-  kn::linear_forward(y, x, ps.param(w), ps.param(b), batch, in, out, k);
+  kn::linear_forward(y, x, ps.param(w), ps.param(b), batch, in, out, k, precision);
 }
 
 void Linear::backward(ParamStore& ps, float* dx, const float* dy, const float* x, int batch,
                       const kn::Table& k) const {
-  kn::linear_backward(dx, ps.grad(w), ps.grad(b), dy, x, ps.param(w), batch, in, out, k);
+  kn::linear_backward(dx, ps.grad(w), ps.grad(b), dy, x, ps.param(w), batch, in, out, k,
+                      precision);
 }
 
 // ---- Encoder ----------------------------------------------------------------------------------
@@ -112,14 +114,15 @@ const float* Encoder::forward(const ParamStore& ps, Acts& acts, const uint8_t* o
   check_batch(batch, acts.max_batch, "Encoder::forward");
   acts.obs = obs;
   acts.batch = batch;
+  const kn::Precision p = cfg_.precision;
   for (size_t i = 0; i < convs_.size(); ++i) {
     const ConvRelu& c = convs_[i];
     if (i == 0) {
       kn::conv3x3_forward_u8(acts.a[0].data(), obs, ps.param(c.w), ps.param(c.b), c.dims, batch,
-                             true, k);
+                             true, k, p);
     } else {
       kn::conv3x3_forward(acts.a[i].data(), acts.a[i - 1].data(), ps.param(c.w), ps.param(c.b),
-                          c.dims, batch, true, k);
+                          c.dims, batch, true, k, p);
     }
   }
   return acts.a.back().data();
@@ -128,6 +131,7 @@ const float* Encoder::forward(const ParamStore& ps, Acts& acts, const uint8_t* o
 void Encoder::backward(ParamStore& ps, Acts& acts, const float* d_out, const kn::Table& k) const {
   if (!acts.with_grad) throw Error("Encoder::backward: activations were built without gradients");
   const int batch = acts.batch;
+  const kn::Precision p = cfg_.precision;
   const size_t last = convs_.size() - 1;
   // Layer i's pre-activation gradient lives in g[i % 2]; its input gradient goes to the other.
   auto grad = [&](size_t i) { return acts.g[i % 2].data(); };
@@ -136,12 +140,12 @@ void Encoder::backward(ParamStore& ps, Acts& acts, const float* d_out, const kn:
     const ConvRelu& c = convs_[i];
     if (i == 0) {
       kn::conv3x3_backward_weight_u8(ps.grad(c.w), ps.grad(c.b), acts.obs, grad(0), c.dims, batch,
-                                     acts.ws[0], k);
+                                     acts.ws[0], k, p);
     } else {
       kn::conv3x3_backward_weight(ps.grad(c.w), ps.grad(c.b), acts.a[i - 1].data(), grad(i),
-                                  c.dims, batch, acts.ws[i], k);
+                                  c.dims, batch, acts.ws[i], k, p);
       kn::conv3x3_backward_input(grad(i - 1), grad(i), ps.param(c.w), c.dims, batch, acts.ws[i],
-                                 k);
+                                 k, p);
       kn::relu_backward(grad(i - 1), grad(i - 1), acts.a[i - 1].data(),
                         image_size(convs_[i - 1].dims) * batch);
     }
@@ -150,8 +154,8 @@ void Encoder::backward(ParamStore& ps, Acts& acts, const float* d_out, const kn:
 
 // ---- Trunk ------------------------------------------------------------------------------------
 
-Trunk::Trunk(ParamStore& ps, int in_dim, int width)
-    : fc_(ps, in_dim, width),
+Trunk::Trunk(ParamStore& ps, int in_dim, int width, kn::Precision p)
+    : fc_(ps, in_dim, width, p),
       gamma_(ps.reserve(static_cast<size_t>(width))),
       beta_(ps.reserve(static_cast<size_t>(width))) {}
 
@@ -194,8 +198,8 @@ void Trunk::backward(ParamStore& ps, Acts& acts, const float* dz, float* dx,
 
 // ---- Mlp --------------------------------------------------------------------------------------
 
-Mlp::Mlp(ParamStore& ps, int in_dim, int hidden, int out_dim)
-    : l1_(ps, in_dim, hidden), l2_(ps, hidden, hidden), l3_(ps, hidden, out_dim) {}
+Mlp::Mlp(ParamStore& ps, int in_dim, int hidden, int out_dim, kn::Precision p)
+    : l1_(ps, in_dim, hidden, p), l2_(ps, hidden, hidden, p), l3_(ps, hidden, out_dim, p) {}
 
 void Mlp::init(ParamStore& ps, uint64_t seed, uint64_t stream) const {
   l1_.init(ps, 1.0f, seed, stream);

@@ -5,6 +5,10 @@
 // (obs and next_obs) without reallocating.
 //
 // Backward accumulates parameter gradients (+=) into the store's gradient buffer.
+//
+// Precision: each layer runs its convolutions / Linear products in fp32 (default) or bf16 (bf16
+// operands, fp32 accumulation: kernels.hpp). Parameters, gradients, Adam, biases, LayerNorm,
+// Tanh and ReLU stay fp32 either way.
 #pragma once
 #include <cstddef>
 #include <cstdint>
@@ -31,8 +35,10 @@ struct ConvRelu {
 struct Linear {
   int in = 0, out = 0;
   size_t w = 0, b = 0;
+  kernels::Precision precision = kernels::Precision::fp32;  // of both products
   Linear() = default;
-  Linear(ParamStore& ps, int in_dim, int out_dim);
+  Linear(ParamStore& ps, int in_dim, int out_dim,
+         kernels::Precision p = kernels::Precision::fp32);
   void init(ParamStore& ps, float gain, uint64_t seed, uint64_t stream) const;
   // y (B, out) from x (B, in).
   void forward(const ParamStore& ps, float* y, const float* x, int batch,
@@ -52,6 +58,7 @@ class Encoder {
  public:
   struct Config {
     int height = 84, width = 84, channels = 9, filters = 32, layers = 4;
+    kernels::Precision precision = kernels::Precision::fp32;  // of every convolution
   };
   struct Acts {
     // with_grad = false: forward only (acting, next_obs targets), no gradient buffers.
@@ -69,6 +76,8 @@ class Encoder {
   int out_dim() const;
   const std::vector<ConvRelu>& convs() const { return convs_; }
   const Config& config() const { return cfg_; }
+  kernels::Precision precision() const { return cfg_.precision; }
+  void set_precision(kernels::Precision p) { cfg_.precision = p; }
 
   // Returns acts.a.back().data(): (B, out_dim).
   const float* forward(const ParamStore& ps, Acts& acts, const uint8_t* obs, int batch,
@@ -97,13 +106,16 @@ class Trunk {
     std::vector<float> dh, dn;            // (B, width) scratch gradients
   };
 
-  Trunk(ParamStore& ps, int in_dim, int width);
+  // `p`: the precision of the Linear (LayerNorm and Tanh are fp32).
+  Trunk(ParamStore& ps, int in_dim, int width, kernels::Precision p = kernels::Precision::fp32);
   void init(ParamStore& ps, uint64_t seed, uint64_t stream) const;  // gain 1, LN gamma 1, beta 0
   int in_dim() const { return fc_.in; }
   int width() const { return fc_.out; }
   const Linear& fc() const { return fc_; }
   size_t gamma() const { return gamma_; }
   size_t beta() const { return beta_; }
+  kernels::Precision precision() const { return fc_.precision; }
+  void set_precision(kernels::Precision p) { fc_.precision = p; }
 
   // Returns acts.z.data(): (B, width).
   const float* forward(const ParamStore& ps, Acts& acts, const float* x, int batch,
@@ -130,11 +142,15 @@ class Mlp {
     std::vector<float> d1, d2;     // (B, hidden)
   };
 
-  Mlp(ParamStore& ps, int in_dim, int hidden, int out_dim);
+  // `p`: the precision of the three Linear layers (ReLU is fp32).
+  Mlp(ParamStore& ps, int in_dim, int hidden, int out_dim,
+      kernels::Precision p = kernels::Precision::fp32);
   void init(ParamStore& ps, uint64_t seed, uint64_t stream) const;  // gain 1, zero bias
   int in_dim() const { return l1_.in; }
   int out_dim() const { return l3_.out; }
   const Linear& layer(int i) const { return i == 0 ? l1_ : i == 1 ? l2_ : l3_; }
+  kernels::Precision precision() const { return l1_.precision; }
+  void set_precision(kernels::Precision p) { l1_.precision = l2_.precision = l3_.precision = p; }
 
   // Returns acts.y.data(): (B, out).
   const float* forward(const ParamStore& ps, Acts& acts, const float* x, int batch,
