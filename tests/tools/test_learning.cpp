@@ -4,16 +4,16 @@
 //
 // reach-hard's train layouts put the goal at one of two points (coin flip, left or right of the
 // hand, 0.25 away); the hand camera never sees it and proprioception carries no hint of the
-// side, so a blind agent succeeds on at most the side it commits to (60 % of the 10 fixed train
-// layouts on the majority side, seeds 0..9). 30-step episodes are too short to visit both goals
-// (the expert needs ~12 steps for one side; a sweep would need ~40).
+// side, so a blind agent succeeds at most on the side it commits to: 11 of the 20 fixed train
+// layouts (seeds 0..19) have the goal on the right, so 55 %. 30-step episodes are too short to
+// visit both goals (the expert needs ~12 steps for one side; a sweep would need ~40).
 //
-// The reduced configuration (documented in README "Learning test"): 32x32 images, batch 64,
-// hidden 256, lr 3e-4, 2000 seed frames, std schedule over 4000 agent steps, one update per
-// agent step, 30-step episodes, 40 000 frames, evaluation every 5 000 frames on 10 fixed train
-// and 10 fixed test layouts. The criterion is the paper's "reaches": the best evaluation of the
-// run. Same seed and config give the same run for any thread count, so this is not a flaky test
-// on a given kernel set; it was checked on several seeds (README).
+// The reduced configuration (also in README, "Learning test"): 32x32 images, batch 64, hidden
+// 256, lr 3e-4, 2000 seed frames, std schedule over 4000 agent steps, one update per agent step,
+// 30-step episodes, 40 000 frames, evaluation every 5 000 frames on the 20 fixed train and 20
+// fixed test layouts. The criterion is the paper's "reaches": the best evaluation of the run.
+// Same seed and config give the same run for any thread count, so on a given kernel set this
+// test is not flaky; seeds 1-4 all reach 100 % within 40 000 frames (README).
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -34,7 +34,7 @@ namespace {
 std::vector<std::string> reduced_reach_hard(const std::string& agent, const std::string& dir) {
   return {"task=reach-hard", "agent=" + agent,  "seed=1",           "frames=40000",
           "seed_frames=2000", "batch=64",        "hidden=256",       "size=32",
-          "lr=3e-4",          "std_steps=4000",  "eval_every=5000",  "eval_episodes=10",
+          "lr=3e-4",          "std_steps=4000",  "eval_every=5000",  "eval_episodes=20",
           "episode_steps=30", "update_every=1",  "envs=4",           "replay_capacity=40000",
           "checkpoint_every=0", "run_dir=" + dir};
 }
