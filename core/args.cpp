@@ -162,6 +162,21 @@ std::string Args::help() const {
   return os.str();
 }
 
+bool Args::same_value(const Args& other, const std::string& key) const {
+  switch (spec(key).kind) {
+    case ArgSpec::Kind::Int:
+      return get_int(key) == other.get_int(key);
+    case ArgSpec::Kind::Float:
+      return get_float(key) == other.get_float(key);
+    case ArgSpec::Kind::Bool:
+      return get_bool(key) == other.get_bool(key);
+    case ArgSpec::Kind::String:
+    case ArgSpec::Kind::Choice:
+      break;
+  }
+  return get_string(key) == other.get_string(key);
+}
+
 std::string Args::resolved() const {
   std::string out;
   for (const auto& s : specs_) out += s.key + "=" + values_.at(s.key) + "\n";

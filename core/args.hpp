@@ -40,6 +40,9 @@ class Args {
   bool get_bool(const std::string& key) const;
   const std::string& get_string(const std::string& key) const;
   bool given(const std::string& key) const { return given_.count(key) != 0; }
+  // Whether `key` has the same value here and in `other` (numbers compared as numbers, so
+  // 1e-4 equals 0.0001).
+  bool same_value(const Args& other, const std::string& key) const;
 
   std::string help() const;
   // All keys with their resolved values, in declaration order, as `key=value` lines.

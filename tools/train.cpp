@@ -35,6 +35,18 @@ void on_signal(int sig) { g_signal = sig; }
 
 constexpr int kActionRepeat = 2;
 
+// The non-empty lines of a config text ("key=value" per line).
+std::vector<std::string> split_lines(const std::string& text) {
+  std::vector<std::string> out;
+  for (size_t at = 0; at < text.size();) {
+    const size_t end = text.find('\n', at);
+    const std::string line = text.substr(at, end == std::string::npos ? std::string::npos : end - at);
+    if (!line.empty()) out.push_back(line);
+    at = end == std::string::npos ? text.size() : end + 1;
+  }
+  return out;
+}
+
 // Keys that may differ between a run and its resumption (they do not change what is computed).
 bool resumable_key(const std::string& k) {
   return k == "frames" || k == "threads" || k == "resume" || k == "halt_at";
@@ -161,6 +173,9 @@ Args train_args() {
       ArgSpec::real("lr", 1e-4, 1e-8, 1, "Adam learning rate"),
       ArgSpec::integer("feature_dim", 50, 1, 4096, "trunk output (z) size per camera"),
       ArgSpec::integer("hidden", 1024, 1, 8192, "actor and critic hidden width"),
+      ArgSpec::choice("precision", "fp32", {"fp32", "bf16"},
+                      "learner arithmetic: fp32, or bf16 operands with fp32 accumulation, master "
+                      "weights and Adam (needs AVX512-BF16 or AMX)"),
       ArgSpec::integer("encoder_layers", 4, 1, 8, "conv layers per encoder"),
       ArgSpec::integer("std_steps", 500000, 1, int64_t{1} << 40,
                        "agent steps of the exploration std schedule 1.0 -> 0.1"),
@@ -185,14 +200,7 @@ Trainer::Trainer(const Args& given) : args_(given) {
     dir_ = given.get_string("resume");
     const std::string text = read_file((fs::path(dir_) / "config.txt").string());
     Args saved = train_args();
-    std::vector<std::string> words;
-    size_t at = 0;
-    while (at < text.size()) {
-      const size_t end = text.find('\n', at);
-      const std::string line = text.substr(at, end - at);
-      if (!line.empty()) words.push_back(line);
-      at = end == std::string::npos ? text.size() : end + 1;
-    }
+    const std::vector<std::string> words = split_lines(text);
     std::vector<std::string> kept;
     for (const auto& w : words) {
       const std::string key = w.substr(0, w.find('='));
@@ -204,9 +212,12 @@ Trainer::Trainer(const Args& given) : args_(given) {
     for (const std::string key : {"frames", "threads", "halt_at"}) {
       if (given.given(key)) saved.set(key, std::to_string(given.get_int(key)));
     }
-    for (const std::string key : {"task", "agent", "seed", "envs", "batch", "size"}) {
-      if (given.given(key) && given.get_string(key) != saved.get_string(key)) {
-        throw ArgError(key, "cannot change when resuming (the run has " + saved.get_string(key) + ")");
+    // Any other key given with the resumption must agree with the run's own (resolved) value.
+    for (const std::string& line : split_lines(given.resolved())) {
+      const std::string key = line.substr(0, line.find('='));
+      if (given.given(key) && !resumable_key(key) && !given.same_value(saved, key)) {
+        throw ArgError(key, "cannot change when resuming (the run has " + key + "=" +
+                                saved.get_string(key) + ")");
       }
     }
     saved.set("resume", dir_);
@@ -215,6 +226,11 @@ Trainer::Trainer(const Args& given) : args_(given) {
   const Args& a = args_;
   threads_ = std::make_unique<ThreadLimit>(static_cast<int>(a.get_int("threads")));
   const std::string task = a.get_string("task"), agent_name = a.get_string("agent");
+  // Checked before anything is written.
+  if (a.get_string("precision") == "bf16" && !kernels::bf16_supported(kernels::table())) {
+    throw ArgError("precision", std::string("bf16 needs AVX512-BF16 or AMX; the ") +
+                                    kernels::table().name + " kernels this process uses have no bf16 path");
+  }
   if (dir_.empty()) {
     dir_ = a.get_string("run_dir");
     if (dir_.empty()) dir_ = "runs/" + task + "/" + agent_name + "/seed" + std::to_string(a.get_int("seed"));
@@ -286,6 +302,7 @@ Trainer::Trainer(const Args& given) : args_(given) {
   ac.batch = static_cast<int>(a.get_int("batch"));
   ac.lr = a.get_float("lr");
   ac.std_steps = a.get_int("std_steps");
+  ac.precision = kernels::parse_precision(a.get_string("precision").c_str());
   ac.max_act_batch = std::max(n_, 2 * ev);
   ac.seed = seed;
   agent_ = std::make_unique<learn::Agent>(ac);

@@ -36,6 +36,19 @@ TEST(Args, DefaultsAndOverrides) {
   EXPECT_FALSE(a.given("lr"));
 }
 
+TEST(Args, SameValueComparesNumbersAsNumbers) {
+  Args a = make(), b = make();
+  ASSERT_TRUE(a.parse({"lr=1e-4", "envs=08", "test=true"}));
+  ASSERT_TRUE(b.parse({"lr=0.0001", "envs=8", "test=true"}));
+  EXPECT_TRUE(a.same_value(b, "lr"));
+  EXPECT_TRUE(a.same_value(b, "envs"));
+  EXPECT_TRUE(a.same_value(b, "test"));
+  b.set("lr", "0.0002");
+  EXPECT_FALSE(a.same_value(b, "lr"));
+  b.set("task", "soccer");
+  EXPECT_FALSE(a.same_value(b, "task"));
+}
+
 TEST(Args, ErrorsNameTheKey) {
   EXPECT_EQ(error_key({"nope=1"}), "nope");
   EXPECT_EQ(error_key({"envs=0"}), "envs");

@@ -117,6 +117,15 @@ TEST(Train, ResumeRefusesChangedKeys) {
   } catch (const ArgError& e) {
     EXPECT_EQ(e.key(), "agent");
   }
+  // Any key that changes what is computed, not only the run's identity.
+  try {
+    run({"resume=" + dir, "lr=0.003"});
+    FAIL();
+  } catch (const ArgError& e) {
+    EXPECT_EQ(e.key(), "lr");
+  }
+  // Giving a key with the run's own value is fine (the run's default lr, spelled differently).
+  EXPECT_EQ(run({"resume=" + dir, "lr=1e-4", "halt_at=240"}), 143);
 }
 
 }  // namespace hands::tools
