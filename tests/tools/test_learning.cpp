@@ -23,6 +23,7 @@
 #include <vector>
 
 #include "core/csv.hpp"
+#include "learn/kernels/kernels.hpp"
 #include "tools/train.hpp"
 
 namespace hands::tools {
@@ -41,7 +42,9 @@ std::vector<std::string> reduced_reach_hard(const std::string& agent, const std:
 
 // Best train-layout success over the run's evaluations; prints the evaluations.
 double best_train_success(const std::string& agent, std::vector<std::string> extra = {}) {
-  const fs::path dir = fs::temp_directory_path() / ("hands_learning_" + agent);
+  std::string name = agent;
+  for (const auto& w : extra) name += "_" + w;
+  const fs::path dir = fs::temp_directory_path() / ("hands_learning_" + name);
   fs::remove_all(dir);
   auto words = reduced_reach_hard(agent, dir.string());
   words.insert(words.end(), extra.begin(), extra.end());
@@ -51,7 +54,7 @@ double best_train_success(const std::string& agent, std::vector<std::string> ext
   const auto ev = read_csv_columns((dir / "eval.csv").string());
   double best = 0;
   for (size_t i = 0; i < ev.at("frame").size(); ++i) {
-    std::printf("%s: frame %6.0f  train success %3.0f%%  test success %3.0f%%\n", agent.c_str(),
+    std::printf("%s: frame %6.0f  train success %3.0f%%  test success %3.0f%%\n", name.c_str(),
                 ev.at("frame")[i], 100 * ev.at("train_success")[i], 100 * ev.at("test_success")[i]);
     best = std::max(best, ev.at("train_success")[i]);
   }
@@ -67,6 +70,17 @@ TEST(Learning, ThirdPersonAgentReachesBothGoals) {
 
 TEST(Learning, BlindAgentCannotTellTheSide) {
   EXPECT_LE(best_train_success("p"), 0.6) << "p (no images) should stay <= 60% train success";
+}
+
+// The same thresholds with bf16 operands (fp32 accumulation, master weights and Adam).
+TEST(Learning, ThirdPersonAgentReachesBothGoalsInBf16) {
+  if (!kernels::bf16_supported(kernels::table())) GTEST_SKIP() << "no bf16 kernels on this CPU";
+  EXPECT_GE(best_train_success("3+p", {"precision=bf16"}), 0.8);
+}
+
+TEST(Learning, BlindAgentCannotTellTheSideInBf16) {
+  if (!kernels::bf16_supported(kernels::table())) GTEST_SKIP() << "no bf16 kernels on this CPU";
+  EXPECT_LE(best_train_success("p", {"precision=bf16"}), 0.6);
 }
 
 }  // namespace hands::tools
