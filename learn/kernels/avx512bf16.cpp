@@ -31,11 +31,16 @@ inline __m512i pairs16(__m512 lo, __m512 hi) {
   return _mm512_or_si512(l, _mm512_maskz_slli_epi32(0xFFFF, h, 16));
 }
 
-// 16 uint8 -> x / 255 - 0.5 as u8_to_centered computes it (IEEE division, then subtraction).
+// 16 uint8 -> x / 255 - 0.5 as u8_to_centered computes it. The quotient is x * (1/255) refined
+// by one FMA residual step, which equals the IEEE division x / 255 for every x in 0..255 (checked
+// exhaustively by test_bf16.cpp's U8ConversionEqualsFp32Path) at a fraction of a divide's cost.
 inline __m512 centered16(const uint8_t* p, M16 m) {
   const __m128i b = _mm_maskz_loadu_epi8(m, p);
   const __m512 f = _mm512_maskz_cvtepi32_ps(0xFFFF, _mm512_maskz_cvtepu8_epi32(0xFFFF, b));
-  return _mm512_sub_ps(_mm512_div_ps(f, _mm512_set1_ps(255.0f)), _mm512_set1_ps(0.5f));
+  const __m512 r = _mm512_set1_ps(1.0f / 255.0f);
+  const __m512 q0 = _mm512_mul_ps(f, r);
+  const __m512 rem = _mm512_fnmadd_ps(q0, _mm512_set1_ps(255.0f), f);
+  return _mm512_sub_ps(_mm512_fmadd_ps(rem, r, q0), _mm512_set1_ps(0.5f));
 }
 
 void to_bf16_avx512bf16(uint16_t* dst, const float* src, size_t n) {
@@ -409,6 +414,27 @@ void linear_bwd_weight_bf16_avx512bf16(float* dw, int ldw, const uint16_t* dyt, 
   }
 }
 
+// ---- fp32 column sums ------------------------------------------------------------------------
+
+void sum_rows_avx512bf16(float* acc, const float* x, size_t rows, int cols) {
+  for (int c0 = 0; c0 < cols; c0 += 64) {
+    M16 m[4];
+    __m512 a[4];
+#pragma GCC unroll 4
+    for (int v = 0; v < 4; ++v) {
+      m[v] = mask16(cols - c0 - 16 * v);
+      a[v] = _mm512_maskz_loadu_ps(m[v], acc + c0 + 16 * v);
+    }
+    for (size_t r = 0; r < rows; ++r) {
+      const float* xr = x + r * cols + c0;
+#pragma GCC unroll 4
+      for (int v = 0; v < 4; ++v) a[v] = _mm512_add_ps(a[v], _mm512_maskz_loadu_ps(m[v], xr + 16 * v));
+    }
+#pragma GCC unroll 4
+    for (int v = 0; v < 4; ++v) _mm512_mask_storeu_ps(acc + c0 + 16 * v, m[v], a[v]);
+  }
+}
+
 // ---- peak -----------------------------------------------------------------------------------
 
 // The bf16 dot-product peak: 24 independent VDPBF16PS chains (64 flops each).
@@ -445,6 +471,7 @@ void fill_avx512bf16_table(Table& t) {
   t.linear_fwd_bf16 = linear_fwd_bf16_avx512bf16;
   t.linear_bwd_input_bf16 = linear_bwd_input_bf16_avx512bf16;
   t.linear_bwd_weight_bf16 = linear_bwd_weight_bf16_avx512bf16;
+  t.sum_rows = sum_rows_avx512bf16;
   t.bf16_peak = dpbf16_peak_avx512_24chains;
 }
 

@@ -20,6 +20,10 @@ namespace hands::kernels {
 namespace {
 
 constexpr int kRowBlock = 4;  // output rows per forward / input-gradient task
+// bf16: more rows per task, so fewer input rows are converted twice (measured +2-4%).
+constexpr int kRowBlockBf16 = 8;
+// bf16 weight gradient: output rows packed (and their successors prefetched) at a time.
+constexpr int kWgradBand = 8;
 
 using detail::round16;
 
@@ -77,13 +81,13 @@ template <class Pixel, class Convert>
 void forward_bf16(float* out, const Pixel* in, const float* w, const float* bias,
                   const Conv3x3Dims& d, int batch, bool relu, const Table& k, Convert convert) {
   const std::vector<uint32_t> wp = pack_weights(w, d, k);
-  const int blocks = (d.oh + kRowBlock - 1) / kRowBlock;
+  const int blocks = (d.oh + kRowBlockBf16 - 1) / kRowBlockBf16;
   const size_t isz = image_size(d.ih, d.iw, d.cin), osz = image_size(d.oh, d.ow, d.cout);
   const size_t row = image_size(1, d.iw, d.cin), slack = bf16_slack(d);
   tbb::parallel_for(tbb::blocked_range<int>(0, batch * blocks), [&](const tbb::blocked_range<int>& r) {
     for (int t = r.begin(); t < r.end(); ++t) {
-      const int b = t / blocks, oy0 = (t % blocks) * kRowBlock;
-      const int oy1 = std::min(oy0 + kRowBlock, d.oh);
+      const int b = t / blocks, oy0 = (t % blocks) * kRowBlockBf16;
+      const int oy1 = std::min(oy0 + kRowBlockBf16, d.oh);
       const int iy0 = oy0 * d.stride, iy1 = (oy1 - 1) * d.stride + 3;
       const size_t n = static_cast<size_t>(iy1 - iy0) * row;
       uint16_t* buf = detail::thread_scratch<1, uint16_t>(n + slack);
@@ -162,27 +166,39 @@ void conv3x3_backward_input(float* din, const float* dout, const float* w, const
   }
   const Conv3x3Dims dp{d.ih + 2, d.iw + 2, d.cout, d.cin, 1, d.ih, d.iw};
   const std::vector<uint32_t> wp = bf16 ? pack_weights(wt, dp, k) : std::vector<uint32_t>();
-  const int blocks = (d.ih + kRowBlock - 1) / kRowBlock;
+  const int rb = bf16 ? kRowBlockBf16 : kRowBlock;
+  const int blocks = (d.ih + rb - 1) / rb;
   const size_t isz = image_size(d.ih, d.iw, d.cin), osz = image_size(d.oh, d.ow, d.cout);
   const size_t prow = image_size(1, dp.iw, d.cout), slack = bf16_slack(dp);
   tbb::parallel_for(tbb::blocked_range<int>(0, batch * blocks), [&](const tbb::blocked_range<int>& r) {
     for (int t = r.begin(); t < r.end(); ++t) {
-      const int b = t / blocks, r0 = (t % blocks) * kRowBlock;
-      const int r1 = std::min(r0 + kRowBlock, d.ih);
+      const int b = t / blocks, r0 = (t % blocks) * rb;
+      const int r1 = std::min(r0 + rb, d.ih);
       // Padded rows r0 .. r1 + 2 of the padded, dilated dout.
       const int np = r1 - r0 + 2;
       const float* g = dout + b * osz;
       float* dst_din = din + b * isz + static_cast<size_t>(r0) * d.iw * d.cin;
       if (bf16) {
         uint16_t* strip = detail::thread_scratch<1, uint16_t>(np * prow + slack);
-        std::memset(strip, 0, sizeof(uint16_t) * (np * prow + slack));
+        // Stride 1 writes every row's interior: zero only the 2-pixel borders, the rows outside
+        // dout and the slack. Stride 2 (zero dilation between pixels) zeroes everything.
+        const bool dense = d.stride == 1;
+        if (!dense) std::memset(strip, 0, sizeof(uint16_t) * np * prow);
+        std::memset(strip + np * prow, 0, sizeof(uint16_t) * slack);
+        const size_t border = static_cast<size_t>(2) * d.cout, interior = static_cast<size_t>(d.ow) * d.cout;
         for (int j = 0; j < np; ++j) {
           const int q = r0 + j - 2;
-          if (q < 0 || q % d.stride != 0 || q / d.stride >= d.oh) continue;
+          uint16_t* row_j = strip + j * prow;
+          if (q < 0 || q % d.stride != 0 || q / d.stride >= d.oh) {
+            if (dense) std::memset(row_j, 0, sizeof(uint16_t) * prow);
+            continue;
+          }
           const float* src = g + static_cast<size_t>(q / d.stride) * d.ow * d.cout;
-          uint16_t* dst = strip + j * prow + static_cast<size_t>(2) * d.cout;
-          if (d.stride == 1) {
-            k.to_bf16(dst, src, static_cast<size_t>(d.ow) * d.cout);
+          uint16_t* dst = row_j + border;
+          if (dense) {
+            std::memset(row_j, 0, sizeof(uint16_t) * border);
+            std::memset(dst + interior, 0, sizeof(uint16_t) * (prow - border - interior));
+            k.to_bf16(dst, src, interior);
           } else {
             for (int ox = 0; ox < d.ow; ++ox) {
               k.to_bf16(dst + static_cast<size_t>(ox) * d.stride * d.cout, src + ox * d.cout,
@@ -253,7 +269,10 @@ void wgrad_driver(float* dw, float* db, const Pixel* in, const float* dout, cons
 }
 
 // bf16: the chunk's samples two at a time, interleaved into pairs (the reduction runs over
-// samples and pixels); `pack` builds the input pairs (hi null: zeros for an odd last sample).
+// samples and pixels), kWgradBand output rows at a time: `pack` builds the input pairs of the
+// band's input rows (hi null: zeros for an odd last sample), the dout pairs follow, and the next
+// band's fp32 / uint8 rows are prefetched before the band is computed (packing is a pass over
+// memory that the microkernel would otherwise wait for: measured +10-15% at batch 64).
 // db is summed in fp32 from the fp32 dout, per sample in pixel order.
 template <class Pixel, class Pack>
 void wgrad_driver_bf16(float* dw, float* db, const Pixel* in, const float* dout,
@@ -265,29 +284,53 @@ void wgrad_driver_bf16(float* dw, float* db, const Pixel* in, const float* dout,
   const int chunks = (batch + kWgradChunk - 1) / kWgradChunk;
   const size_t nw = static_cast<size_t>(9) * d.cin * d.cout, stride = nw + d.cout;
   const size_t isz = image_size(d.ih, d.iw, d.cin), osz = image_size(d.oh, d.ow, d.cout);
+  const size_t row = image_size(1, d.iw, d.cin), orow = image_size(1, d.ow, d.cout);
   const size_t slack = bf16_slack(d);
-  const size_t nscratch = round16(static_cast<size_t>(d.cout)) * d.oh * round16(static_cast<size_t>(d.ow));
+  const int band_in_rows = (kWgradBand - 1) * d.stride + 3;
+  const size_t nscratch = round16(static_cast<size_t>(d.cout)) * kWgradBand * round16(static_cast<size_t>(d.ow));
+  // Input rows [iy0, iy1) and output rows [oy0, oy1) of output band oy0.
+  auto band = [&](int oy0, int& oy1, int& iy0, int& iy1) {
+    oy1 = std::min(oy0 + kWgradBand, d.oh);
+    iy0 = oy0 * d.stride;
+    iy1 = (oy1 - 1) * d.stride + 3;
+  };
   float* partials = ws.partials();
   tbb::parallel_for(0, chunks, [&](int c) {
     float* p = partials + c * stride;
     std::memset(p, 0, sizeof(float) * stride);
-    uint32_t* xin = detail::thread_scratch<2, uint32_t>(isz + slack);
-    uint32_t* gout = detail::thread_scratch<3, uint32_t>(osz);
+    uint32_t* xin = detail::thread_scratch<2, uint32_t>(band_in_rows * row + slack);
+    uint32_t* gout = detail::thread_scratch<3, uint32_t>(kWgradBand * orow);
     uint32_t* scratch = detail::thread_scratch<4, uint32_t>(nscratch);
-    std::memset(xin + isz, 0, sizeof(uint32_t) * slack);
     const int b1 = std::min(batch, (c + 1) * kWgradChunk);
     for (int b = c * kWgradChunk; b < b1; b += 2) {
       const bool two = b + 1 < b1;
-      pack(xin, in + b * isz, two ? in + (b + 1) * isz : nullptr, isz);
-      k.pack_pairs(gout, dout + b * osz, two ? dout + (b + 1) * osz : nullptr, osz);
-      k.conv3x3_wgrad_bf16(p, xin, gout, d, scratch);
-      for (int s = b; s < (two ? b + 2 : b + 1); ++s) {
-        const float* g = dout + s * osz;
-        float* pb = p + nw;
-        for (size_t i = 0; i < osz; i += d.cout) {
-          for (int co = 0; co < d.cout; ++co) pb[co] += g[i + co];
+      const Pixel* in0 = in + b * isz;
+      const Pixel* in1 = two ? in0 + isz : nullptr;
+      const float* g0 = dout + b * osz;
+      const float* g1 = two ? g0 + osz : nullptr;
+      for (int oy0 = 0; oy0 < d.oh; oy0 += kWgradBand) {
+        int oy1, iy0, iy1;
+        band(oy0, oy1, iy0, iy1);
+        if (oy1 < d.oh) {  // the next band of this pair
+          int ny1, jy0, jy1;
+          band(oy1, ny1, jy0, jy1);
+          for (int s = 0; s < (two ? 2 : 1); ++s) {
+            detail::prefetch_l2(in0 + s * isz + static_cast<size_t>(iy1) * row, static_cast<size_t>(jy1 - iy1) * row);
+            detail::prefetch_l2(g0 + s * osz + static_cast<size_t>(oy1) * orow, static_cast<size_t>(ny1 - oy1) * orow);
+          }
         }
+        const size_t n_in = static_cast<size_t>(iy1 - iy0) * row;
+        pack(xin, in0 + iy0 * row, in1 ? in1 + iy0 * row : nullptr, n_in);
+        std::memset(xin + n_in, 0, sizeof(uint32_t) * slack);
+        k.pack_pairs(gout, g0 + oy0 * orow, g1 ? g1 + oy0 * orow : nullptr,
+                     static_cast<size_t>(oy1 - oy0) * orow);
+        Conv3x3Dims db_ = d;
+        db_.ih = iy1 - iy0;
+        db_.oh = oy1 - oy0;
+        k.conv3x3_wgrad_bf16(p, xin, gout, db_, scratch);
       }
+      k.sum_rows(p + nw, g0, static_cast<size_t>(d.oh) * d.ow, d.cout);
+      if (two) k.sum_rows(p + nw, g1, static_cast<size_t>(d.oh) * d.ow, d.cout);
     }
   });
   reduce_partials(dw, db, partials, chunks, d);

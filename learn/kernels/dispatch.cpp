@@ -259,7 +259,7 @@ Precision parse_precision(const char* name) {
 bool bf16_supported(const Table& k) {
   return k.to_bf16 && k.u8_to_bf16 && k.pack_pairs && k.pack_pairs_u8 && k.conv3x3_fwd_bf16 &&
          k.conv3x3_wgrad_bf16 && k.linear_fwd_bf16 && k.linear_bwd_input_bf16 &&
-         k.linear_bwd_weight_bf16;
+         k.linear_bwd_weight_bf16 && k.sum_rows;
 }
 
 void detail::require_bf16(const Table& k, const char* what) {

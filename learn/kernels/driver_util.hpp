@@ -18,6 +18,13 @@ T* thread_scratch(size_t n) {
   return buf.data();
 }
 
+// Asks for the n elements at p in L2 (software prefetch, one per cache line).
+template <class T>
+void prefetch_l2(const T* p, size_t n) {
+  const char* c = reinterpret_cast<const char*>(p);
+  for (size_t off = 0; off < n * sizeof(T); off += 64) __builtin_prefetch(c + off, 0, 1);
+}
+
 inline size_t round16(size_t x) { return (x + 15) / 16 * 16; }
 inline size_t round32(size_t x) { return (x + 31) / 32 * 32; }
 

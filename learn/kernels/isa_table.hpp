@@ -101,6 +101,9 @@ struct Table {
   // beyond cols readable: xp[t][c] = (x[2t][c], x[2t + 1][c]).
   void (*linear_bwd_weight_bf16)(float* dw, int ldw, const uint16_t* dyt, int ldt,
                                  const uint32_t* xp, int ldx, int rows, int n, int cols);
+  // acc (cols) += sum over the rows of x (rows, cols), in row order, in fp32 (bias gradients
+  // next to the bf16 weight gradient).
+  void (*sum_rows)(float* acc, const float* x, size_t rows, int cols);
   // Independent bf16 dot-product chains (VDPBF16PS / TDPBF16PS); returns the flops executed.
   double (*bf16_peak)(int64_t iters);
 };

@@ -7,7 +7,6 @@
 
 #include <algorithm>
 #include <cstring>
-#include <memory>
 #include <string>
 
 #include "core/error.hpp"
@@ -29,19 +28,22 @@ void check(int batch, int k, int n) {
 using detail::round16;
 using detail::round32;
 
-// An uninitialised buffer (the callers write every element they read).
-template <class T>
-std::unique_ptr<T[]> buffer(size_t n) {
-  return std::unique_ptr<T[]>(new T[n]);
+// Call-level buffers (the converted weight, transposed dy) live in the calling thread's scratch,
+// slots apart from the per-task ones (0, 1), so steady-state calls allocate nothing: a fresh
+// multi-megabyte allocation per call costs page faults every call. The callers write every
+// element they read. (A task body never calls these drivers, so no slot is reused while held.)
+template <int Slot, class T>
+T* call_buffer(size_t n) {
+  return detail::thread_scratch<Slot, T>(n);
 }
 
 void linear_forward_bf16(float* y, const float* x, const float* w, const float* b, int batch,
                          int k, int n, const Table& kt) {
   // w (R16(n), R32(k)) bf16, zero-padded.
   const size_t ldw = round32(static_cast<size_t>(k)), wrows = round16(static_cast<size_t>(n));
-  const auto wb = buffer<uint16_t>(wrows * ldw);
+  uint16_t* const wb = call_buffer<10, uint16_t>(wrows * ldw);
   tbb::parallel_for(0, static_cast<int>(wrows), [&](int j) {
-    uint16_t* dst = wb.get() + j * ldw;
+    uint16_t* dst = wb + j * ldw;
     if (j < n) {
       kt.to_bf16(dst, w + static_cast<size_t>(j) * k, static_cast<size_t>(k));
       std::fill(dst + k, dst + ldw, uint16_t{0});
@@ -67,7 +69,7 @@ void linear_forward_bf16(float* y, const float* x, const float* w, const float* 
         kt.to_bf16(dst, x + static_cast<size_t>(r0 + r) * k + k0, static_cast<size_t>(kk));
         std::fill(dst + kk, dst + kkp, uint16_t{0});
       }
-      kt.linear_fwd_bf16(yc, xb, kBlockK, wb.get() + k0, static_cast<int>(ldw), rows, kkp, n);
+      kt.linear_fwd_bf16(yc, xb, kBlockK, wb + k0, static_cast<int>(ldw), rows, kkp, n);
     }
   });
 }
@@ -77,9 +79,9 @@ void linear_backward_bf16(float* dx, float* dw, const float* dy, const float* x,
   if (dx) {
     // wp pairs (R32(n) / 2, R16(k)): rows 2t, 2t + 1 of w interleaved, zero-padded.
     const size_t np = round32(static_cast<size_t>(n)), ldw = round16(static_cast<size_t>(k));
-    const auto wp = buffer<uint32_t>(np / 2 * ldw);
+    uint32_t* const wp = call_buffer<11, uint32_t>(np / 2 * ldw);
     tbb::parallel_for(0, static_cast<int>(np / 2), [&](int t) {
-      uint32_t* dst = wp.get() + t * ldw;
+      uint32_t* dst = wp + t * ldw;
       if (2 * t < n) {
         const float* lo = w + static_cast<size_t>(2 * t) * k;
         kt.pack_pairs(dst, lo, 2 * t + 1 < n ? lo + k : nullptr, static_cast<size_t>(k));
@@ -98,18 +100,18 @@ void linear_backward_bf16(float* dx, float* dw, const float* dy, const float* x,
         kt.to_bf16(dyb + r * np, dy + static_cast<size_t>(r0 + r) * n, static_cast<size_t>(n));
       }
       kt.linear_bwd_input_bf16(dx + static_cast<size_t>(r0) * k, dyb, static_cast<int>(np),
-                               wp.get(), static_cast<int>(ldw), rows, k, static_cast<int>(np));
+                               wp, static_cast<int>(ldw), rows, k, static_cast<int>(np));
     });
   }
   // dyt (R16(n), R32(batch)) bf16: dy transposed, zero-padded.
   const size_t ldt = round32(static_cast<size_t>(batch)), trows = round16(static_cast<size_t>(n));
-  const auto dyt = buffer<uint16_t>(trows * ldt);
+  uint16_t* const dyt = call_buffer<12, uint16_t>(trows * ldt);
   tbb::parallel_for(0, static_cast<int>(trows), [&](int j) {
     float* col = detail::thread_scratch<0, float>(ldt);
     for (size_t r = 0; r < ldt; ++r) {
       col[r] = j < n && r < static_cast<size_t>(batch) ? dy[r * n + j] : 0.0f;
     }
-    kt.to_bf16(dyt.get() + j * ldt, col, ldt);
+    kt.to_bf16(dyt + j * ldt, col, ldt);
   });
   // Per column chunk: x's column slice as row pairs (R32(batch) / 2, kColChunk), zero-padded.
   const int col_chunks = (k + kColChunk - 1) / kColChunk;
@@ -127,7 +129,7 @@ void linear_backward_bf16(float* dx, float* dw, const float* dy, const float* x,
         std::fill(dst, dst + kColChunk, 0u);
       }
     }
-    kt.linear_bwd_weight_bf16(dw + c0, k, dyt.get(), static_cast<int>(ldt), xp, kColChunk,
+    kt.linear_bwd_weight_bf16(dw + c0, k, dyt, static_cast<int>(ldt), xp, kColChunk,
                               static_cast<int>(ldt), n, cols);
   });
 }

@@ -19,6 +19,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <memory>
 #include <string>
@@ -82,6 +83,57 @@ size_t count_different(const std::vector<float>& a, const std::vector<float>& b)
   size_t n = 0;
   for (size_t i = 0; i < a.size() && i < b.size(); ++i) n += a[i] != b[i];
   return n;
+}
+
+// ---- conversions --------------------------------------------------------------------------------
+
+// Round to nearest even on the bits (normal numbers; the hardware flushes values below 2^-126).
+uint16_t bf16_ref(float f) {
+  uint32_t u;
+  std::memcpy(&u, &f, 4);
+  u += 0x7FFFu + ((u >> 16) & 1u);
+  return static_cast<uint16_t>(u >> 16);
+}
+
+TEST(Bf16Convert, RoundToNearestEvenAndU8EqualsFp32Path) {
+  SKIP_WITHOUT_BF16();
+  for (Isa isa : bf16_isas()) {
+    SCOPED_TRACE(isa_name(isa));
+    const Table& k = table_for(isa);
+    // Random normals over many binades, ties (exact halfway cases) both ways, a ragged length.
+    std::vector<float> x = random_vec(1000, 41, 3.0f);
+    for (size_t i = 0; i < x.size(); i += 3) x[i] *= std::ldexp(1.0f, static_cast<int>(i % 60) - 30);
+    for (uint32_t m : {0x3F808000u, 0x3F818000u, 0xBF808000u, 0x40018000u}) {
+      float f;
+      std::memcpy(&f, &m, 4);
+      x.push_back(f);
+    }
+    std::vector<uint16_t> got(x.size());
+    k.to_bf16(got.data(), x.data(), x.size());
+    for (size_t i = 0; i < x.size(); ++i) ASSERT_EQ(got[i], bf16_ref(x[i])) << i << " " << x[i];
+    std::vector<uint32_t> pairs(x.size() - 1);
+    k.pack_pairs(pairs.data(), x.data(), x.data() + 1, pairs.size());
+    for (size_t i = 0; i < pairs.size(); ++i) {
+      ASSERT_EQ(pairs[i], bf16_ref(x[i]) | static_cast<uint32_t>(bf16_ref(x[i + 1])) << 16) << i;
+    }
+    k.pack_pairs(pairs.data(), x.data(), nullptr, pairs.size());
+    for (size_t i = 0; i < pairs.size(); ++i) ASSERT_EQ(pairs[i], bf16_ref(x[i])) << i;
+    // Every uint8: the bf16 of exactly what the fp32 path (u8_to_centered) computes.
+    std::vector<uint8_t> all(256 + 7);
+    for (size_t i = 0; i < all.size(); ++i) all[i] = static_cast<uint8_t>(i * 37 % 256);
+    for (int v = 0; v < 256; ++v) all[v] = static_cast<uint8_t>(v);
+    std::vector<float> centered(all.size());
+    k.u8_to_centered(centered.data(), all.data(), all.size());
+    std::vector<uint16_t> want(all.size()), got8(all.size());
+    k.to_bf16(want.data(), centered.data(), centered.size());
+    k.u8_to_bf16(got8.data(), all.data(), all.size());
+    EXPECT_EQ(got8, want);
+    std::vector<uint32_t> p8(all.size() - 1);
+    k.pack_pairs_u8(p8.data(), all.data(), all.data() + 1, p8.size());
+    for (size_t i = 0; i < p8.size(); ++i) {
+      ASSERT_EQ(p8[i], want[i] | static_cast<uint32_t>(want[i + 1]) << 16) << i;
+    }
+  }
 }
 
 // ---- convolutions -----------------------------------------------------------------------------
