@@ -1,13 +1,15 @@
-// Learner kernel benchmarks: the FMA peak of each ISA (1 and 2 threads) and, in the same run,
-// GFLOP/s and % of that peak for the convolutions at the DrQ-v2 shapes, the trunk Linear and a
-// whole encoder forward + backward.
+// Learner kernel benchmarks: the fp32 FMA peak of each ISA and the bf16 dot-product peak
+// (VDPBF16PS; TDPBF16PS where AMX runs), 1 and 2 threads, and in the same run GFLOP/s and % of
+// the peak of the precision used for the convolutions at the DrQ-v2 shapes, the trunk Linear and
+// a whole encoder forward + backward, each in fp32 (precision:0) and bf16 (precision:1).
 //
 //   bench_kernels --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 //                 --benchmark_out=kernels.json --benchmark_out_format=json
 //
 // HANDS_BENCH_BATCH (default 256) sets the batch; HANDS_KERNELS picks the kernel set measured
 // (the peak is always measured for that same set). Counters: GFLOPS, peak_GFLOPS, pct_peak (each
-// kernel call is paired with an FMA-peak slice of the same ISA and thread count; see timed()).
+// kernel call is paired with a peak slice of the same ISA, precision and thread count: FMA for
+// fp32, bf16 dot products for bf16; see timed()). bf16 runs on a table without bf16 are skipped.
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
@@ -34,12 +36,13 @@ int bench_batch() {
   return env && *env ? std::atoi(env) : 256;
 }
 
-// Runs fma_peak as `threads` oneTBB tasks (under the caller's ThreadLimit, on the same worker
-// threads the kernels use); returns GFLOP/s.
-double measure_peak(const kn::Table& k, int threads, int64_t iters) {
+// Runs the fp32 FMA peak (or the bf16 one) as `threads` oneTBB tasks (under the caller's
+// ThreadLimit, on the same worker threads the kernels use); returns GFLOP/s.
+double measure_peak(const kn::Table& k, int threads, int64_t iters, bool bf16 = false) {
   std::vector<double> flops(static_cast<size_t>(threads));
+  double (*peak)(int64_t) = bf16 ? k.bf16_peak : k.fma_peak;
   const auto t0 = Clock::now();
-  tbb::parallel_for(0, threads, [&](int t) { flops[static_cast<size_t>(t)] = k.fma_peak(iters); },
+  tbb::parallel_for(0, threads, [&](int t) { flops[static_cast<size_t>(t)] = peak(iters); },
                     tbb::simple_partitioner());
   const double s = std::chrono::duration<double>(Clock::now() - t0).count();
   double total = 0.0;
@@ -65,20 +68,30 @@ double median(std::vector<double> v) {
   return n == 0 ? 0.0 : n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
 }
 
+kn::Precision precision_arg(const benchmark::State& state, int index) {
+  return state.range(index) ? kn::Precision::bf16 : kn::Precision::fp32;
+}
+
 // Times `body` per iteration (manual time) and reports, for `flops` per call:
 //   GFLOPS        median over iterations of the kernel's rate;
-//   peak_GFLOPS   median of an FMA-peak slice run (same ISA, same threads) just before each call;
+//   peak_GFLOPS   median of a peak slice (same ISA, same threads; the FMA peak for fp32, the
+//                 bf16 dot-product peak for bf16) run just before each call;
 //   pct_peak      median over iterations of kernel rate / the peak slice next to it.
 // Pairing each call with its own peak slice makes pct_peak robust to other load on a shared
 // machine, which moves both together.
 template <class Body>
-void timed(benchmark::State& state, double flops, int threads, Body body) {
+void timed(benchmark::State& state, double flops, int threads, kn::Precision prec, Body body) {
   const kn::Table& k = kn::table();
+  const bool bf16 = prec == kn::Precision::bf16;
+  if (bf16 && !kn::bf16_supported(k)) {
+    state.SkipWithError("the kernel table has no bf16 entries");
+    return;
+  }
   Threads limit(threads);
   body();  // warm-up: first-touch of buffers and per-thread scratch
   std::vector<double> rate, peak, ratio;
   for (auto _ : state) {
-    const double p = measure_peak(k, threads, 4'000'000);
+    const double p = measure_peak(k, threads, bf16 ? 2'000'000 : 4'000'000, bf16);
     const auto t0 = Clock::now();
     body();
     const double s = std::chrono::duration<double>(Clock::now() - t0).count();
@@ -90,8 +103,8 @@ void timed(benchmark::State& state, double flops, int threads, Body body) {
   state.counters["GFLOPS"] = median(rate);
   state.counters["peak_GFLOPS"] = median(peak);
   state.counters["pct_peak"] = 100.0 * median(ratio);
-  state.SetLabel(std::string(k.name) + " threads=" + std::to_string(threads) +
-                 " batch=" + std::to_string(bench_batch()));
+  state.SetLabel(std::string(k.name) + " " + kn::precision_name(prec) +
+                 " threads=" + std::to_string(threads) + " batch=" + std::to_string(bench_batch()));
 }
 
 // The FMA peak of one ISA on 1 or 2 threads: independent chains (24 zmm / 12 ymm) so both FMA
@@ -115,9 +128,33 @@ void BM_FmaPeak(benchmark::State& state) {
   state.SetLabel(std::string(kn::isa_name(isa)) + " threads=" + std::to_string(threads));
 }
 BENCHMARK(BM_FmaPeak)
-    ->ArgsProduct({{static_cast<int>(kn::Isa::avx2), static_cast<int>(kn::Isa::avx512),
-                    static_cast<int>(kn::Isa::avx512bf16)},
-                   {1, 2}})
+    ->ArgsProduct({{static_cast<int>(kn::Isa::avx2), static_cast<int>(kn::Isa::avx512)}, {1, 2}})
+    ->UseManualTime()
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(5);
+
+// The bf16 peak of a bf16 table: 24 independent VDPBF16PS chains (avx512bf16: 64 flops each) or
+// 4 accumulator tiles of TDPBF16PS (amx: 16 x 16 x 32 x 2 flops each).
+void BM_Bf16Peak(benchmark::State& state) {
+  const auto isa = static_cast<kn::Isa>(state.range(0));
+  const int threads = static_cast<int>(state.range(1));
+  if (!kn::isa_supported(isa)) {
+    state.SkipWithError("ISA not supported on this CPU");
+    return;
+  }
+  const kn::Table& k = kn::table_for(isa);
+  Threads limit(threads);
+  std::vector<double> rate;
+  for (auto _ : state) {
+    const auto t0 = Clock::now();
+    rate.push_back(measure_peak(k, threads, isa == kn::Isa::amx ? 1'000'000 : 5'000'000, true));
+    state.SetIterationTime(std::chrono::duration<double>(Clock::now() - t0).count());
+  }
+  state.counters["GFLOPS"] = median(rate);
+  state.SetLabel(std::string(kn::isa_name(isa)) + " threads=" + std::to_string(threads));
+}
+BENCHMARK(BM_Bf16Peak)
+    ->ArgsProduct({{static_cast<int>(kn::Isa::avx512bf16), static_cast<int>(kn::Isa::amx)}, {1, 2}})
     ->UseManualTime()
     ->Unit(benchmark::kMillisecond)
     ->Iterations(5);
@@ -164,41 +201,61 @@ struct ConvData {
 
 void BM_ConvForward(benchmark::State& state) {
   const int layer = static_cast<int>(state.range(0)), threads = static_cast<int>(state.range(1));
+  const kn::Precision p = precision_arg(state, 2);
+  const kn::Table& k = kn::table();
   ConvData x(layer, bench_batch());
-  timed(state, conv_flops(x.d, x.batch), threads, [&] {
+  timed(state, conv_flops(x.d, x.batch), threads, p, [&] {
     if (layer == 0) {
-      kn::conv3x3_forward_u8(x.out.data(), x.in8.data(), x.w.data(), x.b.data(), x.d, x.batch, true);
+      kn::conv3x3_forward_u8(x.out.data(), x.in8.data(), x.w.data(), x.b.data(), x.d, x.batch, true,
+                             k, p);
     } else {
-      kn::conv3x3_forward(x.out.data(), x.in.data(), x.w.data(), x.b.data(), x.d, x.batch, true);
+      kn::conv3x3_forward(x.out.data(), x.in.data(), x.w.data(), x.b.data(), x.d, x.batch, true, k,
+                          p);
     }
   });
 }
 
 void BM_ConvBackwardInput(benchmark::State& state) {
   const int layer = static_cast<int>(state.range(0)), threads = static_cast<int>(state.range(1));
+  const kn::Precision p = precision_arg(state, 2);
   ConvData x(layer, bench_batch());
-  timed(state, conv_flops(x.d, x.batch), threads, [&] {
-    kn::conv3x3_backward_input(x.din.data(), x.dout.data(), x.w.data(), x.d, x.batch, x.ws);
+  timed(state, conv_flops(x.d, x.batch), threads, p, [&] {
+    kn::conv3x3_backward_input(x.din.data(), x.dout.data(), x.w.data(), x.d, x.batch, x.ws,
+                               kn::table(), p);
   });
 }
 
 void BM_ConvBackwardWeight(benchmark::State& state) {
   const int layer = static_cast<int>(state.range(0)), threads = static_cast<int>(state.range(1));
+  const kn::Precision p = precision_arg(state, 2);
+  const kn::Table& k = kn::table();
   ConvData x(layer, bench_batch());
-  timed(state, conv_flops(x.d, x.batch), threads, [&] {
+  timed(state, conv_flops(x.d, x.batch), threads, p, [&] {
     if (layer == 0) {
       kn::conv3x3_backward_weight_u8(x.dw.data(), x.db.data(), x.in8.data(), x.dout.data(), x.d,
-                                     x.batch, x.ws);
+                                     x.batch, x.ws, k, p);
     } else {
       kn::conv3x3_backward_weight(x.dw.data(), x.db.data(), x.in.data(), x.dout.data(), x.d,
-                                  x.batch, x.ws);
+                                  x.batch, x.ws, k, p);
     }
   });
 }
 
-BENCHMARK(BM_ConvForward)->ArgsProduct({{0, 1, 2, 3}, {1, 2}})->UseManualTime()->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_ConvBackwardInput)->ArgsProduct({{1, 2, 3}, {1, 2}})->UseManualTime()->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_ConvBackwardWeight)->ArgsProduct({{0, 1, 2, 3}, {1, 2}})->UseManualTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_ConvForward)
+    ->ArgNames({"layer", "threads", "bf16"})
+    ->ArgsProduct({{0, 1, 2, 3}, {1, 2}, {0, 1}})
+    ->UseManualTime()
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_ConvBackwardInput)
+    ->ArgNames({"layer", "threads", "bf16"})
+    ->ArgsProduct({{1, 2, 3}, {1, 2}, {0, 1}})
+    ->UseManualTime()
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_ConvBackwardWeight)
+    ->ArgNames({"layer", "threads", "bf16"})
+    ->ArgsProduct({{0, 1, 2, 3}, {1, 2}, {0, 1}})
+    ->UseManualTime()
+    ->Unit(benchmark::kMillisecond);
 
 // The trunk's Linear 39200 -> 50: forward, and backward (input + weight gradients).
 struct TrunkData {
@@ -218,27 +275,62 @@ struct TrunkData {
 
 void BM_TrunkLinearForward(benchmark::State& state) {
   TrunkData t(bench_batch());
-  timed(state, 2.0 * t.batch * t.k * t.n, static_cast<int>(state.range(0)), [&] {
-    kn::linear_forward(t.y.data(), t.x.data(), t.w.data(), t.b.data(), t.batch, t.k, t.n);
+  const kn::Precision p = precision_arg(state, 1);
+  timed(state, 2.0 * t.batch * t.k * t.n, static_cast<int>(state.range(0)), p, [&] {
+    kn::linear_forward(t.y.data(), t.x.data(), t.w.data(), t.b.data(), t.batch, t.k, t.n,
+                       kn::table(), p);
   });
 }
 
 void BM_TrunkLinearBackward(benchmark::State& state) {
   TrunkData t(bench_batch());
-  timed(state, 4.0 * t.batch * t.k * t.n, static_cast<int>(state.range(0)), [&] {
+  const kn::Precision p = precision_arg(state, 1);
+  timed(state, 4.0 * t.batch * t.k * t.n, static_cast<int>(state.range(0)), p, [&] {
     kn::linear_backward(t.dx.data(), t.dw.data(), t.db.data(), t.dy.data(), t.x.data(), t.w.data(),
-                        t.batch, t.k, t.n);
+                        t.batch, t.k, t.n, kn::table(), p);
   });
 }
-BENCHMARK(BM_TrunkLinearForward)->Arg(1)->Arg(2)->UseManualTime()->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_TrunkLinearBackward)->Arg(1)->Arg(2)->UseManualTime()->Unit(benchmark::kMillisecond);
+
+// The critic / actor hidden Linear 1024 -> 1024, forward + backward (dx and dw).
+void BM_HiddenLinear(benchmark::State& state) {
+  const int batch = bench_batch(), k = 1024, n = 1024;
+  const kn::Precision p = precision_arg(state, 1);
+  const auto x = random_vec(static_cast<size_t>(batch) * k, 1, 1.0f);
+  const auto w = random_vec(static_cast<size_t>(n) * k, 2, 0.03f);
+  const auto b = random_vec(static_cast<size_t>(n), 3, 0.1f);
+  const auto dy = random_vec(static_cast<size_t>(batch) * n, 4, 1.0f);
+  std::vector<float> y(dy.size()), dx(x.size()), dw(w.size()), db(b.size());
+  timed(state, 6.0 * batch * k * n, static_cast<int>(state.range(0)), p, [&] {
+    kn::linear_forward(y.data(), x.data(), w.data(), b.data(), batch, k, n, kn::table(), p);
+    kn::linear_backward(dx.data(), dw.data(), db.data(), dy.data(), x.data(), w.data(), batch, k, n,
+                        kn::table(), p);
+  });
+}
+BENCHMARK(BM_TrunkLinearForward)
+    ->ArgNames({"threads", "bf16"})
+    ->ArgsProduct({{1, 2}, {0, 1}})
+    ->UseManualTime()
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_TrunkLinearBackward)
+    ->ArgNames({"threads", "bf16"})
+    ->ArgsProduct({{1, 2}, {0, 1}})
+    ->UseManualTime()
+    ->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_HiddenLinear)
+    ->ArgNames({"threads", "bf16"})
+    ->ArgsProduct({{1, 2}, {0, 1}})
+    ->UseManualTime()
+    ->Unit(benchmark::kMillisecond);
 
 // A whole encoder forward + backward (weight gradients of all four convs, input gradients of
 // convs 2-4, ReLU masks), as one critic update does per camera on obs.
 void BM_EncoderForwardBackward(benchmark::State& state) {
   const int batch = bench_batch(), threads = static_cast<int>(state.range(0));
+  const kn::Precision p = precision_arg(state, 1);
   hands::learn::ParamStore ps;
-  const hands::learn::Encoder enc(ps, {});
+  hands::learn::Encoder::Config cfg;
+  cfg.precision = p;
+  const hands::learn::Encoder enc(ps, cfg);
   ps.finalize();
   enc.init(ps, 1, 0);
   hands::learn::Encoder::Acts acts(enc, batch);
@@ -247,12 +339,16 @@ void BM_EncoderForwardBackward(benchmark::State& state) {
   const auto dout = random_vec(static_cast<size_t>(batch) * enc.out_dim(), 5, 1e-3f);
   double flops = 0.0;
   for (int l = 0; l < 4; ++l) flops += conv_flops(layer_dims(l), batch) * (l == 0 ? 2.0 : 3.0);
-  timed(state, flops, threads, [&] {
+  timed(state, flops, threads, p, [&] {
     enc.forward(ps, acts, obs.data(), batch);
     enc.backward(ps, acts, dout.data());
   });
 }
-BENCHMARK(BM_EncoderForwardBackward)->Arg(1)->Arg(2)->UseManualTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_EncoderForwardBackward)
+    ->ArgNames({"threads", "bf16"})
+    ->ArgsProduct({{1, 2}, {0, 1}})
+    ->UseManualTime()
+    ->Unit(benchmark::kMillisecond);
 
 }  // namespace
 

@@ -1,14 +1,16 @@
 // The learner end to end: DrQ-v2 updates/s at batch 256 (84 x 84, the paper's sizes) for h+p,
-// h+3+p and h+3+p+vib3, next to the rate the update's FLOP count allows at the FMA peak measured
-// in the same run; batched acting (actor forward for N envs); and training frames/s end to end.
+// h+3+p and h+3+p+vib3 in fp32 (bf16:0) and bf16 (bf16:1, every layer's products in bf16), next
+// to the rate the update's FLOP count allows at the peak measured in the same run (FMA peak for
+// fp32, bf16 dot-product peak for bf16); batched acting (actor forward for N envs); and training
+// frames/s end to end.
 //
 //   bench_update --benchmark_repetitions=3 --benchmark_report_aggregates_only=true
 //                --benchmark_out=update.json --benchmark_out_format=json
 // HANDS_BENCH_BATCH=<n> changes the update batch (default 256).
 //
-// Counters: updates_per_s; GFLOPS (update FLOPs x rate); peak_GFLOPS (FMA peak of the ISA in
-// use on the same threads, measured just before); bound_updates_per_s = peak / FLOPs per update;
-// pct_of_bound = updates_per_s / bound.
+// Counters: updates_per_s; GFLOPS (update FLOPs x rate); peak_GFLOPS (FMA peak, or bf16 peak
+// for bf16, of the ISA in use on the same threads, measured just before); fp32_peak_GFLOPS;
+// bound_updates_per_s = peak / FLOPs per update. bf16 on a table without bf16 is skipped.
 #include <benchmark/benchmark.h>
 #include <tbb/parallel_for.h>
 
@@ -39,12 +41,14 @@ int bench_batch() {
   return env && *env ? std::atoi(env) : 256;
 }
 
-// GFLOP/s of the FMA peak microkernel of the process's ISA on `threads` oneTBB workers.
-double fma_peak(int threads) {
+// GFLOP/s of the FMA peak microkernel (or the bf16 one) of the process's ISA on `threads`
+// oneTBB workers.
+double peak_gflops(int threads, bool bf16) {
   const auto& k = hands::kernels::table();
   std::vector<double> flops(static_cast<size_t>(threads));
+  double (*peak)(int64_t) = bf16 ? k.bf16_peak : k.fma_peak;
   hands::Stopwatch w;
-  tbb::parallel_for(0, threads, [&](int t) { flops[static_cast<size_t>(t)] = k.fma_peak(20'000'000); },
+  tbb::parallel_for(0, threads, [&](int t) { flops[static_cast<size_t>(t)] = peak(bf16 ? 10'000'000 : 20'000'000); },
                     tbb::simple_partitioner());
   const double s = w.seconds();
   double total = 0;
@@ -70,25 +74,34 @@ const char* kPresets[] = {"h+p", "h+3+p", "h+3+p+vib3"};
 
 void BM_Update(benchmark::State& state) {
   const int threads = static_cast<int>(state.range(1));
+  const bool bf16 = state.range(2) != 0;
+  if (bf16 && !hands::kernels::bf16_supported(hands::kernels::table())) {
+    state.SkipWithError("the kernel table has no bf16 entries");
+    return;
+  }
   hands::ThreadLimit limit(threads);
   AgentConfig cfg;
   cfg.spec = hands::learn::agent_preset(kPresets[state.range(0)], hands::learn::task_regularisers("soccer"));
   cfg.batch = bench_batch();
+  cfg.precision = bf16 ? hands::kernels::Precision::bf16 : hands::kernels::Precision::fp32;
   Agent agent(cfg);
   auto replay = random_replay(cfg);
   hands::Rng rng(2, 2);
-  const double peak = fma_peak(threads);
+  const double peak = peak_gflops(threads, bf16);
+  const double fp32_peak = bf16 ? peak_gflops(threads, false) : peak;
   int64_t updates = 0;
   for (auto _ : state) {
     agent.update(*replay, rng, 100000, updates);
     ++updates;
   }
-  state.SetLabel(std::string(kPresets[state.range(0)]) + " " + hands::kernels::isa_name(hands::kernels::table().isa));
+  state.SetLabel(std::string(kPresets[state.range(0)]) + " " + hands::kernels::isa_name(hands::kernels::table().isa) +
+                 " " + hands::kernels::precision_name(cfg.precision));
   using benchmark::Counter;
   const double flops = agent.update_flops();
   state.counters["updates_per_s"] = Counter(double(updates), Counter::kIsRate);
   state.counters["GFLOPS"] = Counter(double(updates) * flops * 1e-9, Counter::kIsRate);
   state.counters["peak_GFLOPS"] = peak;
+  state.counters["fp32_peak_GFLOPS"] = fp32_peak;
   state.counters["GFLOP_per_update"] = flops * 1e-9;
   state.counters["bound_updates_per_s"] = peak / (flops * 1e-9);
 }
@@ -131,7 +144,7 @@ void BM_TrainFrames(benchmark::State& state) {
   state.counters["frames_per_s"] = benchmark::Counter(frames, benchmark::Counter::kIsRate);
 }
 
-BENCHMARK(BM_Update)->ArgNames({"preset", "threads"})->ArgsProduct({{0, 1, 2}, {2}})->Unit(benchmark::kMillisecond)->MinTime(5.0)->UseRealTime();
+BENCHMARK(BM_Update)->ArgNames({"preset", "threads", "bf16"})->ArgsProduct({{0, 1, 2}, {2}, {0, 1}})->Unit(benchmark::kMillisecond)->MinTime(5.0)->UseRealTime();
 BENCHMARK(BM_Act)->ArgName("envs")->Arg(8)->Arg(32)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_TrainFrames)->ArgName("envs")->Arg(8)->Iterations(1)->Unit(benchmark::kSecond)->UseRealTime();
 
