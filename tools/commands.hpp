@@ -23,5 +23,6 @@ Command command_render();
 Command command_tasks();
 Command command_expert();
 Command command_export();
+Command command_plot();
 
 }  // namespace hands::tools

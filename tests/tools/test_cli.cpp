@@ -93,3 +93,29 @@ TEST(Cli, TasksListsEveryTask) {
   EXPECT_NE(r.output.find("button-press"), std::string::npos);
   EXPECT_NE(r.output.find("observability high"), std::string::npos);
 }
+
+TEST(Cli, PlotComparesRuns) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::temp_directory_path() / "hands_cli_plot";
+  fs::remove_all(dir);
+  fs::create_directories(dir / "a");
+  fs::create_directories(dir / "b");
+  const std::string csv =
+      "frame,step,episode,train_success,test_success,train_reward,test_reward\n"
+      "10000,5000,20,0.25,0.1,50,40\n20000,10000,40,0.75,0.3,80,60\n";
+  hands::write_file_atomic((dir / "a" / "eval.csv").string(), csv);
+  hands::write_file_atomic((dir / "b" / "eval.csv").string(), csv);
+  const std::string png = (dir / "cmp.png").string();
+  Result r = run("plot runs=" + (dir / "a").string() + "," + (dir / "b").string() +
+                 " labels=fp32,bf16 out=" + png);
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_GT(fs::file_size(png), 1000u);
+  // Missing run, wrong label count: one line naming the key, exit 2.
+  r = run("plot runs=" + (dir / "nope").string() + " out=" + png);
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("runs"), std::string::npos) << r.output;
+  EXPECT_EQ(lines(r.output), 1) << r.output;
+  r = run("plot runs=" + (dir / "a").string() + " labels=x,y out=" + png);
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.output.find("labels"), std::string::npos) << r.output;
+}

@@ -1,0 +1,105 @@
+// `hands plot runs=DIR,DIR,... out=FILE.png`: the evaluation curves of several runs in one PNG,
+// e.g. fp32 against bf16 or the agents of a sweep, train success solid colours per run and test
+// success in the same colour family (lighter), EWMA-smoothed as the runs' own plots.
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "core/csv.hpp"
+#include "core/error.hpp"
+#include "core/plot.hpp"
+#include "tools/commands.hpp"
+
+namespace hands::tools {
+
+namespace {
+
+namespace fs = std::filesystem;
+
+std::vector<std::string> split(const std::string& s) {
+  std::vector<std::string> out;
+  size_t at = 0;
+  while (at <= s.size()) {
+    const size_t end = s.find(',', at);
+    const std::string item = s.substr(at, end == std::string::npos ? std::string::npos : end - at);
+    if (!item.empty()) out.push_back(item);
+    if (end == std::string::npos) break;
+    at = end + 1;
+  }
+  return out;
+}
+
+// Tableau-like palette; test curves use a lightened copy of the run's colour.
+constexpr std::array<std::array<uint8_t, 3>, 8> kPalette = {{{31, 119, 180},
+                                                              {214, 39, 40},
+                                                              {44, 160, 44},
+                                                              {148, 103, 189},
+                                                              {255, 127, 14},
+                                                              {140, 86, 75},
+                                                              {227, 119, 194},
+                                                              {23, 190, 207}}};
+
+std::array<uint8_t, 3> lighter(std::array<uint8_t, 3> c) {
+  for (auto& v : c) v = static_cast<uint8_t>(v + (255 - v) / 2);
+  return c;
+}
+
+int run(const Args& a) {
+  const auto runs = split(a.get_string("runs"));
+  if (runs.empty()) throw ArgError("runs", "required: comma-separated run directories");
+  auto labels = split(a.get_string("labels"));
+  if (!labels.empty() && labels.size() != runs.size()) {
+    throw ArgError("labels", "gives " + std::to_string(labels.size()) + " labels for " +
+                                 std::to_string(runs.size()) + " runs");
+  }
+  const std::string which = a.get_string("split");
+  const double alpha = a.get_float("smooth");
+  std::vector<PlotSeries> series;
+  for (size_t i = 0; i < runs.size(); ++i) {
+    const fs::path csv = fs::path(runs[i]) / "eval.csv";
+    if (!fs::exists(csv)) throw ArgError("runs", "no eval.csv in " + runs[i]);
+    const auto cols = read_csv_columns(csv.string());
+    for (const char* c : {"frame", "train_success", "test_success"}) {
+      if (!cols.count(c)) throw Error(csv.string() + ": no column '" + c + "'");
+    }
+    const std::string label = labels.empty() ? runs[i] : labels[i];
+    const auto colour = kPalette[i % kPalette.size()];
+    if (which != "test") {
+      series.push_back({label + " train", cols.at("frame"), ewma(cols.at("train_success"), alpha), colour});
+    }
+    if (which != "train") {
+      series.push_back({label + " test", cols.at("frame"), ewma(cols.at("test_success"), alpha),
+                        which == "test" ? colour : lighter(colour)});
+    }
+  }
+  PlotSpec spec;
+  spec.title = a.get_string("title");
+  spec.x_label = "frames";
+  spec.y_label = which == "both" ? "success (train, test lighter)" : which + " success";
+  spec.y_percent = true;
+  write_line_plot(a.get_string("out"), spec, series);
+  std::printf("wrote %s: %zu runs\n", a.get_string("out").c_str(), runs.size());
+  return 0;
+}
+
+}  // namespace
+
+Command command_plot() {
+  return {"plot", "the evaluation curves of several runs in one PNG",
+          [] {
+            return Args("plot",
+                        "Draws the train/test success of several runs' eval.csv in one PNG\n"
+                        "(e.g. runs=runs/a,runs/b labels=fp32,bf16).",
+                        {ArgSpec::string("runs", "", "comma-separated run directories"),
+                         ArgSpec::string("labels", "", "comma-separated legend names (default: the directories)"),
+                         ArgSpec::choice("split", "both", {"train", "test", "both"}, "which layouts' success"),
+                         ArgSpec::real("smooth", 1.0, 0.01, 1.0, "EWMA alpha (1: raw evaluations)"),
+                         ArgSpec::string("title", "", "plot title"),
+                         ArgSpec::string("out", "runs/curves.png", "PNG to write")});
+          },
+          run};
+}
+
+}  // namespace hands::tools
