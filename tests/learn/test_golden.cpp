@@ -5,17 +5,21 @@
 // independent PyTorch implementation (tools/golden/drqv2_update.py) wrote to <case>/expected.
 // Only the committed files are read: no PyTorch is needed to run this test.
 #include <gtest/gtest.h>
+#include <tbb/global_control.h>
 
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <map>
 #include <string>
 #include <vector>
 
 #include "core/error.hpp"
 #include "core/files.hpp"
+#include "core/rng.hpp"
+#include "core/threads.hpp"
 #include "core/npy.hpp"
 #include "learn/agents/drqv2.hpp"
 #include "tools/interchange.hpp"
@@ -265,7 +269,182 @@ void check_golden(const std::string& dir, const std::string& name) {
               grad_err.err, grad_err.where.c_str(), floor_steps);
 }
 
+// ---- bf16 ---------------------------------------------------------------------------------------
+//
+// The same committed cases with precision = bf16 (every convolution and Linear product on bf16
+// operands, fp32 accumulation; LayerNorm, Tanh, losses, VIB and Adam fp32) against the fp32
+// PyTorch update. Each product is within 2^-7 sum |x||w| of fp32 (test_bf16.cpp), but how far
+// that moves a loss or a gradient depends on the network's conditioning at these weights: at
+// the tiny golden sizes (batch 5, 24 x 24 images, ReLUs near their kinks) rounding the parameters
+// alone to bf16 precision moves gradients by tens of percent of their norm. So the tolerances are
+// calibrated, per case, by that sensitivity: S = the largest deviation from PyTorch, over three
+// draws, of our fp32 update on parameters multiplied by (1 + u), u uniform in +-2^-8 (the
+// relative change rounding a parameter to bf16 can make). bf16 rounds the parameters *and* every
+// activation and gradient operand (three sources of errors of that size), so it may deviate more,
+// by a factor we bound by 4 (measured: at most 2.8, where S is smallest):
+// - losses: |bf16 - torch| <= 4 S_loss + 2^-7 |torch| + 1e-6 (measured <= 9e-3 relative);
+// - gradients, per tensor, relative L2: ||g_bf16 - g_torch|| / ||g_torch|| <= 4 S_tensor + 0.02
+//   (measured <= 0.27; a wrong kernel is off by O(1));
+// - parameters after the step: Adam's first step from zero moments is -lr g / (|g| + eps), so an
+//   encoder or actor parameter must differ from PyTorch's by exactly what the two gradients'
+//   step directions differ, lr |s(g_bf16) - s(g_torch)| with s(g) = g / (|g| + eps), within fp32
+//   rounding (2.5e-7); a critic parameter (whose stored gradient is not the one it stepped with)
+//   by 0 or one flipped step 2 lr, for at most a tenth of them; the target critic by tau times
+//   the critic's difference.
+
+// Every parameter of `agent` times (1 + u), u uniform in +-2^-8 from (seed, stream).
+void perturb(Agent& agent, uint64_t stream) {
+  Rng rng(77, stream);
+  for (learn::ParamStore* ps : agent.stores()) {
+    for (size_t i = 0; i < ps->size(); ++i) {
+      ps->params()[i] *= 1.0f + (2.0f * static_cast<float>(rng.uniform()) - 1.0f) * 0x1p-8f;
+    }
+  }
+}
+
+struct Update {
+  double losses[7];
+  std::vector<std::vector<float>> grads, params;  // per tensor of agent_tensors
+};
+
+Update run_update(const std::string& in, kernels::Precision precision, int perturbation) {
+  AgentConfig config = read_agent_config(in);
+  config.precision = precision;
+  Agent agent(config);
+  import_agent(agent, in);
+  if (perturbation > 0) perturb(agent, static_cast<uint64_t>(perturbation));
+  const BatchIndex bi = import_batch(agent, in);
+  const learn::UpdateMetrics m = agent.update_from_batch(bi.step, bi.update_index);
+  Update u{{m.critic_loss, m.actor_loss, m.q_mean, m.target_mean, m.kl, m.kl_weighted, m.l2}, {}, {}};
+  for (const TensorRef& t : agent_tensors(agent)) {
+    const bool has_grad = t.name.rfind("critic_target.", 0) != 0;
+    u.grads.push_back(has_grad ? to_torch(agent, t, true) : std::vector<float>());
+    u.params.push_back(to_torch(agent, t));
+  }
+  return u;
+}
+
+double rel_l2(const std::vector<float>& a, const std::vector<float>& b) {
+  double e = 0, n = 0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    e += (double(a[i]) - b[i]) * (double(a[i]) - b[i]);
+    n += double(b[i]) * b[i];
+  }
+  return n > 0 ? std::sqrt(e / n) : std::sqrt(e);
+}
+
+void check_golden_bf16(const std::string& c) {
+  if (!kernels::bf16_supported(kernels::table())) {
+    GTEST_SKIP() << "the process kernel table '" << kernels::table().name << "' has no bf16 kernels";
+  }
+  const std::string in = kGolden + c + "/input", ex = kGolden + c + "/expected";
+  const AgentConfig config = read_agent_config(in);
+  const double lr = config.lr, tau = config.tau;
+  const Update bf = run_update(in, kernels::Precision::bf16, 0);
+  std::vector<Update> pert;
+  for (int s = 1; s <= 3; ++s) pert.push_back(run_update(in, kernels::Precision::fp32, s));
+
+  const std::vector<float> want = read_npy(ex + "/losses.npy").f32("losses");
+  ASSERT_EQ(want.size(), 7u);
+  const char* loss_names[7] = {"critic_loss", "actor_loss", "q_mean", "target_mean", "kl", "kl_weighted", "l2"};
+  Worst loss_err;
+  for (int i = 0; i < 7; ++i) {
+    double sens = 0;
+    for (const Update& p : pert) sens = std::max(sens, std::fabs(p.losses[i] - want[i]));
+    const double e = std::fabs(bf.losses[i] - want[i]);
+    EXPECT_LE(e, 4 * sens + 0x1p-7 * std::fabs(want[i]) + 1e-6) << c << " " << loss_names[i];
+    loss_err.see(e / (std::fabs(want[i]) + 1e-6), loss_names[i]);
+  }
+
+  Worst grad_err, step_err;
+  double worst_ratio = 0;
+  int flips = 0, critic_flips = 0, critic_params = 0;
+  const std::vector<TensorRef> tensors = [&] {
+    Agent a(config);
+    return agent_tensors(a);
+  }();
+  // The critic's step differences, for its target's.
+  std::map<std::string, std::vector<double>> critic_step;
+  auto s = [](double g) { return g / (std::fabs(g) + 1e-8); };
+  for (size_t k = 0; k < tensors.size(); ++k) {
+    const std::string& name = tensors[k].name;
+    if (bf.grads[k].empty()) continue;
+    const std::vector<float> g_want = read_npy(ex + "/grad." + name + ".npy").f32(name);
+    const std::vector<float> p_want = read_npy(ex + "/" + name + ".npy").f32(name);
+    ASSERT_EQ(g_want.size(), bf.grads[k].size()) << name;
+    double sens = 0;
+    for (const Update& p : pert) sens = std::max(sens, rel_l2(p.grads[k], g_want));
+    const double e = rel_l2(bf.grads[k], g_want);
+    EXPECT_LE(e, 4 * sens + 0.02) << c << " grad " << name << " (fp32 sensitivity " << sens << ")";
+    grad_err.see(e, name);
+    if (sens > 0) worst_ratio = std::max(worst_ratio, e / sens);
+    // The critic's gradients left in the store are the actor objective's (its own were used
+    // and zeroed), so its step is not explained by them: a critic parameter may differ by a
+    // whole flipped step (2 lr) and the test counts how many do.
+    const bool critic = name.rfind("critic.", 0) == 0;
+    std::vector<double>& steps = critic_step[name];
+    for (size_t i = 0; i < g_want.size(); ++i) {
+      const double pe = std::fabs(double(bf.params[k][i]) - p_want[i]);
+      if (critic) {
+        ASSERT_LE(pe, 2 * lr + 2.5e-7) << c << " " << name << "[" << i << "]";
+        critic_flips += pe > 2.5e-7;
+        ++critic_params;
+        steps.push_back(pe);
+        continue;
+      }
+      const double d = lr * std::fabs(s(bf.grads[k][i]) - s(g_want[i]));
+      flips += (bf.grads[k][i] > 0) != (g_want[i] > 0);
+      ASSERT_LE(std::fabs(pe - d), 2.5e-7) << c << " " << name << "[" << i << "]";
+      step_err.see(std::fabs(pe - d), name);
+    }
+  }
+  // critic_target.X = (1 - tau) old + tau critic.X after the step.
+  for (size_t k = 0; k < tensors.size(); ++k) {
+    const std::string& name = tensors[k].name;
+    if (!bf.grads[k].empty()) continue;
+    const std::string online = "critic." + name.substr(std::string("critic_target.").size());
+    ASSERT_TRUE(critic_step.count(online)) << name;
+    const std::vector<double>& steps = critic_step[online];
+    const std::vector<float> p_want = read_npy(ex + "/" + name + ".npy").f32(name);
+    for (size_t i = 0; i < p_want.size(); ++i) {
+      const double pe = std::fabs(double(bf.params[k][i]) - p_want[i]);
+      ASSERT_LE(pe, tau * steps[i] + 2.5e-7) << c << " " << name << "[" << i << "]";
+    }
+  }
+  // A flipped critic step needs a critic gradient within its error of zero: a small fraction.
+  EXPECT_LE(critic_flips, critic_params / 10) << c;
+  std::printf("%s bf16: max loss rel err %.2e (%s), max grad rel L2 err %.3f (%s; at most %.2f x the "
+              "fp32 2^-8-perturbation deviation), %d gradient signs flipped, encoder/actor steps "
+              "explained by the gradients to %.1e, %d of %d critic steps flipped\n",
+              c.c_str(), loss_err.err, loss_err.where.c_str(), grad_err.err, grad_err.where.c_str(),
+              worst_ratio, flips, step_err.err, critic_flips, critic_params);
+}
+
 }  // namespace
+
+TEST(GoldenBf16, Plain) { check_golden_bf16("h+3+p"); }
+TEST(GoldenBf16, Vib3) { check_golden_bf16("h+3+p+vib3"); }
+TEST(GoldenBf16, BothVibs) { check_golden_bf16("h+3+p+vibh+vib3"); }
+TEST(GoldenBf16, L2) { check_golden_bf16("h+3+p+l2"); }
+TEST(GoldenBf16, ProprioOnly) { check_golden_bf16("p"); }
+
+// bf16 updates (every layer in bf16, the target critic too) are bit-identical for 1 and 2
+// threads, like fp32 ones.
+TEST(GoldenBf16, UpdateIdenticalForOneAndTwoThreads) {
+  if (!kernels::bf16_supported(kernels::table())) {
+    GTEST_SKIP() << "the process kernel table '" << kernels::table().name << "' has no bf16 kernels";
+  }
+  const std::string in = kGolden + "h+3+p+vib3/input";
+  Update u[2];
+  for (int t = 0; t < 2; ++t) {
+    ThreadLimit limit(t + 1);
+    tbb::global_control control(tbb::global_control::max_allowed_parallelism, static_cast<size_t>(t + 1));
+    u[t] = run_update(in, kernels::Precision::bf16, 0);
+  }
+  for (int i = 0; i < 7; ++i) EXPECT_EQ(u[0].losses[i], u[1].losses[i]) << i;
+  EXPECT_EQ(u[0].grads, u[1].grads);
+  EXPECT_EQ(u[0].params, u[1].params);
+}
 
 TEST(Golden, Plain) { check_golden(kGolden + "h+3+p", "h+3+p"); }
 TEST(Golden, Vib3) { check_golden(kGolden + "h+3+p+vib3", "h+3+p+vib3"); }
