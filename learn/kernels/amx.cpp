@@ -3,10 +3,13 @@
 // packing) with the bf16 products replaced by tile code over the same operand formats
 // (isa_table.hpp): every product here is C (16 x 16 fp32) += A (16 x 32 bf16) . B (16 pairs x 16).
 //
-// NOT EXECUTED on the machine this was written on (AMD EPYC, AVX512_BF16 but no AMX): it is
-// compiled (with -Werror) but has never run. dispatch.cpp only picks it when CPUID reports
-// AMX-TILE + AMX-BF16, Linux grants the tile data state, and a self-check against the
-// avx512bf16 kernels passes on fixed inputs; otherwise it falls back with one stderr line.
+// NOT EXECUTED on hardware: the machine this was written on (AMD EPYC, AVX512_BF16 but no AMX)
+// cannot run tile instructions, so this is compiled (with -Werror) but has never run on a real
+// tile unit. Its logic (indexing, padding, tiling) is tested on a software model of the tiles:
+// tests/learn/test_amx_emulated.cpp compiles this file again with the tile intrinsics replaced.
+// dispatch.cpp only picks it when CPUID reports AMX-TILE + AMX-BF16, Linux grants the tile data
+// state, and a self-check against the avx512bf16 kernels passes on fixed inputs; otherwise it
+// falls back with one stderr line.
 // The code favours being obviously right over speed: one or two accumulator tiles at a time,
 // results staged through a 16 x 16 buffer, B of the forward Linear transposed through a buffer.
 #include <immintrin.h>

@@ -1,5 +1,6 @@
 hands_test(test_learn
   SOURCES test_conv.cpp test_kernels.cpp test_gradcheck.cpp test_layers.cpp test_bf16.cpp
+    test_amx_emulated.cpp
   LIBS hands::learn)
 
 # The whole suite once more with the process table forced to the scalar reference (the SIMD
