@@ -71,10 +71,9 @@ double rel_diff(const std::vector<float>& a, const std::vector<float>& b) {
   return den > 0.0 ? num / den : num;
 }
 
-// Every bf16 product of `t` against `want` (avx512bf16) on small fixed inputs: both round the
-// same operands, so they differ by fp32 summation order only (~1e-6 relative); an indexing or
-// tiling bug is off by O(1). Returns "" or what failed.
-std::string self_check(const Table& t, const Table& want) {
+}  // namespace
+
+std::string detail::bf16_self_check(const Table& t, const Table& want) {
   auto vec = [](size_t n, uint32_t seed) {
     std::vector<float> v(n);
     for (size_t i = 0; i < n; ++i) {
@@ -154,6 +153,8 @@ std::string self_check(const Table& t, const Table& want) {
   return "";
 }
 
+namespace {
+
 // CPUID, then the tile-data permission (asked once per process), then the self-check. Prints one
 // line to stderr when the CPU has AMX but it cannot be used.
 bool probe_amx() {
@@ -170,7 +171,7 @@ bool probe_amx() {
                  std::strerror(errno));
     return false;
   }
-  const std::string bad = self_check(tables().amx, tables().avx512bf16);
+  const std::string bad = detail::bf16_self_check(tables().amx, tables().avx512bf16);
   if (!bad.empty()) {
     std::fprintf(stderr, "hands kernels: AMX self-check failed (%s); using avx512bf16\n",
                  bad.c_str());

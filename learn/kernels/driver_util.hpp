@@ -2,6 +2,7 @@
 // the ISA translation units.
 #pragma once
 #include <cstddef>
+#include <string>
 #include <vector>
 
 #include "learn/kernels/kernels.hpp"
@@ -30,5 +31,11 @@ inline size_t round32(size_t x) { return (x + 31) / 32 * 32; }
 
 // Throws hands::Error naming `what` and the table unless `k` has every bf16 entry.
 void require_bf16(const Table& k, const char* what);
+
+// Every bf16 product of `t` against `want` on small fixed inputs (dispatch.cpp runs it on the
+// AMX table before using it). Both round the same operands, so they differ by fp32 summation
+// order only (~1e-6 relative); an indexing or tiling bug is off by O(1). Returns "" or what
+// failed.
+std::string bf16_self_check(const Table& t, const Table& want);
 
 }  // namespace hands::kernels::detail

@@ -18,6 +18,7 @@
 
 #include <immintrin.h>
 
+#include "learn/kernels/driver_util.hpp"
 #include "learn/kernels/kernels.hpp"
 #include "tests/learn/test_util.hpp"
 
@@ -237,6 +238,21 @@ TEST(AmxModel, LinearMatchesAvx512Bf16) {
     expect_close(r[0][1], r[1][1], s_dx, s.n, "input gradient");
     expect_close(r[0][2], r[1][2], s_dw, s.batch + 1.0, "weight gradient");
   }
+}
+
+// The first-use self-check dispatch.cpp runs before picking AMX: passes on the modelled AMX
+// kernels, names the product when one is wrong.
+TEST(AmxModel, SelfCheckPassesAndCatchesABrokenProduct) {
+  if (!isa_supported(Isa::avx512bf16)) GTEST_SKIP() << "no AVX512_BF16 to compare with";
+  const Table& bf = table_for(Isa::avx512bf16);
+  EXPECT_EQ(detail::bf16_self_check(model_table(), bf), "");
+  Table broken = model_table();
+  broken.linear_fwd_bf16 = [](float*, const uint16_t*, int, const uint16_t*, int, int, int, int) {};
+  EXPECT_NE(detail::bf16_self_check(broken, bf).find("linear forward"), std::string::npos);
+  broken = model_table();
+  broken.conv3x3_wgrad_bf16 = [](float* dw, const uint32_t*, const uint32_t*, const Conv3x3Dims& d,
+                                 uint32_t*) { dw[9 * d.cin * d.cout - 1] += 1.0f; };
+  EXPECT_NE(detail::bf16_self_check(broken, bf).find("conv weight gradient"), std::string::npos);
 }
 
 }  // namespace
