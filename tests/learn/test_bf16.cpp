@@ -420,9 +420,19 @@ TEST(Bf16Dispatch, TablesPrecisionNamesAndRefusal) {
   if (!isa_supported(Isa::amx)) {
     EXPECT_THROW(table_for(Isa::amx), Error);
   }
-  // best_isa prefers a bf16 table where there is one (its fp32 entries are avx512's).
+  // best_isa prefers a bf16 table where there is one; its fp32 entries are avx512's, so fp32
+  // results do not change.
   if (isa_supported(Isa::avx512bf16)) {
     EXPECT_TRUE(bf16_supported(table_for(best_isa())));
+    const Table &a = table_for(Isa::avx512), &b = table_for(best_isa());
+    EXPECT_EQ(a.conv3x3_fwd, b.conv3x3_fwd);
+    EXPECT_EQ(a.conv3x3_wgrad, b.conv3x3_wgrad);
+    EXPECT_EQ(a.adam, b.adam);
+    EXPECT_EQ(a.linear_fwd, b.linear_fwd);
+    EXPECT_EQ(a.linear_bwd_input, b.linear_bwd_input);
+    EXPECT_EQ(a.linear_bwd_weight, b.linear_bwd_weight);
+    EXPECT_EQ(a.u8_to_centered, b.u8_to_centered);
+    EXPECT_EQ(a.fma_peak, b.fma_peak);
   }
 
   // bf16 on a table without bf16 entries: a clear error naming the table, from every entry point.
