@@ -76,7 +76,7 @@ std::vector<uint32_t> pack_weights(const float* w, const Conv3x3Dims& d, const T
   return wp;
 }
 
-// The bf16 forward: `convert` turns n input pixels values into bf16.
+// The bf16 forward: `convert(dst, src, n)` turns n input values (float or uint8) into bf16.
 template <class Pixel, class Convert>
 void forward_bf16(float* out, const Pixel* in, const float* w, const float* bias,
                   const Conv3x3Dims& d, int batch, bool relu, const Table& k, Convert convert) {
