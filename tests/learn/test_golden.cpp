@@ -5,7 +5,6 @@
 // independent PyTorch implementation (tools/golden/drqv2_update.py) wrote to <case>/expected.
 // Only the committed files are read: no PyTorch is needed to run this test.
 #include <gtest/gtest.h>
-#include <tbb/global_control.h>
 
 #include <algorithm>
 #include <cmath>
@@ -438,7 +437,6 @@ TEST(GoldenBf16, UpdateIdenticalForOneAndTwoThreads) {
   Update u[2];
   for (int t = 0; t < 2; ++t) {
     ThreadLimit limit(t + 1);
-    tbb::global_control control(tbb::global_control::max_allowed_parallelism, static_cast<size_t>(t + 1));
     u[t] = run_update(in, kernels::Precision::bf16, 0);
   }
   for (int i = 0; i < 7; ++i) EXPECT_EQ(u[0].losses[i], u[1].losses[i]) << i;

@@ -1,7 +1,6 @@
 // Shared helpers for the learner tests: random buffers and the ISAs this machine can run.
 #pragma once
 #include <gtest/gtest.h>
-#include <tbb/global_control.h>
 
 #include <cmath>
 #include <cstdint>
@@ -36,17 +35,13 @@ inline std::vector<kernels::Isa> simd_isas() {
   return out;
 }
 
-// Limits oneTBB to n threads for its lifetime. hands::ThreadLimit alone does not take effect at
-// the time of writing (core/threads.cpp keeps a copy of a tbb::global_control whose original is
-// destroyed, which deregisters the limit), so a control owned here backs it up.
+// Limits oneTBB to n threads for its lifetime (hands::ThreadLimit, which tests/core checks).
 class Threads {
  public:
-  explicit Threads(int n)
-      : limit_(n), control_(tbb::global_control::max_allowed_parallelism, static_cast<size_t>(n)) {}
+  explicit Threads(int n) : limit_(n) {}
 
  private:
   ThreadLimit limit_;
-  tbb::global_control control_;
 };
 
 // Max |a - b| / (atol + rtol |b|) over the arrays: <= 1 passes.

@@ -8,4 +8,8 @@ hands_test(test_views SOURCES test_views.cpp LIBS hands::envs hands::render)
 hands_test(test_train SOURCES test_train.cpp LIBS hands_tools_lib)
 
 # The learning test (minutes, not seconds): 3+p learns reduced reach-hard from pixels, p cannot.
-hands_test(test_learning SOURCES test_learning.cpp LIBS hands_tools_lib hands::core)
+# Each case runs alone (RUN_SERIAL: both cores for one training run) with a 10-minute limit.
+add_executable(test_learning test_learning.cpp)
+target_link_libraries(test_learning PRIVATE hands_tools_lib hands::core GTest::gtest_main hands_options)
+gtest_discover_tests(test_learning DISCOVERY_TIMEOUT 60
+                     PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE LABELS learning)
