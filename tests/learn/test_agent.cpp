@@ -11,10 +11,13 @@
 #include "core/error.hpp"
 #include "core/threads.hpp"
 #include "learn/agents/drqv2.hpp"
+#include "tests/learn/replay_util.hpp"
 
 namespace hands::learn {
 
 namespace {
+
+using test::random_replay;
 
 AgentConfig tiny(const std::string& preset) {
   AgentConfig c;
@@ -32,19 +35,6 @@ AgentConfig tiny(const std::string& preset) {
   return c;
 }
 
-// A replay of two envs with random frames, proprio, actions and rewards.
-std::unique_ptr<Replay> random_replay(const AgentConfig& a, const char* name) {
-  ReplayConfig c;
-  c.capacity = 200;
-  c.num_envs = 2;
-  c.cameras = static_cast<int>(a.spec.cameras.size());
-  c.height = a.height;
-  c.width = a.width;
-  auto r = std::make_unique<Replay>(c, (std::filesystem::temp_directory_path() / name).string());
-  Rng rng(5, 5);
-  fill_random(*r, rng, 30, {17});
-  return r;
-}
 
 // Compares the analytic gradient g (a copy of ps's gradients) at the `top` largest coordinates
 // with central differences of `objective`; returns how many coordinates were compared.

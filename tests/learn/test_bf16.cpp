@@ -30,6 +30,7 @@
 #include "learn/kernels/kernels.hpp"
 #include "learn/nn/layers.hpp"
 #include "tests/learn/test_util.hpp"
+#include "tests/learn/replay_util.hpp"
 
 namespace hands::kernels {
 namespace {
@@ -473,6 +474,7 @@ namespace {
 namespace kn = hands::kernels;
 using test::random_u8;
 using test::random_vec;
+using test::random_replay;
 
 // Encoder (DrQ-v2 shapes) -> trunk -> MLP head, forward and backward in one precision.
 struct Chain {
@@ -599,19 +601,6 @@ AgentConfig tiny(const std::string& preset, kn::Precision p) {
   c.seed = 3;
   c.precision = p;
   return c;
-}
-
-std::unique_ptr<Replay> random_replay(const AgentConfig& a, const char* name) {
-  ReplayConfig c;
-  c.capacity = 200;
-  c.num_envs = 2;
-  c.cameras = static_cast<int>(a.spec.cameras.size());
-  c.height = a.height;
-  c.width = a.width;
-  auto r = std::make_unique<Replay>(c, (std::filesystem::temp_directory_path() / name).string());
-  Rng rng(5, 5);
-  fill_random(*r, rng, 30, {17});
-  return r;
 }
 
 // Whole bf16 updates (every layer bf16, the target critic too) are bit-identical for 1 and 2
