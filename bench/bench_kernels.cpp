@@ -107,9 +107,11 @@ void timed(benchmark::State& state, double flops, int threads, kn::Precision pre
                  " threads=" + std::to_string(threads) + " batch=" + std::to_string(bench_batch()));
 }
 
-// The FMA peak of one ISA on 1 or 2 threads: independent chains (24 zmm / 12 ymm) so both FMA
-// pipes of a core stay busy.
-void BM_FmaPeak(benchmark::State& state) {
+// One ISA's peak on 1 or 2 threads, the median of the iterations: fp32 FMA with independent
+// chains (24 zmm / 12 ymm) so both FMA pipes of a core stay busy, or bf16 with 24 independent
+// VDPBF16PS chains (avx512bf16: 64 flops each) or 4 accumulator tiles of TDPBF16PS (amx:
+// 16 x 16 x 32 x 2 flops each).
+void run_peak(benchmark::State& state, bool bf16) {
   const auto isa = static_cast<kn::Isa>(state.range(0));
   const int threads = static_cast<int>(state.range(1));
   if (!kn::isa_supported(isa)) {
@@ -118,41 +120,25 @@ void BM_FmaPeak(benchmark::State& state) {
   }
   const kn::Table& k = kn::table_for(isa);
   Threads limit(threads);
+  const int64_t iters = !bf16 ? 10'000'000 : isa == kn::Isa::amx ? 1'000'000 : 5'000'000;
   std::vector<double> rate;
   for (auto _ : state) {
     const auto t0 = Clock::now();
-    rate.push_back(measure_peak(k, threads, 10'000'000));
+    rate.push_back(measure_peak(k, threads, iters, bf16));
     state.SetIterationTime(std::chrono::duration<double>(Clock::now() - t0).count());
   }
   state.counters["GFLOPS"] = median(rate);
   state.SetLabel(std::string(kn::isa_name(isa)) + " threads=" + std::to_string(threads));
 }
+
+void BM_FmaPeak(benchmark::State& state) { run_peak(state, false); }
 BENCHMARK(BM_FmaPeak)
     ->ArgsProduct({{static_cast<int>(kn::Isa::avx2), static_cast<int>(kn::Isa::avx512)}, {1, 2}})
     ->UseManualTime()
     ->Unit(benchmark::kMillisecond)
     ->Iterations(5);
 
-// The bf16 peak of a bf16 table: 24 independent VDPBF16PS chains (avx512bf16: 64 flops each) or
-// 4 accumulator tiles of TDPBF16PS (amx: 16 x 16 x 32 x 2 flops each).
-void BM_Bf16Peak(benchmark::State& state) {
-  const auto isa = static_cast<kn::Isa>(state.range(0));
-  const int threads = static_cast<int>(state.range(1));
-  if (!kn::isa_supported(isa)) {
-    state.SkipWithError("ISA not supported on this CPU");
-    return;
-  }
-  const kn::Table& k = kn::table_for(isa);
-  Threads limit(threads);
-  std::vector<double> rate;
-  for (auto _ : state) {
-    const auto t0 = Clock::now();
-    rate.push_back(measure_peak(k, threads, isa == kn::Isa::amx ? 1'000'000 : 5'000'000, true));
-    state.SetIterationTime(std::chrono::duration<double>(Clock::now() - t0).count());
-  }
-  state.counters["GFLOPS"] = median(rate);
-  state.SetLabel(std::string(kn::isa_name(isa)) + " threads=" + std::to_string(threads));
-}
+void BM_Bf16Peak(benchmark::State& state) { run_peak(state, true); }
 BENCHMARK(BM_Bf16Peak)
     ->ArgsProduct({{static_cast<int>(kn::Isa::avx512bf16), static_cast<int>(kn::Isa::amx)}, {1, 2}})
     ->UseManualTime()

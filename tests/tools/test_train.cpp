@@ -63,6 +63,8 @@ TEST(Train, WritesLogsAndResumesExactly) {
 
   const std::string eval = read_file((fs::path(straight) / "eval.csv").string());
   EXPECT_EQ(eval, read_file((fs::path(halted) / "eval.csv").string()));
+  EXPECT_EQ(read_file((fs::path(straight) / "eval_episodes.csv").string()),
+            read_file((fs::path(halted) / "eval_episodes.csv").string()));
   EXPECT_EQ(agent_params(straight), agent_params(halted));
   // Header + evaluations at 240 and 480 frames.
   EXPECT_EQ(std::count(eval.begin(), eval.end(), '\n'), 3) << eval;
