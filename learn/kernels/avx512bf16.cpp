@@ -306,10 +306,12 @@ void linear_fwd_bf16_avx512bf16(float* y, const uint16_t* x, int ldx, const uint
 
 constexpr int kKv = 6;
 
-// dx: R rows x (<= 96) columns starting at i0 (`cols` valid): sums over the n / 2 pairs of dy.
-template <int R>
-inline void lin_bwd_in_tile(float* dx, int k, const uint16_t* dy, int ldy, const uint32_t* wp,
-                            int ldw, int n, int cols) {
+// out (R rows, stride ldo) = [out +] a (R rows of bf16 pairs, stride lda) . b (len / 2 rows of
+// packed pairs, stride ldb), `cols` (<= 16 kKv) valid columns: the one tile both Linear
+// backwards use (dx = dy . w overwrites, dw += dy^T . x accumulates).
+template <int R, bool kAccumulate>
+inline void pair_tile(float* out, int ldo, const uint16_t* a, int lda, const uint32_t* b, int ldb,
+                      int len, int cols) {
   M16 mk[kKv];
 #pragma GCC unroll 8
   for (int v = 0; v < kKv; ++v) mk[v] = mask16(cols - 16 * v);
@@ -317,33 +319,37 @@ inline void lin_bwd_in_tile(float* dx, int k, const uint16_t* dy, int ldy, const
 #pragma GCC unroll 8
   for (int r = 0; r < R; ++r) {
 #pragma GCC unroll 8
-    for (int v = 0; v < kKv; ++v) acc[r][v] = _mm512_setzero_ps();
+    for (int v = 0; v < kKv; ++v) {
+      acc[r][v] = kAccumulate ? _mm512_maskz_loadu_ps(mk[v], out + static_cast<size_t>(r) * ldo + 16 * v)
+                              : _mm512_setzero_ps();
+    }
   }
-  for (int t = 0; t < n / 2; ++t) {
-    __m512bh wv[kKv];
+  for (int t = 0; t < len / 2; ++t) {
+    __m512bh bv[kKv];
 #pragma GCC unroll 8
-    for (int v = 0; v < kKv; ++v) wv[v] = ld_pairs(wp + static_cast<size_t>(t) * ldw + 16 * v, mk[v]);
+    for (int v = 0; v < kKv; ++v) bv[v] = ld_pairs(b + static_cast<size_t>(t) * ldb + 16 * v, mk[v]);
 #pragma GCC unroll 8
     for (int r = 0; r < R; ++r) {
-      const __m512bh g = bcast_pair(dy + static_cast<size_t>(r) * ldy + 2 * t);
+      const __m512bh g = bcast_pair(a + static_cast<size_t>(r) * lda + 2 * t);
 #pragma GCC unroll 8
-      for (int v = 0; v < kKv; ++v) acc[r][v] = dp(acc[r][v], g, wv[v]);
+      for (int v = 0; v < kKv; ++v) acc[r][v] = dp(acc[r][v], g, bv[v]);
     }
   }
 #pragma GCC unroll 8
   for (int r = 0; r < R; ++r) {
 #pragma GCC unroll 8
-    for (int v = 0; v < kKv; ++v) _mm512_mask_storeu_ps(dx + static_cast<size_t>(r) * k + 16 * v, mk[v], acc[r][v]);
+    for (int v = 0; v < kKv; ++v) _mm512_mask_storeu_ps(out + static_cast<size_t>(r) * ldo + 16 * v, mk[v], acc[r][v]);
   }
 }
 
-template <int R>
-inline void lin_bwd_in_pick(int r, float* dx, int k, const uint16_t* dy, int ldy,
-                            const uint32_t* wp, int ldw, int n, int cols) {
+// pair_tile for a run-time row count r <= R.
+template <int R, bool kAccumulate>
+inline void pair_tile_pick(int r, float* out, int ldo, const uint16_t* a, int lda, const uint32_t* b,
+                           int ldb, int len, int cols) {
   if (r == R) {
-    lin_bwd_in_tile<R>(dx, k, dy, ldy, wp, ldw, n, cols);
+    pair_tile<R, kAccumulate>(out, ldo, a, lda, b, ldb, len, cols);
   } else if constexpr (R > 1) {
-    lin_bwd_in_pick<R - 1>(r, dx, k, dy, ldy, wp, ldw, n, cols);
+    pair_tile_pick<R - 1, kAccumulate>(r, out, ldo, a, lda, b, ldb, len, cols);
   }
 }
 
@@ -354,50 +360,9 @@ void linear_bwd_input_bf16_avx512bf16(float* dx, const uint16_t* dy, int ldy, co
     const int cols = k - i0 < KW ? k - i0 : KW;
     for (int r0 = 0; r0 < rows; r0 += R) {
       const int rr = rows - r0 < R ? rows - r0 : R;
-      lin_bwd_in_pick<R>(rr, dx + static_cast<size_t>(r0) * k + i0, k,
-                         dy + static_cast<size_t>(r0) * ldy, ldy, wp + i0, ldw, n, cols);
+      pair_tile_pick<R, false>(rr, dx + static_cast<size_t>(r0) * k + i0, k,
+                               dy + static_cast<size_t>(r0) * ldy, ldy, wp + i0, ldw, n, cols);
     }
-  }
-}
-
-// dw: J rows x (<= 96) columns (`cols` valid), accumulated over the rows / 2 pairs of x.
-template <int J>
-inline void lin_bwd_w_tile(float* dw, int ldw, const uint16_t* dyt, int ldt, const uint32_t* xp,
-                           int ldx, int rows, int cols) {
-  M16 mk[kKv];
-#pragma GCC unroll 8
-  for (int v = 0; v < kKv; ++v) mk[v] = mask16(cols - 16 * v);
-  __m512 acc[J][kKv];
-#pragma GCC unroll 8
-  for (int j = 0; j < J; ++j) {
-#pragma GCC unroll 8
-    for (int v = 0; v < kKv; ++v) acc[j][v] = _mm512_maskz_loadu_ps(mk[v], dw + static_cast<size_t>(j) * ldw + 16 * v);
-  }
-  for (int t = 0; t < rows / 2; ++t) {
-    __m512bh xv[kKv];
-#pragma GCC unroll 8
-    for (int v = 0; v < kKv; ++v) xv[v] = ld_pairs(xp + static_cast<size_t>(t) * ldx + 16 * v, mk[v]);
-#pragma GCC unroll 8
-    for (int j = 0; j < J; ++j) {
-      const __m512bh g = bcast_pair(dyt + static_cast<size_t>(j) * ldt + 2 * t);
-#pragma GCC unroll 8
-      for (int v = 0; v < kKv; ++v) acc[j][v] = dp(acc[j][v], g, xv[v]);
-    }
-  }
-#pragma GCC unroll 8
-  for (int j = 0; j < J; ++j) {
-#pragma GCC unroll 8
-    for (int v = 0; v < kKv; ++v) _mm512_mask_storeu_ps(dw + static_cast<size_t>(j) * ldw + 16 * v, mk[v], acc[j][v]);
-  }
-}
-
-template <int J>
-inline void lin_bwd_w_pick(int j, float* dw, int ldw, const uint16_t* dyt, int ldt,
-                           const uint32_t* xp, int ldx, int rows, int cols) {
-  if (j == J) {
-    lin_bwd_w_tile<J>(dw, ldw, dyt, ldt, xp, ldx, rows, cols);
-  } else if constexpr (J > 1) {
-    lin_bwd_w_pick<J - 1>(j, dw, ldw, dyt, ldt, xp, ldx, rows, cols);
   }
 }
 
@@ -408,8 +373,8 @@ void linear_bwd_weight_bf16_avx512bf16(float* dw, int ldw, const uint16_t* dyt, 
     const int cc = cols - c0 < KW ? cols - c0 : KW;
     for (int j0 = 0; j0 < n; j0 += J) {
       const int jj = n - j0 < J ? n - j0 : J;
-      lin_bwd_w_pick<J>(jj, dw + static_cast<size_t>(j0) * ldw + c0, ldw,
-                        dyt + static_cast<size_t>(j0) * ldt, ldt, xp + c0, ldx, rows, cc);
+      pair_tile_pick<J, true>(jj, dw + static_cast<size_t>(j0) * ldw + c0, ldw,
+                              dyt + static_cast<size_t>(j0) * ldt, ldt, xp + c0, ldx, rows, cc);
     }
   }
 }
