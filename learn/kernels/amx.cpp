@@ -199,68 +199,51 @@ void linear_fwd_bf16_amx(float* y, const uint16_t* x, int ldx, const uint16_t* w
   }
 }
 
-// dx (rows, k) = dy . w with B = wp (pairs of w's rows) straight from memory.
-void linear_bwd_input_bf16_amx(float* dx, const uint16_t* dy, int ldy, const uint32_t* wp,
-                               int ldw, int rows, int k, int n) {
+// out (rows, cols) [+]= a (rows of bf16 pairs, stride lda) . b (len / 2 rows of packed pairs,
+// stride ldb) with B straight from memory: the loop both Linear backwards use (dx = dy . w
+// overwrites, dw += dy^T . x accumulates). Two 16-row accumulator tiles per 16 columns.
+void pair_product_amx(float* out, int ldo, const uint16_t* a, int lda, const uint32_t* b, int ldb,
+                      int rows, int len, int cols, bool accumulate) {
   const Tiles tiles;
   alignas(64) float c[16 * 16];
-  for (int i0 = 0; i0 < k; i0 += 16) {
+  for (int c0 = 0; c0 < cols; c0 += 16) {
     for (int r0 = 0; r0 < rows; r0 += 32) {
       const bool two = r0 + 16 < rows;
       _tile_zero(0);
       _tile_zero(1);
-      for (int kc = 0; kc < n / 32; ++kc) {
-        HANDS_TILE_LOAD(4, wp + static_cast<size_t>(kc) * 16 * ldw + i0, static_cast<size_t>(ldw) * 4);
-        HANDS_TILE_LOAD(2, dy + static_cast<size_t>(r0) * ldy + kc * 32, static_cast<size_t>(ldy) * 2);
+      for (int kc = 0; kc < len / 32; ++kc) {
+        HANDS_TILE_LOAD(4, b + static_cast<size_t>(kc) * 16 * ldb + c0, static_cast<size_t>(ldb) * 4);
+        HANDS_TILE_LOAD(2, a + static_cast<size_t>(r0) * lda + kc * 32, static_cast<size_t>(lda) * 2);
         _tile_dpbf16ps(0, 2, 4);
         if (two) {
-          HANDS_TILE_LOAD(3, dy + static_cast<size_t>(r0 + 16) * ldy + kc * 32,
-                          static_cast<size_t>(ldy) * 2);
-          _tile_dpbf16ps(1, 3, 4);
-        }
-      }
-      const int nc = min_int(16, k - i0);
-      _tile_stored(0, c, 64);
-      put(dx + static_cast<size_t>(r0) * k + i0, static_cast<size_t>(k), c, min_int(16, rows - r0), nc, false);
-      if (two) {
-        _tile_stored(1, c, 64);
-        put(dx + static_cast<size_t>(r0 + 16) * k + i0, static_cast<size_t>(k), c,
-            min_int(16, rows - r0 - 16), nc, false);
-      }
-    }
-  }
-}
-
-// dw (n, cols) += dyt . x with B = xp (pairs of x's rows) straight from memory.
-void linear_bwd_weight_bf16_amx(float* dw, int ldw, const uint16_t* dyt, int ldt,
-                                const uint32_t* xp, int ldx, int rows, int n, int cols) {
-  const Tiles tiles;
-  alignas(64) float c[16 * 16];
-  for (int c0 = 0; c0 < cols; c0 += 16) {
-    for (int j0 = 0; j0 < n; j0 += 32) {
-      const bool two = j0 + 16 < n;
-      _tile_zero(0);
-      _tile_zero(1);
-      for (int kc = 0; kc < rows / 32; ++kc) {
-        HANDS_TILE_LOAD(4, xp + static_cast<size_t>(kc) * 16 * ldx + c0, static_cast<size_t>(ldx) * 4);
-        HANDS_TILE_LOAD(2, dyt + static_cast<size_t>(j0) * ldt + kc * 32, static_cast<size_t>(ldt) * 2);
-        _tile_dpbf16ps(0, 2, 4);
-        if (two) {
-          HANDS_TILE_LOAD(3, dyt + static_cast<size_t>(j0 + 16) * ldt + kc * 32,
-                          static_cast<size_t>(ldt) * 2);
+          HANDS_TILE_LOAD(3, a + static_cast<size_t>(r0 + 16) * lda + kc * 32,
+                          static_cast<size_t>(lda) * 2);
           _tile_dpbf16ps(1, 3, 4);
         }
       }
       const int nc = min_int(16, cols - c0);
       _tile_stored(0, c, 64);
-      put(dw + static_cast<size_t>(j0) * ldw + c0, static_cast<size_t>(ldw), c, min_int(16, n - j0), nc, true);
+      put(out + static_cast<size_t>(r0) * ldo + c0, static_cast<size_t>(ldo), c, min_int(16, rows - r0),
+          nc, accumulate);
       if (two) {
         _tile_stored(1, c, 64);
-        put(dw + static_cast<size_t>(j0 + 16) * ldw + c0, static_cast<size_t>(ldw), c,
-            min_int(16, n - j0 - 16), nc, true);
+        put(out + static_cast<size_t>(r0 + 16) * ldo + c0, static_cast<size_t>(ldo), c,
+            min_int(16, rows - r0 - 16), nc, accumulate);
       }
     }
   }
+}
+
+// dx (rows, k) = dy . w with B = wp (pairs of w's rows).
+void linear_bwd_input_bf16_amx(float* dx, const uint16_t* dy, int ldy, const uint32_t* wp,
+                               int ldw, int rows, int k, int n) {
+  pair_product_amx(dx, k, dy, ldy, wp, ldw, rows, n, k, false);
+}
+
+// dw (n, cols) += dyt . x with B = xp (pairs of x's rows).
+void linear_bwd_weight_bf16_amx(float* dw, int ldw, const uint16_t* dyt, int ldt,
+                                const uint32_t* xp, int ldx, int rows, int n, int cols) {
+  pair_product_amx(dw, ldw, dyt, ldt, xp, ldx, n, rows, cols, true);
 }
 
 // ---- peak -----------------------------------------------------------------------------------
