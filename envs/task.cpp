@@ -37,6 +37,8 @@ void Robot::bind(const mjModel* m) {
   mocap = m->body_mocapid[mocap_body];
   right_tip = require_id(m, mjOBJ_SITE, "right_fingertip");
   left_tip = require_id(m, mjOBJ_SITE, "left_fingertip");
+  right_pad_geom = require_id(m, mjOBJ_GEOM, "rightpad_geom");
+  left_pad_geom = require_id(m, mjOBJ_GEOM, "leftpad_geom");
   const char* joints[9] = {"right_j0", "right_j1", "right_j2", "right_j3", "right_j4",
                            "right_j5", "right_j6", "r_close",  "l_close"};
   for (int i = 0; i < 9; ++i) {
@@ -50,6 +52,16 @@ void Robot::bind(const mjModel* m) {
 
 Vec3 Robot::hand(const mjData* d) const {
   const mjtNum* p = d->xpos + 3 * hand_body;
+  return {p[0], p[1], p[2]};
+}
+
+Vec3 Robot::right_pad(const mjData* d) const {
+  const mjtNum* p = d->geom_xpos + 3 * right_pad_geom;
+  return {p[0], p[1], p[2]};
+}
+
+Vec3 Robot::left_pad(const mjData* d) const {
+  const mjtNum* p = d->geom_xpos + 3 * left_pad_geom;
   return {p[0], p[1], p[2]};
 }
 

@@ -64,6 +64,7 @@ struct EpisodeMemo {
 // Handles of the robot every scene shares (arm.xml).
 struct Robot {
   int hand_body = -1, mocap = -1, right_tip = -1, left_tip = -1;
+  int right_pad_geom = -1, left_pad_geom = -1;
   int arm_qpos[9] = {};  // qpos address of the 7 arm joints + 2 fingers
   int arm_dof[9] = {};   // their dof (qvel) address
   int finger_ctrl[2] = {};
@@ -72,6 +73,9 @@ struct Robot {
   Vec3 hand(const mjData* d) const;
   Vec3 tcp(const mjData* d) const;  // midpoint of the fingertips
   double opening(const mjData* d) const;  // clip(|right - left| / 0.1, 0, 1), 1 = open
+  // Centres of the finger pads (Meta-World's `leftpad` / `rightpad`, which its caging rewards use).
+  Vec3 right_pad(const mjData* d) const;
+  Vec3 left_pad(const mjData* d) const;
 };
 
 class Task {
