@@ -188,10 +188,11 @@ void Batch::step_env(int i, const float* action_in) {
 void Batch::write_proprio(int i) {
   const mjData* d = data_[i];
   float* p = proprio_.data() + static_cast<size_t>(i) * proprio_dim();
-  const Vec3 tcp = robot_.tcp(d);
-  p[0] = static_cast<float>(tcp[0]);
-  p[1] = static_cast<float>(tcp[1]);
-  p[2] = static_cast<float>(tcp[2]);
+  // The hand body's position, as the reference reports it (4.5 cm above the tcp).
+  const Vec3 hand = robot_.hand(d);
+  p[0] = static_cast<float>(hand[0]);
+  p[1] = static_cast<float>(hand[1]);
+  p[2] = static_cast<float>(hand[2]);
   p[3] = static_cast<float>(robot_.opening(d));
   if (proprio_dim() >= 8) {
     const mjtNum* q = d->xquat + 4 * robot_.hand_body;

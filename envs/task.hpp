@@ -42,7 +42,7 @@ struct TaskInfo {
   Vec3 hand_init{0, 0.6, 0.2};
   Vec3 hand_low{-0.5, 0.40, 0.05}, hand_high{0.5, 1.0, 0.5};
   int action_dim = 4;       // 3 position deltas (+ yaw) + gripper
-  int proprio_dim = 4;      // tcp (3) + gripper opening (1) (+ hand quaternion)
+  int proprio_dim = 4;      // hand position (3) + gripper opening (1) (+ hand quaternion)
   int episode_steps = 250;  // agent steps per episode
   double hand_init_yaw = 0; // radians about world z at reset (rotation variant a)
   std::vector<ObjectBoxes> objects;
