@@ -6,7 +6,9 @@
 //
 // Also the two rotation variants of the paper's Appendix D, with a 5-D action (a[3] = yaw):
 // "peg-insert-side-rot-gripper" starts the gripper turned 90 degrees; "peg-insert-side-rot-peg"
-// starts the peg turned 90 degrees about z and adds the hand quaternion to proprioception.
+// starts the peg turned 90 degrees about z and adds the hand quaternion to proprioception. The
+// authors' peg (inertia 1e5, peg.xml) cannot be turned by any grip, so rot-peg's peg has the inertia
+// of its own geometry; the other three keep the reference's 1e5.
 #include <cmath>
 
 #include "envs/tasks/peg.hpp"
@@ -46,9 +48,12 @@ std::unique_ptr<Task> make_peg_insert_side_rot_gripper() {
 std::unique_ptr<Task> make_peg_insert_side_rot_peg() {
   TaskInfo t = peg_insert_side_info();
   t.name = "peg-insert-side-rot-peg";
+  // The one peg scene whose peg the gripper can turn (peg_insert_side_rot_peg.xml).
+  t.asset = "peg_insert_side_rot_peg.xml";
   t.action_dim = 5;
   t.proprio_dim = 8;
-  t.notes = "5-D action (a[3] = yaw); the peg starts turned 90 degrees; p adds the hand quaternion";
+  t.notes = "5-D action (a[3] = yaw); the peg starts turned 90 degrees (and can be turned: geometric "
+             "inertia, not the reference's 1e5); p adds the hand quaternion";
   return std::make_unique<PegTask>(t, M_PI / 2);
 }
 

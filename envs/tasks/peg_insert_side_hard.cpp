@@ -21,7 +21,7 @@ const Box3 kBoxWide = {{-0.525, 0.3, -0.001}, {-0.525, 0.75, 0.001}};
 
 class PegInsertSideHard final : public PegTask {
  public:
-  PegInsertSideHard() : PegTask(make_info(), 0.0) {}
+  PegInsertSideHard() : PegTask(make_info(), 0.0, /*near_peg_term=*/true) {}
 
   static TaskInfo make_info() {
     TaskInfo t;
