@@ -1,1 +1,2 @@
-hands_test(test_envs SOURCES test_batch.cpp test_tasks.cpp test_task_specifics.cpp test_arm.cpp LIBS hands::envs)
+hands_test(test_envs SOURCES test_batch.cpp test_tasks.cpp test_task_specifics.cpp test_arm.cpp test_peg.cpp
+           LIBS hands::envs)
