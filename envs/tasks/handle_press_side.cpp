@@ -1,7 +1,7 @@
-// handle-press-side (Meta-World v2 "handle-press-side-v2"): press the lever sticking out of the
-// housing's side down onto its stop. Layout: pos[0] = the housing's bottom centre, narrow
-// (-0.35, 0.55)-(-0.15, 0.65), wide (-0.55, 0.4)-(-0.15, 0.8). Success: the knob is within 0.02 of
-// the pressed-down target in z.
+// handle-press-side (Meta-World v2 "handle-press-side-v2"): press the handle sticking out of the
+// housing's side down its vertical slide. Layout: pos[0] = the housing's bottom centre, narrow
+// (-0.35, 0.55)-(-0.15, 0.65), wide (-0.55, 0.4)-(-0.15, 0.8). Success: the top of the grip
+// ("grip", the fork's handleStart) within 0.02 of the pressed-down target in z.
 #include <cmath>
 
 #include "envs/reward.hpp"
@@ -33,25 +33,37 @@ class HandlePressSide final : public Task {
     base_mocap_ = require_mocap(m, "handlebase");
     grip_site_ = require(m, mjOBJ_SITE, "grip");
     target_site_ = require(m, mjOBJ_SITE, "press_target");
+    slide_joint_ = require(m, mjOBJ_JOINT, "handle_slide");
   }
 
-  void place(const mjModel*, mjData* d, const Layout& layout) const override {
+  void place(const mjModel* m, mjData* d, const Layout& layout) const override {
     set_mocap_pos(d, base_mocap_, layout.pos[0]);
+    // The fork starts the handle 1 mm below its top stop.
+    d->qpos[m->jnt_qposadr[slide_joint_]] = -0.001;
+    d->qvel[m->jnt_dofadr[slide_joint_]] = 0;
   }
 
   void begin_episode(const mjModel*, const mjData* d, const Robot& robot,
                      EpisodeMemo& memo) const override {
-    memo.v[0] = distance(robot.tcp(d), grip(d));  // reach margin
-    memo.v[1] = height_to_go(d);                  // press margin
+    // The fork's margins subtract the target radius, so each term starts at 0.1.
+    memo.v[0] = std::abs(distance(robot.tcp(d), grip(d)) - kTargetRadius);  // reach margin
+    memo.v[1] = std::abs(height_to_go(d) - kTargetRadius);                  // press margin
     memo.phase = 0;
+  }
+
+  // The fork's reward (sawyer_handle_press_side_v2.py compute_reward): 10 * hamacher(reach,
+  // in_place) with reach = tolerance(|tcp - handleStart|, (0, 0.02)) and in_place =
+  // tolerance(|handleStart_z - goalPress_z|, (0, 0.02)), 10 at success. The shaped part is capped
+  // at 9.5 (tasks/common.hpp top_band), where the fork's can come within a hair of 10.
+  double shaped_reward(const mjData* d, const Robot& robot, const EpisodeMemo& memo) const {
+    const double reach = tolerance(distance(robot.tcp(d), grip(d)), 0, kTargetRadius, memo.v[0]);
+    const double pressed = tolerance(height_to_go(d), 0, kTargetRadius, memo.v[1]);
+    return 10.0 * hamacher(reach, pressed);
   }
 
   float reward(const mjModel*, const mjData* d, const Robot& robot,
                const EpisodeMemo& memo) const override {
-    const double to_go = height_to_go(d);
-    const double reach = tolerance(distance(robot.tcp(d), grip(d)), 0, kTargetRadius, memo.v[0]);
-    const double pressed = tolerance(to_go, 0, kTargetRadius, memo.v[1]);
-    return top_band(10.0 * hamacher(reach, pressed), to_go <= kTargetRadius);
+    return top_band(shaped_reward(d, robot, memo), height_to_go(d) <= kTargetRadius);
   }
 
   bool success(const mjModel*, const mjData* d, const Robot&) const override {
@@ -78,7 +90,7 @@ class HandlePressSide final : public Task {
   double height_to_go(const mjData* d) const {
     return std::abs(site_pos(d, grip_site_)[2] - site_pos(d, target_site_)[2]);
   }
-  int base_mocap_ = -1, grip_site_ = -1, target_site_ = -1;
+  int base_mocap_ = -1, grip_site_ = -1, target_site_ = -1, slide_joint_ = -1;
 };
 
 }  // namespace

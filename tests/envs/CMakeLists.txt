@@ -1,2 +1,2 @@
 hands_test(test_envs SOURCES test_batch.cpp test_tasks.cpp test_task_specifics.cpp test_arm.cpp test_peg.cpp
-           LIBS hands::envs)
+           test_objects.cpp LIBS hands::envs)
