@@ -70,23 +70,47 @@ class Scene {
   }
   double reward() const { return task_->reward(m_, d_, robot_, memo_); }
   bool success() const { return task_->success(m_, d_, robot_); }
+  // Missing names fail the test and read as NaN (or write to a scratch slot), never out of bounds.
   Vec3 site(const char* name) const {
     const int id = mj_name2id(m_, mjOBJ_SITE, name);
-    EXPECT_GE(id, 0) << name;
+    if (id < 0) return missing(name);
     return {d_->site_xpos[3 * id], d_->site_xpos[3 * id + 1], d_->site_xpos[3 * id + 2]};
   }
   Vec3 body(const char* name) const {
     const int id = mj_name2id(m_, mjOBJ_BODY, name);
-    EXPECT_GE(id, 0) << name;
+    if (id < 0) return missing(name);
     return {d_->xpos[3 * id], d_->xpos[3 * id + 1], d_->xpos[3 * id + 2]};
   }
   int joint(const char* name) const {
     const int id = mj_name2id(m_, mjOBJ_JOINT, name);
-    EXPECT_GE(id, 0) << name;
+    if (id < 0) ADD_FAILURE() << "the model has no joint '" << name << "'";
     return id;
   }
-  mjtNum& qpos(const char* joint_name) { return d_->qpos[m_->jnt_qposadr[joint(joint_name)]]; }
-  mjtNum* qvel(const char* joint_name) { return d_->qvel + m_->jnt_dofadr[joint(joint_name)]; }
+  mjtNum* qpos_ptr(const char* joint_name) {
+    const int j = joint(joint_name);
+    return j < 0 ? scratch_ : d_->qpos + m_->jnt_qposadr[j];
+  }
+  mjtNum& qpos(const char* joint_name) { return *qpos_ptr(joint_name); }
+  mjtNum* qvel(const char* joint_name) {
+    const int j = joint(joint_name);
+    return j < 0 ? scratch_ : d_->qvel + m_->jnt_dofadr[j];
+  }
+  double joint_range(const char* joint_name, int k) const {
+    const int j = joint(joint_name);
+    return j < 0 ? NAN : m_->jnt_range[2 * j + k];
+  }
+  double joint_stiffness(const char* joint_name) const {
+    const int j = joint(joint_name);
+    return j < 0 ? NAN : m_->jnt_stiffness[j];
+  }
+  double joint_damping(const char* joint_name) const {
+    const int j = joint(joint_name);
+    return j < 0 ? NAN : m_->dof_damping[m_->jnt_dofadr[j]];
+  }
+  int joint_type(const char* joint_name) const {
+    const int j = joint(joint_name);
+    return j < 0 ? -1 : m_->jnt_type[j];
+  }
 
   const mjModel* m() const { return m_; }
   mjData* d() { return d_; }
@@ -99,6 +123,12 @@ class Scene {
   mjData* d_ = nullptr;
   Robot robot_;
   EpisodeMemo memo_;
+  mjtNum scratch_[7] = {};
+
+  static Vec3 missing(const char* name) {
+    ADD_FAILURE() << "the model has no '" << name << "'";
+    return {NAN, NAN, NAN};
+  }
 };
 
 Layout one(const Vec3& a, const Vec3& b = {}) {
@@ -239,7 +269,7 @@ TEST(SoccerReward, EqualsTheForksFormulaOnHandBuiltStates) {
   for (const Case& c : cases) {
     s.hold_hand({c.hand[0], c.hand[1], c.hand[2] + 0.12}, c.grip, 1500);  // from above
     s.hold_hand(c.hand, c.grip, 1500);
-    double* q = &s.qpos("ball_free");
+    double* q = s.qpos_ptr("ball_free");
     q[0] = c.ball[0];
     q[1] = c.ball[1];
     q[2] = 0.026;
@@ -267,7 +297,7 @@ TEST(SoccerReward, OpenPadsAroundTheBallEarnTheCagingTerm) {
   Scene s("soccer", one(ball0, {-0.05, 0.86, 0}));
   s.hold_hand({-0.12, 0.64, 0.026 + 0.045 + 0.12}, -1.f, 1500);
   s.hold_hand({-0.12, 0.64, 0.026 + 0.045}, -1.f, 1500);
-  double* q = &s.qpos("ball_free");
+  double* q = s.qpos_ptr("ball_free");
   q[0] = ball0[0];
   q[1] = ball0[1];
   q[2] = 0.026;
@@ -290,10 +320,9 @@ TEST(Button, FacePositionTravelAndSpringAsTheFork) {
   // (The spring's preload sits the button 0.6 mm into its soft rest stop.)
   EXPECT_NEAR(s.site("button_face")[1], box[1] - 0.193, 1e-3);
   EXPECT_NEAR(s.site("hole")[1], box[1] - 0.10, 1e-9);
-  const int j = s.joint("button_slide");
-  EXPECT_NEAR(s.m()->jnt_range[2 * j + 1] - s.m()->jnt_range[2 * j], 0.06, 1e-9);
-  EXPECT_NEAR(s.m()->jnt_stiffness[j], 0.5, 1e-9);
-  EXPECT_NEAR(s.m()->dof_damping[s.m()->jnt_dofadr[j]], 1.0, 1e-9);
+  EXPECT_NEAR(s.joint_range("button_slide", 1) - s.joint_range("button_slide", 0), 0.06, 1e-9);
+  EXPECT_NEAR(s.joint_stiffness("button_slide"), 0.5, 1e-9);
+  EXPECT_NEAR(s.joint_damping("button_slide"), 1.0, 1e-9);
   EXPECT_NEAR(s.m()->body_mass[mj_name2id(s.m(), mjOBJ_BODY, "button")], 0.01, 1e-9);
   // The spring is weak and preloaded (reference 0.5 m out): a steady 0.27 N push holds the
   // button 4 cm in (0.5 N/m * (0.5 + 0.04) = 0.27 N); the old 60 N/m spring gave 4.5 mm.
@@ -405,12 +434,11 @@ TEST(ButtonReward, EqualsTheForksFormulaOnHandBuiltStates) {
 TEST(Handle, IsASliderThatStaysWherePushed) {
   const Vec3 box = {-0.25, 0.6, 0};
   Scene s("handle-press-side", one(box));
-  const int j = s.joint("handle_slide");
-  EXPECT_EQ(s.m()->jnt_type[j], mjJNT_SLIDE);
-  EXPECT_NEAR(s.m()->jnt_range[2 * j], -0.1, 1e-9);
-  EXPECT_NEAR(s.m()->jnt_range[2 * j + 1], 0.0, 1e-9);
-  EXPECT_EQ(s.m()->jnt_stiffness[j], 0.0);
-  EXPECT_NEAR(s.m()->dof_damping[s.m()->jnt_dofadr[j]], 30.0, 1e-9);
+  EXPECT_EQ(s.joint_type("handle_slide"), mjJNT_SLIDE);
+  EXPECT_NEAR(s.joint_range("handle_slide", 0), -0.1, 1e-9);
+  EXPECT_NEAR(s.joint_range("handle_slide", 1), 0.0, 1e-9);
+  EXPECT_EQ(s.joint_stiffness("handle_slide"), 0.0);
+  EXPECT_NEAR(s.joint_damping("handle_slide"), 30.0, 1e-9);
   // The grip's top at reset: housing + (0.216, 0, 0.171), 0.096 above the press target.
   const Vec3 grip = s.site("grip"), target = s.site("press_target");
   EXPECT_NEAR(grip[0], box[0] + 0.216, 1e-6);
