@@ -157,9 +157,15 @@ void Batch::step_env(int i, const float* action_in) {
   float reward = 0.f;
   bool success = false;
   for (int r = 0; r < config_.action_repeat; ++r) {
+    // The action moves the commanded target inside the hand box, as in Meta-World; the weld
+    // follows where the reference arm would get to (Workspace). The commanded target is not
+    // stored: it is recovered from the mocap, so a saved mjData is the whole state.
+    Vec3 target = workspace_.commanded({mocap[0], mocap[1], mocap[2]});
     for (int k = 0; k < 3; ++k) {
-      mocap[k] = std::clamp(mocap[k] + kActionScale * a[k], info.hand_low[k], info.hand_high[k]);
+      target[k] = std::clamp(target[k] + kActionScale * a[k], info.hand_low[k], info.hand_high[k]);
     }
+    target = workspace_.reachable(target);
+    for (int k = 0; k < 3; ++k) mocap[k] = target[k];
     if (a_dim == 5) {
       yaw_[i] = std::clamp(yaw_[i] + kYawScale * a[3], -M_PI, M_PI);
       set_yaw_quat(d->mocap_quat + 4 * robot_.mocap, yaw_[i]);

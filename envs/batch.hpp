@@ -1,7 +1,8 @@
 // envs::Batch — N environments of one task as structure-of-arrays, stepped in parallel.
 //
-// One agent step = `action_repeat` env steps; one env step = clip action, mocap += 0.01 a[0:3]
-// (clipped to the task's hand box), gripper ctrl = a[last], then `frame_skip` mj_steps. Rewards
+// One agent step = `action_repeat` env steps; one env step = clip action, target += 0.01 a[0:3]
+// (clipped to the task's hand box), mocap = where the reference arm reaches for that target
+// (Workspace), gripper ctrl = a[last], then `frame_skip` mj_steps. Rewards
 // are summed over the repeat (the DrQ-v2 default, not the authors' r0 + 0.99 r1).
 //
 // Auto-reset follows EnvPool: the step that reaches the time limit returns the episode's final
@@ -74,6 +75,7 @@ class Batch {
   const mjModel* model() const { return model_; }
   mjData* const* data() const { return data_.data(); }  // (N)
   const Robot& robot() const { return robot_; }
+  const Workspace& workspace() const { return workspace_; }
 
   const float* proprio() const { return proprio_.data(); }          // (N, P)
   const float* reward() const { return reward_.data(); }            // (N) summed over the repeat
@@ -102,6 +104,7 @@ class Batch {
   std::unique_ptr<Task> task_;
   mjModel* model_ = nullptr;
   Robot robot_;
+  Workspace workspace_;
   std::vector<mjData*> data_;
   std::array<mjtNum, 9> home_qpos_{}, home_qvel_{};  // the settled arm at hand_init
 

@@ -1,5 +1,6 @@
 #include "envs/task.hpp"
 
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 
@@ -75,6 +76,47 @@ double Robot::opening(const mjData* d) const {
   const mjtNum* r = d->site_xpos + 3 * right_tip;
   const mjtNum* l = d->site_xpos + 3 * left_tip;
   return std::clamp(distance({r[0], r[1], r[2]}, {l[0], l[1], l[2]}) / 0.1, 0.0, 1.0);
+}
+
+namespace {
+// A point relative to the workspace's tube: its azimuth about the axis (as a unit xy vector), and
+// its offset (u, v) from the tube's centre in that azimuth's half plane.
+struct TubeCoords {
+  double cx, cy, u, v;
+};
+TubeCoords tube_coords(const Workspace& w, const Vec3& p) {
+  const double dx = p[0], dy = p[1] - w.axis_y;
+  const double rho = std::hypot(dx, dy);
+  const double cx = rho > 0 ? dx / rho : 1.0, cy = rho > 0 ? dy / rho : 0.0;
+  return {cx, cy, rho - w.tube_rho, p[2] - w.tube_z};
+}
+Vec3 from_tube(const Workspace& w, const TubeCoords& t) {
+  const double rho = w.tube_rho + t.u;
+  return {t.cx * rho, w.axis_y + t.cy * rho, w.tube_z + t.v};
+}
+}  // namespace
+
+// Only the far side is bounded (u > 0): the reference's limit is on reaching out, not in.
+Vec3 Workspace::reachable(const Vec3& commanded) const {
+  TubeCoords t = tube_coords(*this, commanded);
+  const double n = std::hypot(t.u, t.v);
+  if (t.u <= 0 || n <= tube_radius) return commanded;
+  const double s = (tube_radius + give * (n - tube_radius)) / n;
+  t.u *= s;
+  t.v *= s;
+  return from_tube(*this, t);
+}
+
+// reachable() moves a point along the line through the tube's centre, so the inverse scales it
+// back along the same line.
+Vec3 Workspace::commanded(const Vec3& target) const {
+  TubeCoords t = tube_coords(*this, target);
+  const double n = std::hypot(t.u, t.v);
+  if (t.u <= 0 || n <= tube_radius) return target;
+  const double s = (tube_radius + (n - tube_radius) / give) / n;
+  t.u *= s;
+  t.v *= s;
+  return from_tube(*this, t);
 }
 
 Layout Task::sample_layout(Rng& rng, Split split) const {

@@ -61,6 +61,23 @@ struct EpisodeMemo {
   int phase = 0;
 };
 
+// The reach of the authors' Sawyer at the far side of the table (AUDIT-TASKS.md section 1): its
+// right_j1 limit (-3.8 .. -0.5) keeps the upper arm raised, so low targets far from the base are
+// out of reach; the hand stops short and rises, and a target further out still drags it a little
+// further (the joints and the weld are soft). Our arm has no such limit of its own, so the batch
+// passes the mocap target through this boundary, measured on the reference: about a circle of
+// radius `tube_radius` around a point `tube_rho` out from a vertical axis at (0, axis_y) and
+// `tube_z` high, the target moves to the boundary along that circle's radius, plus `give` of the
+// distance it lay beyond. Fitted to the audit's table of reached hand positions and its reach-hard
+// straight-line results (far-side goals x <= -0.4 missed by 0.064 / 0.093, the rest reached).
+struct Workspace {
+  double axis_y = -0.37, tube_rho = 0.38, tube_z = 0.39, tube_radius = 0.895, give = 0.18;
+  // Where the hand is sent for a commanded (hand-box clipped) target.
+  Vec3 reachable(const Vec3& commanded) const;
+  // The commanded target that reachable() maps to `target` (its inverse).
+  Vec3 commanded(const Vec3& target) const;
+};
+
 // Handles of the robot every scene shares (arm.xml).
 struct Robot {
   int hand_body = -1, mocap = -1, right_tip = -1, left_tip = -1;

@@ -3,6 +3,8 @@
 // proprioception reports.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <vector>
 
@@ -115,6 +117,117 @@ TEST(Arm, GripperLatchesAtZeroSaturatesForSmallCommandsAndReopens) {
   print("a=-1 from closed:", reopen);
   EXPECT_LT(reopen[4], 0.6) << "opening is as slow as closing";
   EXPECT_GT(reopen.back(), 0.99);
+}
+
+}  // namespace hands::envs
+
+namespace hands::envs {
+
+namespace {
+
+// Drives the commanded target (not the hand) to `target` at full speed and holds it there for
+// 200 env steps in a reach-hard env (hand box z locked at 0.05), as the audit drove the reference
+// mocap; returns where the hand ends.
+Vec3 hand_reached_for(const Vec3& target) {
+  BatchConfig c = one_env("reach-hard");
+  Batch batch(c);
+  Vec3 cmd = batch.task().info().hand_init;
+  std::vector<float> a(4, 0.f);
+  a[3] = -1.f;
+  for (int t = 0; t < 300; ++t) {
+    for (int k = 0; k < 2; ++k) {
+      a[k] = static_cast<float>(std::clamp(100.0 * (target[k] - cmd[k]), -1.0, 1.0));
+      cmd[k] += 0.01 * a[k];
+    }
+    batch.step(a.data());
+  }
+  return batch.robot().hand(batch.data()[0]);
+}
+
+}  // namespace
+
+// The audit's table (reference hand positions reached, AUDIT-TASKS.md section 1):
+//   (-0.3, 0.85) -> (-0.285, 0.807, 0.067-0.071)   (0, 0.85) -> (0, 0.835, 0.051)
+//   (0.1, 0.85) -> (0.098, 0.832, 0.055)           (-0.5, 0.9) -> (-0.44..-0.47, 0.79-0.84, 0.07-0.10)
+// The old arm reached every one of them within 1 mm.
+TEST(Arm, FarSideOfTheTableIsOutOfReachAsForTheReferenceSawyer) {
+  struct Row {
+    Vec3 target, reference;
+    double tol;
+  };
+  const Row rows[] = {{{-0.3, 0.85, 0.05}, {-0.285, 0.807, 0.069}, 0.015},
+                      {{0.0, 0.85, 0.05}, {0.0, 0.835, 0.051}, 0.012},
+                      {{0.1, 0.85, 0.05}, {0.098, 0.832, 0.055}, 0.012},
+                      {{-0.5, 0.9, 0.05}, {-0.455, 0.815, 0.085}, 0.03}};
+  for (const Row& row : rows) {
+    const Vec3 hand = hand_reached_for(row.target);
+    std::printf("target (%.2f, %.2f): hand (%.3f, %.3f, %.3f), reference (%.3f, %.3f, %.3f)\n",
+                row.target[0], row.target[1], hand[0], hand[1], hand[2], row.reference[0],
+                row.reference[1], row.reference[2]);
+    EXPECT_LT(distance(hand, row.reference), row.tol) << row.target[0] << ", " << row.target[1];
+  }
+  // Short of (-0.3, 0.85) by ~4 cm in y; (0, 0.85) and (0.1, 0.85) within 2 cm.
+  EXPECT_LT(hand_reached_for({-0.3, 0.85, 0.05})[1], 0.825);
+  EXPECT_GT(hand_reached_for({0.0, 0.85, 0.05})[1], 0.83);
+  // The near side is reached. (So is reach-hard's train goal (-0.2, 0.85) within the success
+  // radius, by commanding past it: the expert tests check that.)
+  for (const Vec3& t : {Vec3{-0.5, 0.3, 0.05}, Vec3{0.1, 0.3, 0.05}, Vec3{-0.2, 0.45, 0.05}}) {
+    const Vec3 hand = hand_reached_for(t);
+    std::printf("target (%.2f, %.2f): hand (%.3f, %.3f, %.3f)\n", t[0], t[1], hand[0], hand[1], hand[2]);
+    EXPECT_LT(std::hypot(hand[0] - t[0], hand[1] - t[1]), 0.005) << t[0] << ", " << t[1];
+  }
+}
+
+// reach-hard's straight-line expert on test goals: the reference misses (-0.4, 0.9) and (-0.5, 0.9)
+// (min distances 0.064 and 0.093) and reaches the rest of both test segments. The old arm reached
+// every test goal (min distance <= 0.021).
+TEST(Arm, ReachHardFarLeftTestGoalsAreOutOfReach) {
+  std::vector<Layout> layouts;
+  for (int side = 0; side < 2; ++side) {
+    for (int i = 0; i <= 12; ++i) {
+      Layout l;
+      l.flip = side;
+      l.pos[0] = {-0.5 + 0.05 * i, side == 0 ? 0.9 : 0.3, 0.05};
+      layouts.push_back(l);
+    }
+  }
+  BatchConfig c;
+  c.task = "reach-hard";
+  c.num_envs = static_cast<int>(layouts.size());
+  c.fixed_layouts = layouts;
+  Batch batch(c);
+  std::vector<float> a(layouts.size() * 4);
+  std::vector<double> closest(layouts.size(), 1e9);
+  for (int t = 0; t < batch.config().episode_steps; ++t) {
+    batch.expert_actions(a.data());
+    batch.step(a.data());
+    for (size_t i = 0; i < layouts.size(); ++i) {
+      closest[i] = std::min(closest[i], distance(batch.robot().tcp(batch.data()[i]), layouts[i].pos[0]));
+    }
+  }
+  for (size_t i = 0; i < layouts.size(); ++i) {
+    const Vec3& g = layouts[i].pos[0];
+    std::printf("goal (%5.2f, %.2f): closest %.3f\n", g[0], g[1], closest[i]);
+    const bool out_of_reach = g[1] > 0.5 && g[0] < -0.375;
+    if (out_of_reach) {
+      EXPECT_GT(closest[i], 0.06) << g[0] << ", " << g[1];
+      EXPECT_FALSE(batch.episode_success()[i]);
+    } else {
+      EXPECT_TRUE(batch.episode_success()[i]) << g[0] << ", " << g[1];
+    }
+  }
+  EXPECT_GT(closest[0], 0.08) << "(-0.5, 0.9): the reference misses it by 0.093";
+}
+
+// The boundary maps a commanded target and back (the batch stores only the mocap).
+TEST(Arm, WorkspaceBoundaryIsInvertible) {
+  const Workspace w;
+  for (const Vec3& p : {Vec3{-0.5, 1.0, 0.05}, Vec3{0.3, 0.9, 0.3}, Vec3{0, 0.6, 0.2},
+                        Vec3{-0.4, 0.95, 0.045}}) {
+    const Vec3 r = w.reachable(p), back = w.commanded(r);
+    for (int k = 0; k < 3; ++k) EXPECT_NEAR(back[k], p[k], 1e-12);
+  }
+  EXPECT_EQ(w.reachable({0, 0.6, 0.2}), (Vec3{0, 0.6, 0.2})) << "inside: unchanged";
 }
 
 }  // namespace hands::envs
