@@ -155,6 +155,26 @@ mjModel* load_model(const TaskInfo& info) {
   char error[1024] = {0};
   mjModel* m = mj_loadXML(path.c_str(), nullptr, error, sizeof(error));
   if (!m) throw Error(path + ": " + error);
+  // The rotation variants (yaw in the action) see through the authors' rotate_gripper wrist
+  // camera, fixed to the hand, so it turns with the gripper; every other task keeps the track
+  // camera of their master branch, which never rotates (FACTS.md section 2).
+  if (info.action_dim == 5) {
+    const int h = mj_name2id(m, mjOBJ_CAMERA, "h"), turning = mj_name2id(m, mjOBJ_CAMERA, "h_turning");
+    if (h < 0 || turning < 0 || m->cam_bodyid[h] != m->cam_bodyid[turning]) {
+      mj_deleteModel(m);
+      throw Error(path + ": needs cameras 'h' and 'h_turning' on one body");
+    }
+    m->cam_mode[h] = m->cam_mode[turning];
+    m->cam_fovy[h] = m->cam_fovy[turning];
+    m->cam_ipd[h] = m->cam_ipd[turning];
+    for (int k = 0; k < 3; ++k) {
+      m->cam_pos[3 * h + k] = m->cam_pos[3 * turning + k];
+      m->cam_pos0[3 * h + k] = m->cam_pos0[3 * turning + k];
+      m->cam_poscom0[3 * h + k] = m->cam_poscom0[3 * turning + k];
+    }
+    for (int k = 0; k < 4; ++k) m->cam_quat[4 * h + k] = m->cam_quat[4 * turning + k];
+    for (int k = 0; k < 9; ++k) m->cam_mat0[9 * h + k] = m->cam_mat0[9 * turning + k];
+  }
   return m;
 }
 

@@ -60,6 +60,14 @@
                            FACTS.md section 2, rolled upright like the third-person cameras. -->
                       <camera name="h" mode="track" pos="-0.05 -0.02 0.055" fovy="100"
                               xyaxes="0.9961 0.0406 -0.1344 0 0.96 0.29"/>
+                      <!-- The rotation variants' wrist camera (the authors' rotate_gripper branch:
+                           mode fixed, pos (-0.05, 0, -0.05), euler (0, -1.4, 3.14159), fovy 115 in
+                           their hand frame, whose x axis points down and z along world +x). Here
+                           in our hand frame, rolled upright: 5 cm behind and 5 cm above the hand,
+                           looking down (forward (-0.17, 0, -0.985)), turning with the hand's yaw.
+                           load_model() makes it "h" for the 5-D (yaw) tasks. -->
+                      <camera name="h_turning" mode="fixed" pos="-0.05 0 0.05" fovy="115"
+                              xyaxes="0.9854 0 -0.1700 0 1 0"/>
                       <geom name="wrist" type="cylinder" fromto="0 0 0.075 0 0 0.065" size="0.04"
                             rgba="0.1 0.1 0.1 1" contype="0" conaffinity="0"/>
                       <geom name="palm" type="box" pos="0 0 0.057" size="0.025 0.065 0.012"

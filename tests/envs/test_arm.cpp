@@ -231,3 +231,69 @@ TEST(Arm, WorkspaceBoundaryIsInvertible) {
 }
 
 }  // namespace hands::envs
+
+namespace hands::envs {
+
+namespace {
+
+double yaw_of_x_axis(const mjtNum* xmat) { return std::atan2(xmat[3], xmat[0]); }
+double wrap(double a) { return std::remainder(a, 2.0 * M_PI); }
+
+}  // namespace
+
+// The rotation variants' h is fixed to the hand (the authors' rotate_gripper branch) and turns
+// with the gripper's yaw; every other task's h is the track camera, whose world orientation never
+// changes. (The old h was the track camera everywhere.)
+TEST(Arm, WristCameraTurnsWithTheGripperOnlyInTheRotationVariants) {
+  for (const std::string& task : {std::string("peg-insert-side-rot-gripper"),
+                                  std::string("peg-insert-side-rot-peg"),
+                                  std::string("peg-insert-side"), std::string("button-press")}) {
+    Batch batch(one_env(task));
+    const mjModel* m = batch.model();
+    mjData* d = batch.data()[0];
+    const int h = mj_name2id(m, mjOBJ_CAMERA, "h");
+    ASSERT_GE(h, 0);
+    const bool turns = batch.action_dim() == 5;
+    const int hand = batch.robot().hand_body;
+    const double hand0 = std::atan2(d->xmat[9 * hand + 3], d->xmat[9 * hand]);
+    const double cam0 = yaw_of_x_axis(d->cam_xmat + 9 * h);
+    std::vector<double> mat0(d->cam_xmat + 9 * h, d->cam_xmat + 9 * h + 9);
+    if (turns) {
+      std::vector<float> a(5, 0.f);
+      a[3] = 1.f;  // 0.05 rad of yaw per env step
+      for (int t = 0; t < 16; ++t) batch.step(a.data());
+      mj_forward(m, d);
+    } else {
+      // 4-D tasks have no yaw action: turn the mocap by hand.
+      const double yaw = hand0 + 0.8;
+      mjtNum* q = d->mocap_quat + 4 * batch.robot().mocap;
+      q[0] = std::cos(0.5 * yaw);
+      q[1] = q[2] = 0;
+      q[3] = std::sin(0.5 * yaw);
+      for (int s = 0; s < 400; ++s) mj_step(m, d);
+      mj_forward(m, d);
+    }
+    const double hand_turn = wrap(std::atan2(d->xmat[9 * hand + 3], d->xmat[9 * hand]) - hand0);
+    const double cam_turn = wrap(yaw_of_x_axis(d->cam_xmat + 9 * h) - cam0);
+    std::printf("%s: hand turned %.3f rad, h turned %.3f rad\n", task.c_str(), hand_turn, cam_turn);
+    EXPECT_GT(std::abs(hand_turn), 0.6) << task;
+    if (turns) {
+      EXPECT_EQ(m->cam_mode[h], mjCAMLIGHT_FIXED) << task;
+      EXPECT_NEAR(m->cam_fovy[h], 115.0, 1e-9) << task;
+      EXPECT_NEAR(cam_turn, hand_turn, 0.01) << task;
+      // 5 cm behind and 5 cm above the hand origin in the hand's frame.
+      const mjtNum* R = d->xmat + 9 * hand;
+      const mjtNum* p = d->xpos + 3 * hand;
+      const double local[3] = {-0.05, 0, 0.05};
+      for (int k = 0; k < 3; ++k) {
+        const double want = p[k] + R[3 * k] * local[0] + R[3 * k + 1] * local[1] + R[3 * k + 2] * local[2];
+        EXPECT_NEAR(d->cam_xpos[3 * h + k], want, 1e-9) << task;
+      }
+    } else {
+      EXPECT_EQ(m->cam_mode[h], mjCAMLIGHT_TRACK) << task;
+      for (int k = 0; k < 9; ++k) EXPECT_NEAR(d->cam_xmat[9 * h + k], mat0[k], 1e-9) << task;
+    }
+  }
+}
+
+}  // namespace hands::envs
