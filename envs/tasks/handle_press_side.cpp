@@ -13,6 +13,7 @@ namespace hands::envs {
 namespace {
 
 constexpr double kTargetRadius = 0.02;
+constexpr double kShapedScale = 0.95;  // keeps the shaped part at most 9.5 (see shaped_reward)
 
 class HandlePressSide final : public Task {
  public:
@@ -53,12 +54,14 @@ class HandlePressSide final : public Task {
 
   // The fork's reward (sawyer_handle_press_side_v2.py compute_reward): 10 * hamacher(reach,
   // in_place) with reach = tolerance(|tcp - handleStart|, (0, 0.02)) and in_place =
-  // tolerance(|handleStart_z - goalPress_z|, (0, 0.02)), 10 at success. The shaped part is capped
-  // at 9.5 (tasks/common.hpp top_band), where the fork's can come within a hair of 10.
+  // tolerance(|handleStart_z - goalPress_z|, (0, 0.02)), 10 at success. The fork's shaped part
+  // tends to 10 as the press nears success (above 9.5 for the last 6 mm, where the expert spends
+  // ~40% of its steps before success), so instead of letting top_band clip it at 9.5 we scale it
+  // by 0.95: the same ordering of states as the fork, 10 exactly at success.
   double shaped_reward(const mjData* d, const Robot& robot, const EpisodeMemo& memo) const {
     const double reach = tolerance(distance(robot.tcp(d), grip(d)), 0, kTargetRadius, memo.v[0]);
     const double pressed = tolerance(height_to_go(d), 0, kTargetRadius, memo.v[1]);
-    return 10.0 * hamacher(reach, pressed);
+    return kShapedScale * 10.0 * hamacher(reach, pressed);
   }
 
   float reward(const mjModel*, const mjData* d, const Robot& robot,

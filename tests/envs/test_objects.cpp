@@ -303,13 +303,16 @@ TEST(SoccerReward, OpenPadsAroundTheBallEarnTheCagingTerm) {
   q[2] = 0.026;
   mj_forward(s.m(), s.d());
   const double at_ball = s.reward();
-  s.hold_hand({-0.12, 0.52, 0.026 + 0.045}, -1.f, 1500);
+  // 4 cm beside it in x: the pads still straddle the ball in y, but the x-z term falls off
+  // (tolerance band 5 mm). The old reach term (tcp within 5.6 cm) paid both the same.
+  s.hold_hand({-0.12 + 0.04, 0.64, 0.026 + 0.045 + 0.12}, -1.f, 1500);
+  s.hold_hand({-0.12 + 0.04, 0.64, 0.026 + 0.045}, -1.f, 1500);
   q[0] = ball0[0];
   q[1] = ball0[1];
   q[2] = 0.026;
   mj_forward(s.m(), s.d());
-  const double behind = s.reward();
-  EXPECT_GT(at_ball - behind, 1.0) << at_ball << " vs " << behind;
+  const double beside = s.reward();
+  EXPECT_GT(at_ball - beside, 1.0) << at_ball << " vs " << beside;
 }
 
 // ---- button-press ---------------------------------------------------------------------------
@@ -465,9 +468,10 @@ TEST(HandleReward, EqualsTheForksFormulaOnHandBuiltStates) {
   const Vec3 box = {-0.3, 0.62, 0};
   Scene s("handle-press-side", one(box));
   const Vec3 init_tcp = s.robot().tcp(s.d()), grip0 = s.site("grip");
-  // At reset both terms sit at exactly 0.1 (the margins subtract the 0.02 radius), so the reward
-  // is 10 * hamacher(0.1, 0.1) = 10 / 19; with the raw margins (old) it was not.
-  EXPECT_NEAR(s.reward(), 10.0 / 19.0, 1e-4);
+  // At reset both terms sit at exactly 0.1 (the margins subtract the 0.02 radius), so the fork's
+  // reward is 10 * hamacher(0.1, 0.1) = 10 / 19; with the raw margins (old) it was not. Ours is
+  // the fork's shaped part scaled by 0.95 (at most 9.5 before success), 10 at success.
+  EXPECT_NEAR(s.reward(), 0.95 * 10.0 / 19.0, 1e-4);
 
   const double reach_margin = std::abs(distance(grip0, init_tcp) - 0.02);
   const double press_margin = std::abs(grip0[2] - s.site("press_target")[2] - 0.02);
@@ -495,8 +499,8 @@ TEST(HandleReward, EqualsTheForksFormulaOnHandBuiltStates) {
     const double in_place = fork_tolerance(to_go, 0, 0.02, press_margin);
     const bool success = to_go <= 0.02;
     EXPECT_EQ(s.success(), success) << c.press;
-    const double want = success ? 10.0 : 10.0 * fork_hamacher(reach, in_place);
-    EXPECT_NEAR(s.reward(), std::min(want, success ? 10.0 : 9.5), 1e-5) << c.press;
+    const double want = success ? 10.0 : 0.95 * 10.0 * fork_hamacher(reach, in_place);
+    EXPECT_NEAR(s.reward(), want, 1e-5) << c.press;
   }
 }
 
