@@ -142,8 +142,9 @@ void Batch::reset_env(int i) {
   first_[i] = 1;
   done_[i] = 0;
   reward_[i] = 0.f;
-  success_[i] = task_->success(model_, d, robot_) ? 1 : 0;
-  ep_success_[i] = success_[i];
+  // The reset observation is not a step: success is first tested after the first action.
+  success_[i] = 0;
+  ep_success_[i] = 0;
   write_proprio(i);
 }
 
@@ -155,7 +156,6 @@ void Batch::step_env(int i, const float* action_in) {
   for (int k = 0; k < a_dim; ++k) a[k] = std::clamp(action_in[k], -1.0f, 1.0f);
   mjtNum* mocap = d->mocap_pos + 3 * robot_.mocap;
   float reward = 0.f;
-  bool success = false;
   for (int r = 0; r < config_.action_repeat; ++r) {
     // The action moves the commanded target inside the hand box, as in Meta-World; the weld
     // follows where the reference arm would get to (Workspace). The commanded target is not
@@ -167,6 +167,9 @@ void Batch::step_env(int i, const float* action_in) {
     target = workspace_.reachable(target);
     for (int k = 0; k < 3; ++k) mocap[k] = target[k];
     if (a_dim == 5) {
+      // The fork accumulates yaw without bound; ours stops at +-pi, inside our wrist joint's
+      // +-3.05 rad (the Sawyer's right_j6 turns +-4.71), so the weld never pulls against a joint
+      // limit. The peg variants need at most a quarter turn either way.
       yaw_[i] = std::clamp(yaw_[i] + kYawScale * a[3], -M_PI, M_PI);
       set_yaw_quat(d->mocap_quat + 4 * robot_.mocap, yaw_[i]);
     }
@@ -180,8 +183,10 @@ void Batch::step_env(int i, const float* action_in) {
       return;
     }
     reward += task_->reward(model_, d, robot_, memo_[i]);
-    success = success || task_->success(model_, d, robot_);
   }
+  // Tested once per agent step, on its last env step: the authors' action-repeat wrapper returns
+  // the last sub-step's info (AUDIT-TASKS.md section 10).
+  const bool success = task_->success(model_, d, robot_);
   reward_[i] = reward;
   success_[i] = success ? 1 : 0;
   ep_success_[i] = ep_success_[i] || success ? 1 : 0;

@@ -79,7 +79,7 @@ class Batch {
 
   const float* proprio() const { return proprio_.data(); }          // (N, P)
   const float* reward() const { return reward_.data(); }            // (N) summed over the repeat
-  const uint8_t* success() const { return success_.data(); }        // (N) held during this step
+  const uint8_t* success() const { return success_.data(); }        // (N) held after this step
   const uint8_t* episode_success() const { return ep_success_.data(); }  // (N) held this episode
   const uint8_t* done() const { return done_.data(); }              // (N) time limit reached
   const uint8_t* first() const { return first_.data(); }            // (N) first obs of an episode

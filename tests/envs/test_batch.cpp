@@ -187,3 +187,56 @@ TEST(Batch, SaveAndLoadContinueBitForBit) {
 }
 
 }  // namespace hands::envs
+
+namespace hands::envs {
+
+namespace {
+
+// A reach-hard env whose goal sits `dy` in +y of the tcp at reset (and 4.5 cm above it, the
+// tcp-goal height difference of the locked plane), with a fixed layout.
+BatchConfig goal_beside_tcp(double dy, int action_repeat) {
+  BatchConfig probe;
+  probe.task = "reach-hard";
+  probe.num_envs = 1;
+  Batch b(probe);
+  const Vec3 tcp = b.robot().tcp(b.data()[0]);
+  BatchConfig c = probe;
+  Layout l;
+  l.pos[0] = {tcp[0], tcp[1] + dy, tcp[2] + 0.045};
+  c.fixed_layouts = {l};
+  c.action_repeat = action_repeat;
+  return c;
+}
+
+}  // namespace
+
+// The authors' wrapper tests success on the last env step of each action repeat, and never at the
+// reset observation (AUDIT-TASKS.md section 10). The old batch ORed both env steps and tested the
+// reset state: a tcp that starts inside the success radius and leaves it during the first agent
+// step counted as a success.
+TEST(Batch, SuccessIsTestedOnTheLastEnvStepOfTheRepeatOnly) {
+  const std::vector<float> away = {0.f, -1.f, 0.f, -1.f};
+  // Find a goal offset where the tcp is inside the radius after env step 1 and outside after 2.
+  double found = -1;
+  for (double dy = 0.030; dy < 0.042 && found < 0; dy += 0.0005) {
+    Batch one(goal_beside_tcp(dy, 1));
+    one.step(away.data());
+    const bool in1 = one.success()[0];
+    one.step(away.data());
+    if (in1 && !one.success()[0]) found = dy;
+  }
+  ASSERT_GT(found, 0) << "no offset puts the tcp inside after one env step and outside after two";
+  Batch one(goal_beside_tcp(found, 1));
+  EXPECT_EQ(one.success()[0], 0) << "the reset observation is not tested, though inside";
+  EXPECT_EQ(one.episode_success()[0], 0);
+  one.step(away.data());
+  EXPECT_EQ(one.success()[0], 1);
+
+  Batch two(goal_beside_tcp(found, 2));
+  EXPECT_EQ(two.episode_success()[0], 0);
+  two.step(away.data());
+  EXPECT_EQ(two.success()[0], 0) << "inside after the first env step only";
+  EXPECT_EQ(two.episode_success()[0], 0);
+}
+
+}  // namespace hands::envs
