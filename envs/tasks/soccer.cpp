@@ -1,7 +1,8 @@
 // soccer (Meta-World v2 "soccer-v2"): push the ball into the goal. Layout: pos[0] = ball, narrow
 // (-0.2, 0.6)-(0, 0.7), wide (-0.3, 0.6)-(0.1, 0.7), z 0.03; pos[1] = goal, narrow (-0.2, 0.8)-
 // (0, 0.9), wide (-0.3, 0.8)-(0.1, 0.9), z 0; ball and goal at least 0.15 apart in x-y.
-// Success: |ball - goal| <= 0.07.
+// Success: |ball - goal| <= 0.07 (the goal point is on the table, the ball's centre 2.6 cm up).
+// Reward: the fork's, term by term (see shaped_reward).
 #include <cmath>
 
 #include "envs/reward.hpp"
