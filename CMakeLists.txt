@@ -32,6 +32,9 @@ find_package(PNG REQUIRED)
 find_package(Threads REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(OSMESA REQUIRED IMPORTED_TARGET osmesa)
+# Figures: PLplot's C++ API (plstream) and its C core; PNG/SVG come from plplot-driver-cairo,
+# loaded at run time (core/plot.cpp checks that it is there).
+pkg_check_modules(PLPLOT REQUIRED IMPORTED_TARGET plplot-c++ plplot)
 
 # Warnings (and sanitizers) for project targets only, never for third-party headers.
 add_library(hands_options INTERFACE)

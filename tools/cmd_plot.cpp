@@ -1,7 +1,6 @@
-// `hands plot runs=DIR,DIR,... out=FILE.png`: the evaluation curves of several runs in one PNG,
-// e.g. fp32 against bf16 or the agents of a sweep, train success solid colours per run and test
-// success in the same colour family (lighter), EWMA-smoothed as the runs' own plots.
-#include <array>
+// `hands plot runs=DIR,DIR,... out=FILE.png|.svg`: the evaluation curves of several runs in one
+// figure, e.g. fp32 against bf16 or the agents of a sweep: one colour per run, train success
+// solid and test success dashed, EWMA-smoothed as the runs' own plots.
 #include <cstdio>
 #include <filesystem>
 #include <string>
@@ -31,21 +30,6 @@ std::vector<std::string> split(const std::string& s) {
   return out;
 }
 
-// Tableau-like palette; test curves use a lightened copy of the run's colour.
-constexpr std::array<std::array<uint8_t, 3>, 8> kPalette = {{{31, 119, 180},
-                                                              {214, 39, 40},
-                                                              {44, 160, 44},
-                                                              {148, 103, 189},
-                                                              {255, 127, 14},
-                                                              {140, 86, 75},
-                                                              {227, 119, 194},
-                                                              {23, 190, 207}}};
-
-std::array<uint8_t, 3> lighter(std::array<uint8_t, 3> c) {
-  for (auto& v : c) v = static_cast<uint8_t>(v + (255 - v) / 2);
-  return c;
-}
-
 int run(const Args& a) {
   const auto runs = split(a.get_string("runs"));
   if (runs.empty()) throw ArgError("runs", "required: comma-separated run directories");
@@ -65,19 +49,20 @@ int run(const Args& a) {
       if (!cols.count(c)) throw Error(csv.string() + ": no column '" + c + "'");
     }
     const std::string label = labels.empty() ? runs[i] : labels[i];
-    const auto colour = kPalette[i % kPalette.size()];
+    const auto colour = palette_colour(i);
     if (which != "test") {
       series.push_back({label + " train", cols.at("frame"), ewma(cols.at("train_success"), alpha), colour});
     }
     if (which != "train") {
-      series.push_back({label + " test", cols.at("frame"), ewma(cols.at("test_success"), alpha),
-                        which == "test" ? colour : lighter(colour)});
+      PlotSeries s{label + " test", cols.at("frame"), ewma(cols.at("test_success"), alpha), colour};
+      s.dashed = which == "both";  // same colour as the run's train curve, dashed
+      series.push_back(std::move(s));
     }
   }
   PlotSpec spec;
   spec.title = a.get_string("title");
   spec.x_label = "frames";
-  spec.y_label = which == "both" ? "success (train, test lighter)" : which + " success";
+  spec.y_label = which == "both" ? "success (train solid, test dashed)" : which + " success";
   spec.y_percent = true;
   write_line_plot(a.get_string("out"), spec, series);
   std::printf("wrote %s: %zu runs\n", a.get_string("out").c_str(), runs.size());
@@ -87,17 +72,17 @@ int run(const Args& a) {
 }  // namespace
 
 Command command_plot() {
-  return {"plot", "the evaluation curves of several runs in one PNG",
+  return {"plot", "the evaluation curves of several runs in one PNG or SVG",
           [] {
             return Args("plot",
-                        "Draws the train/test success of several runs' eval.csv in one PNG\n"
+                        "Draws the train/test success of several runs' eval.csv in one figure (PNG or SVG)\n"
                         "(e.g. runs=runs/a,runs/b labels=fp32,bf16).",
                         {ArgSpec::string("runs", "", "comma-separated run directories"),
                          ArgSpec::string("labels", "", "comma-separated legend names (default: the directories)"),
                          ArgSpec::choice("split", "both", {"train", "test", "both"}, "which layouts' success"),
                          ArgSpec::real("smooth", 1.0, 0.01, 1.0, "EWMA alpha (1: raw evaluations)"),
                          ArgSpec::string("title", "", "plot title"),
-                         ArgSpec::string("out", "runs/curves.png", "PNG to write")});
+                         ArgSpec::string("out", "runs/curves.png", "figure to write (.png or .svg)")});
           },
           run};
 }

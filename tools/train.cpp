@@ -92,14 +92,16 @@ void plot_curves(const std::string& dir, const std::string& title) {
   const auto tr = read_csv_columns((fs::path(dir) / "train.csv").string());
   std::vector<PlotSeries> series;
   if (!tr.at("frame").empty()) {
-    series.push_back({"train episodes", tr.at("frame"), ewma(tr.at("success"), 0.05), {170, 170, 170}});
+    PlotSeries s{"train episodes", tr.at("frame"), ewma(tr.at("success"), 0.05), {150, 150, 150}};
+    s.markers = false;
+    series.push_back(std::move(s));
   }
-  series.push_back({"eval train", ev.at("frame"), ewma(ev.at("train_success"), 0.5), {31, 119, 180}});
-  series.push_back({"eval test", ev.at("frame"), ewma(ev.at("test_success"), 0.5), {214, 39, 40}});
+  series.push_back({"eval train", ev.at("frame"), ewma(ev.at("train_success"), 0.5), palette_colour(0)});
+  series.push_back({"eval test", ev.at("frame"), ewma(ev.at("test_success"), 0.5), palette_colour(1)});
   PlotSpec spec;
   spec.title = title;
   spec.x_label = "frames";
-  spec.y_label = "success";
+  spec.y_label = "success (EWMA)";
   spec.y_percent = true;
   write_line_plot((fs::path(dir) / "learning_curves.png").string(), spec, series);
 }
