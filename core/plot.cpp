@@ -9,11 +9,17 @@
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
+#include <fstream>
 #include <memory>
 #include <mutex>
 
 #include "core/error.hpp"
+
+// Exported by libplplot (declared in its internal plplotP.h): the driver directory PLplot will
+// use: PLPLOT_DRV_DIR or the built-in one.
+extern "C" char* plGetDrvDir(void);
 
 namespace hands {
 
@@ -35,6 +41,7 @@ constexpr std::array<std::array<uint8_t, 3>, 10> kTableau = {{{31, 119, 180},
 
 // cmap0 slots: 0 background, 1 ink, 2 grid, then one opaque and one translucent per colour.
 constexpr int kInk = 1, kGrid = 2, kFirstColour = 3;
+constexpr double kDpi = 90, kCharMm = 3.8;
 
 // PLplot's own fatal errors (after our checks, only an internal failure) end the process in
 // plexit(); say that it was the plotter before it does, in one line.
@@ -54,18 +61,19 @@ std::string device_for(const std::string& path) {
   };
   const std::string dev = ends_with(".png") ? "pngcairo" : ends_with(".svg") ? "svgcairo" : "";
   if (dev.empty()) throw Error(path + ": a figure must be a .png or .svg file");
-  const char* menus[128];
-  const char* names[128];
-  const char** pm = menus;
-  const char** pn = names;
-  int n = 128;
-  plgDevs(&pm, &pn, &n);
-  for (int i = 0; i < n; ++i) {
-    if (dev == names[i]) return dev;
+  // PLplot finds its dynamic drivers through <drvdir>/*.driver_info (plplot-driver-cairo ships
+  // cairo.driver_info and cairo.so); it ends the process if there are none, so look first.
+  const char* dir_c = plGetDrvDir();  // not ours to free (a static or the environment's string)
+  const std::string dir = dir_c ? dir_c : "";
+  bool listed = false;
+  {
+    std::ifstream info(dir + "/cairo.driver_info");
+    std::string line;
+    while (std::getline(info, line)) listed = listed || line.rfind(dev + ":", 0) == 0;
   }
-  throw Error(path + ": PLplot has no '" + dev +
-              "' device (install Debian's plplot-driver-cairo; PLPLOT_DRV_DIR=" +
-              (std::getenv("PLPLOT_DRV_DIR") ? std::getenv("PLPLOT_DRV_DIR") : "unset") + ")");
+  if (listed && ::access((dir + "/cairo.so").c_str(), R_OK) == 0) return dev;
+  throw Error(path + ": PLplot has no '" + dev + "' driver in " + dir + " (install Debian's plplot-driver-cairo" +
+              (std::getenv("PLPLOT_DRV_DIR") ? "; PLPLOT_DRV_DIR is set" : "") + ")");
 }
 
 // PLplot text treats '#' as its escape character.
@@ -129,13 +137,16 @@ class FigureFile {
     auto pls = std::make_unique<plstream>();
     pls->sdev(device_.c_str());
     pls->sfnam(tmp_.c_str());
-    pls->spage(0, 0, width, height, 0, 0);
+    // 90 dpi, so that a character height in mm is a fixed number of pixels whatever the page
+    // size (PLplot's default height scales with the page).
+    pls->spage(kDpi, kDpi, width, height, 0, 0);
     pls->scmap0n(kFirstColour + 2 * colours);
     pls->scolbg(255, 255, 255);
     pls->scol0(kInk, 30, 30, 30);
     pls->scol0(kGrid, 225, 225, 225);
     pls->init();
     pls->adv(0);
+    pls->schr(kCharMm, 1.0);
     return pls;
   }
   // Call after the stream is destroyed (plend writes the file).
@@ -169,7 +180,18 @@ struct LegendEntry {
 
 // Approximate width of text at the default character size, as a fraction of the page width
 // (cairo's sans at PLplot's default height is ~8.5 px per character on average).
-double text_width(size_t chars, int page_width) { return (8.5 * double(chars)) / double(page_width); }
+double text_width(size_t chars, int page_width) {
+  return (0.75 * kCharMm * kDpi / 25.4 * double(chars)) / double(page_width);
+}
+
+// Axis labels and the panel title around the current viewport: the y label clear of tick
+// labels as wide as "100%".
+void panel_labels(plstream& pls, const std::string& x, const std::string& y, const std::string& title) {
+  pls.col0(kInk);
+  pls.mtex("b", 3.2, 0.5, 0.5, escaped(x).c_str());
+  pls.mtex("l", 5.0, 0.5, 0.5, escaped(y).c_str());
+  pls.mtex("t", 1.0, 0.5, 0.5, escaped(title).c_str());
+}
 
 void draw_legend(plstream& pls, const std::vector<LegendEntry>& entries) {
   if (entries.empty()) return;
@@ -191,7 +213,7 @@ void draw_legend(plstream& pls, const std::vector<LegendEntry>& entries) {
   PLFLT w = 0, h = 0;
   // Outside the last panel, on its right, top-aligned: it can never cover a curve.
   pls.legend(&w, &h, PL_LEGEND_NULL, PL_POSITION_RIGHT | PL_POSITION_OUTSIDE | PL_POSITION_TOP | PL_POSITION_VIEWPORT,
-             0.02, -0.0, 0.06, 0, kInk, 1, 0, 0, n, opt.data(), 0.8, 0.9, 2.0, 0.0, text_colours.data(),
+             0.02, -0.0, 0.06, 0, kInk, 1, 0, 0, n, opt.data(), 0.8, 1.0, 2.0, 0.0, text_colours.data(),
              text_ptrs.data(), box_colours.data(), box_patterns.data(), box_scales.data(), box_widths.data(),
              line_colours.data(), line_styles.data(), line_widths.data(), symbol_colours.data(),
              symbol_scales.data(), symbol_numbers.data(), symbol_ptrs.data());
@@ -267,7 +289,7 @@ void write_figure(const std::string& path, const Figure& fig) {
     const double left = 80.0 / fig.width, gap = 85.0 / fig.width;
     const double right = 1.0 - legend_w - 20.0 / fig.width;
     const double bottom = 55.0 / fig.height;
-    const double top = 1.0 - (fig.title.empty() ? 35.0 : 60.0) / fig.height;
+    const double top = 1.0 - (fig.title.empty() ? 35.0 : 70.0) / fig.height;
     const size_t np = fig.panels.size();
     const double pw = (right - left - gap * double(np - 1)) / double(np);
     if (pw < 0.1) throw Error(path + ": figure too narrow for its panels and legend");
@@ -297,20 +319,25 @@ void write_figure(const std::string& path, const Figure& fig) {
       const double pad = 0.03 * (y_max - y_min);
       const double x0 = left + double(k) * (pw + gap);
       pls->vpor(x0, x0 + pw, bottom, top);
-      pls->wind(x_min, x_max + 0.02 * (x_max - x_min), y_min - pad, y_max + pad);
+      pls->wind(x_min, x_max, y_min - pad, y_max + pad);
       fmt.y_percent = p.y_percent;
       pls->slabelfunc(label_ticks, &fmt);
       draw_axes(*pls, "bcnsto", "bcnstvo");
-      pls->lab(escaped(p.x_label).c_str(), escaped(p.y_label).c_str(), escaped(p.title).c_str());
+      panel_labels(*pls, p.x_label, p.y_label, p.title);
       for (const auto& s : p.series) {
         if (s.x.empty()) continue;
         const int e = entry_of(s);
         const PLINT n = static_cast<PLINT>(s.x.size());
         if (!s.band_lo.empty()) {
-          std::vector<PLFLT> bx(s.x), by(s.band_lo);
+          // Clamped to the window: PLplot's polygon clipping can drop a polygon that encloses
+          // a corner of the viewport.
+          const double w_lo = y_min - pad, w_hi = y_max + pad;
+          auto clamp = [&](double v) { return std::min(w_hi, std::max(w_lo, v)); };
+          std::vector<PLFLT> bx(s.x), by;
+          for (double v : s.band_lo) by.push_back(clamp(v));
           for (size_t i = s.x.size(); i-- > 0;) {
             bx.push_back(s.x[i]);
-            by.push_back(s.band_hi[i]);
+            by.push_back(clamp(s.band_hi[i]));
           }
           pls->col0(kFirstColour + ncol + e);
           pls->fill(static_cast<PLINT>(bx.size()), bx.data(), by.data());
@@ -333,7 +360,7 @@ void write_figure(const std::string& path, const Figure& fig) {
       pls->vpor(left, right, bottom, top);
       pls->col0(kInk);
       pls->schr(0, 1.15);
-      pls->mtex("t", 2.6, 0.5, 0.5, escaped(fig.title).c_str());
+      pls->mtex("t", 3.2, 0.5, 0.5, escaped(fig.title).c_str());
       pls->schr(0, 1.0);
     }
     pls->slabelfunc(nullptr, nullptr);
@@ -385,7 +412,7 @@ void write_interval_figure(const std::string& path, const IntervalFigure& fig) {
     const double left = text_width(longest, fig.width) + 30.0 / fig.width, gap = 50.0 / fig.width;
     const double right = 1.0 - 25.0 / fig.width;
     const double bottom = 55.0 / fig.height;
-    const double top = 1.0 - (fig.title.empty() ? 35.0 : 60.0) / fig.height;
+    const double top = 1.0 - (fig.title.empty() ? 35.0 : 70.0) / fig.height;
     const size_t np = fig.panels.size();
     const double pw = (right - left - gap * double(np - 1)) / double(np);
     if (pw < 0.1) throw Error(path + ": figure too narrow for its panels");
@@ -410,7 +437,7 @@ void write_interval_figure(const std::string& path, const IntervalFigure& fig) {
         fmt.x_count = true;
         draw_axes(*pls, "bcnst", "bc");
       }
-      pls->lab(escaped(p.x_label).c_str(), "", escaped(p.title).c_str());
+      panel_labels(*pls, p.x_label, "", p.title);
       for (size_t i = 0; i < rows; ++i) {
         const IntervalRow& r = p.rows[i];
         const double y = double(rows - i);
@@ -432,7 +459,7 @@ void write_interval_figure(const std::string& path, const IntervalFigure& fig) {
       pls->vpor(left, right, bottom, top);
       pls->col0(kInk);
       pls->schr(0, 1.15);
-      pls->mtex("t", 2.6, 0.5, 0.5, escaped(fig.title).c_str());
+      pls->mtex("t", 3.2, 0.5, 0.5, escaped(fig.title).c_str());
       pls->schr(0, 1.0);
     }
     pls->slabelfunc(nullptr, nullptr);

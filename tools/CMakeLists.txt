@@ -1,5 +1,5 @@
 add_library(hands_tools_lib STATIC cameras.cpp common.cpp commands.cpp cmd_run.cpp cmd_render.cpp
-  cmd_tasks.cpp cmd_expert.cpp cmd_train.cpp train.cpp cmd_export.cpp cmd_plot.cpp interchange.cpp)
+  cmd_tasks.cpp cmd_expert.cpp cmd_train.cpp train.cpp cmd_export.cpp cmd_plot.cpp cmd_report.cpp interchange.cpp)
 target_include_directories(hands_tools_lib PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(hands_tools_lib PUBLIC hands::envs hands::render hands::learn hands::core PRIVATE hands_options)
 

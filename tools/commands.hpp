@@ -24,5 +24,6 @@ Command command_tasks();
 Command command_expert();
 Command command_export();
 Command command_plot();
+Command command_report();
 
 }  // namespace hands::tools

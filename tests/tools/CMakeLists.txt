@@ -1,6 +1,9 @@
 hands_test(test_cli SOURCES test_cli.cpp LIBS hands::core)
 target_compile_definitions(test_cli PRIVATE HANDS_BINARY="$<TARGET_FILE:hands>")
 add_dependencies(test_cli hands)
+hands_test(test_report SOURCES test_report.cpp LIBS hands::core PNG::PNG)
+target_compile_definitions(test_report PRIVATE HANDS_BINARY="$<TARGET_FILE:hands>")
+add_dependencies(test_report hands)
 
 # What the agent sees: the views of the real scene, checked on pixels.
 hands_test(test_views SOURCES test_views.cpp LIBS hands::envs hands::render)
