@@ -181,7 +181,7 @@ struct LegendEntry {
 // Approximate width of text at the default character size, as a fraction of the page width
 // (cairo's sans at PLplot's default height is ~8.5 px per character on average).
 double text_width(size_t chars, int page_width) {
-  return (0.75 * kCharMm * kDpi / 25.4 * double(chars)) / double(page_width);
+  return (0.62 * kCharMm * kDpi / 25.4 * double(chars)) / double(page_width);
 }
 
 // Axis labels and the panel title around the current viewport: the y label clear of tick
@@ -211,9 +211,9 @@ void draw_legend(plstream& pls, const std::vector<LegendEntry>& entries) {
     symbol_ptrs[i] = symbol_strings[i].c_str();
   }
   PLFLT w = 0, h = 0;
-  // Outside the last panel, on its right, top-aligned: it can never cover a curve.
-  pls.legend(&w, &h, PL_LEGEND_NULL, PL_POSITION_RIGHT | PL_POSITION_OUTSIDE | PL_POSITION_TOP | PL_POSITION_VIEWPORT,
-             0.02, -0.0, 0.06, 0, kInk, 1, 0, 0, n, opt.data(), 0.8, 1.0, 2.0, 0.0, text_colours.data(),
+  // Outside the last panel, on its right, centred vertically: it can never cover a curve.
+  pls.legend(&w, &h, PL_LEGEND_NULL, PL_POSITION_RIGHT | PL_POSITION_OUTSIDE | PL_POSITION_VIEWPORT,
+             0.02, 0.0, 0.06, 0, kInk, 1, 0, 0, n, opt.data(), 0.8, 1.0, 2.0, 0.0, text_colours.data(),
              text_ptrs.data(), box_colours.data(), box_patterns.data(), box_scales.data(), box_widths.data(),
              line_colours.data(), line_styles.data(), line_widths.data(), symbol_colours.data(),
              symbol_scales.data(), symbol_numbers.data(), symbol_ptrs.data());
@@ -285,7 +285,7 @@ void write_figure(const std::string& path, const Figure& fig) {
       legend[size_t(i)].colour = kFirstColour + i;
     }
     // Layout in normalised page coordinates: panels left to right, the legend column after them.
-    const double legend_w = ncol > 0 ? text_width(longest, fig.width) + 90.0 / fig.width : 0.0;
+    const double legend_w = ncol > 0 ? text_width(longest, fig.width) + 75.0 / fig.width : 0.0;
     const double left = 80.0 / fig.width, gap = 85.0 / fig.width;
     const double right = 1.0 - legend_w - 20.0 / fig.width;
     const double bottom = 55.0 / fig.height;

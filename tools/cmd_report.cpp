@@ -6,8 +6,8 @@
 //     stratified-bootstrap interval of the IQM (tasks are the strata);
 //   - report.md (Table 2's layout), report.csv (one row per agent and split), runs.csv (one row
 //     per run), learning curves per task and the aggregate IQM figure.
-// It reads only the run directories' own files (config.txt, eval.csv, DONE, FAILED), so it works
-// on a sweep's `runs/<index>/` as on hand-picked `hands train` runs. Runs that are not finished
+// It reads only the run directories' own files (config.txt, eval.csv, DONE or summary.txt,
+// FAILED), so it works on a sweep's `runs/<index>/` as on hand-picked `hands train` runs. Runs that are not finished
 // or failed are listed in the report with the reason, never dropped silently.
 #include <algorithm>
 #include <cctype>
@@ -141,6 +141,17 @@ struct Run {
   bool used = false;
 };
 
+// A `hands train` run outside a sweep has no DONE marker: it finished if it wrote summary.txt
+// (last, atomically) for at least the frames its config asks for.
+bool finished_alone(const fs::path& d, int64_t frames) {
+  if (!fs::exists(d / "summary.txt")) return false;
+  for (const std::string& line : split(read_file((d / "summary.txt").string()), '\n')) {
+    int64_t f = 0;
+    if (line.rfind("frames=", 0) == 0 && parse_int(line.substr(7), f)) return f >= frames;
+  }
+  return false;
+}
+
 Run read_run(const std::string& dir) {
   Run r;
   r.dir = dir;
@@ -176,7 +187,7 @@ Run read_run(const std::string& dir) {
     std::string why = read_file((d / "FAILED").string());
     why = why.substr(0, why.find('\n'));
     r.reason = "FAILED marker" + (why.empty() ? std::string() : ": " + why) + " (" + count + ")";
-  } else if (!fs::exists(d / "DONE")) {
+  } else if (!fs::exists(d / "DONE") && !finished_alone(d, r.frames)) {
     r.state = State::Incomplete;
     r.reason = "no DONE marker (running, interrupted or pending), " + count;
   } else if (n < r.expected_evals) {
@@ -385,6 +396,13 @@ int run(const Args& a) {
         }
       }
       ag.tasks = strata.size();
+      size_t single = 0;
+      for (const stats::Stratum& st : strata) single += st.size() == 1;
+      if (test && single > 0) {
+        notes.push_back("`" + g + "` has " + std::to_string(single) + " task(s) with a single bootstrap unit: " +
+                        "resampling cannot vary those, so the interval understates the uncertainty " +
+                        "(it is zero-width with one run per task and unit=run).");
+      }
       ag.values = pooled.size();
       ag.mean = stats::mean(pooled);
       ag.median = stats::median(pooled);

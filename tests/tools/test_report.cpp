@@ -263,6 +263,23 @@ TEST(Report, BadInputIsOneLineExitTwoAndWritesNothing) {
   EXPECT_FALSE(fs::exists(out));
 }
 
+TEST(Report, APlainTrainRunFinishesWithItsSummary) {
+  // `hands train` outside a sweep writes no DONE, but summary.txt last: frames >= the config's
+  // means finished; fewer (a summary left from a shorter session) does not.
+  const fs::path root = fs::temp_directory_path() / "hands_report_summary";
+  fs::remove_all(root);
+  write_run(root / "a", "reach-hard", "p", 1, {0.2, 0.4, 0.6, 0.8}, {1, 1, 1, 1}, false);
+  write_run(root / "b", "reach-hard", "p", 2, {0.2, 0.4, 0.6, 0.8}, {1, 1, 1, 1}, false);
+  hands::write_file_atomic((root / "a" / "summary.txt").string(), "frames=4000\nupdates=10\n");
+  hands::write_file_atomic((root / "b" / "summary.txt").string(), "frames=2000\nupdates=10\n");
+  const Result r = run("report runs=" + (root / "a").string() + "," + (root / "b").string() + " reps=100 out=" +
+                       (root / "o").string());
+  ASSERT_EQ(r.code, 0) << r.output;
+  const std::string md = hands::read_file((root / "o" / "report.md").string());
+  EXPECT_TRUE(has(md, "| p | 1 | 1 | 60.0 | 60.0 | 60.0 [60.0, 60.0] |")) << md;
+  EXPECT_TRUE(has(md, (root / "b").string() + " | reach-hard | p | 2 | incomplete")) << md;
+}
+
 TEST(Report, AgentsAreSplitByAnyOtherKeyTheRunsVary) {
   // Two learning rates of one agent in one sweep are two rows, never pooled.
   const fs::path sweep = fs::temp_directory_path() / "hands_report_lr";

@@ -73,7 +73,16 @@ TEST(Train, WritesLogsAndResumesExactly) {
   EXPECT_GE(std::count(train.begin(), train.end(), '\n'), 5);
   EXPECT_TRUE(fs::exists(fs::path(straight) / "config.txt"));
   EXPECT_TRUE(fs::exists(fs::path(straight) / "summary.txt"));
-  EXPECT_TRUE(fs::exists(fs::path(straight) / "learning_curves.png"));
+  // learning_curves.png through PLplot: a PNG of the default figure size (IHDR at bytes 16..23).
+  const std::string png = read_file((fs::path(straight) / "learning_curves.png").string());
+  ASSERT_GT(png.size(), 24u);
+  EXPECT_EQ(png.substr(0, 8), std::string("\x89PNG\r\n\x1a\n", 8));
+  auto be32 = [&](size_t at) {
+    return (uint32_t(uint8_t(png[at])) << 24) | (uint32_t(uint8_t(png[at + 1])) << 16) |
+           (uint32_t(uint8_t(png[at + 2])) << 8) | uint32_t(uint8_t(png[at + 3]));
+  };
+  EXPECT_EQ(be32(16), 800u);
+  EXPECT_EQ(be32(20), 450u);
 }
 
 TEST(Train, SameResultsForOneAndTwoThreads) {
