@@ -38,6 +38,9 @@ int run(const Args& a) {
     throw ArgError("labels", "gives " + std::to_string(labels.size()) + " labels for " +
                                  std::to_string(runs.size()) + " runs");
   }
+  const std::string out = a.get_string("out");
+  const std::string ext = fs::path(out).extension().string();
+  if (ext != ".png" && ext != ".svg") throw ArgError("out", out + ": a figure must be a .png or .svg file");
   const std::string which = a.get_string("split");
   const double alpha = a.get_float("smooth");
   std::vector<PlotSeries> series;
@@ -56,6 +59,19 @@ int run(const Args& a) {
     if (which != "train") {
       PlotSeries s{label + " test", cols.at("frame"), ewma(cols.at("test_success"), alpha), colour};
       s.dashed = which == "both";  // same colour as the run's train curve, dashed
+      series.push_back(std::move(s));
+    }
+    if (a.get_bool("episodes")) {
+      // The training episodes' success as in the run's own learning_curves.png (EWMA 0.05),
+      // in a lighter shade of the run's colour, without markers (one row per finished episode).
+      const fs::path tcsv = fs::path(runs[i]) / "train.csv";
+      if (!fs::exists(tcsv)) throw ArgError("episodes", "no train.csv in " + runs[i]);
+      const auto tr = read_csv_columns(tcsv.string());
+      if (!tr.count("frame") || !tr.count("success")) throw Error(tcsv.string() + ": no frame/success columns");
+      auto light = colour;
+      for (auto& v : light) v = static_cast<uint8_t>(v + (255 - v) * 11 / 20);
+      PlotSeries s{label + " training episodes", tr.at("frame"), ewma(tr.at("success"), 0.05), light};
+      s.markers = false;
       series.push_back(std::move(s));
     }
   }
@@ -81,6 +97,8 @@ Command command_plot() {
                          ArgSpec::string("labels", "", "comma-separated legend names (default: the directories)"),
                          ArgSpec::choice("split", "both", {"train", "test", "both"}, "which layouts' success"),
                          ArgSpec::real("smooth", 1.0, 0.01, 1.0, "EWMA alpha (1: raw evaluations)"),
+                         ArgSpec::boolean("episodes", false,
+                                          "also each run's training-episode success (train.csv, EWMA 0.05)"),
                          ArgSpec::string("title", "", "plot title"),
                          ArgSpec::string("out", "runs/curves.png", "figure to write (.png or .svg)")});
           },

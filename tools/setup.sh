@@ -9,7 +9,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 packages=(g++ cmake ninja-build pkg-config libmujoco-dev libosmesa6-dev libeigen3-dev libtbb-dev
-          libbenchmark-dev libgtest-dev libpng-dev nlohmann-json3-dev)
+          libbenchmark-dev libgtest-dev libpng-dev nlohmann-json3-dev
+          libplplot-dev plplot-driver-cairo fonts-dejavu-core)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -110,6 +110,21 @@ TEST(Cli, PlotComparesRuns) {
                  " labels=fp32,bf16 out=" + png);
   EXPECT_EQ(r.code, 0) << r.output;
   EXPECT_GT(fs::file_size(png), 1000u);
+  // SVG by the file name; the training episodes need train.csv.
+  const std::string svg = (dir / "cmp.svg").string();
+  r = run("plot runs=" + (dir / "a").string() + " out=" + svg);
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(hands::read_file(svg).find("<svg"), std::string::npos);
+  r = run("plot runs=" + (dir / "a").string() + " episodes=1 out=" + png);
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_NE(r.output.find("episodes: no train.csv"), std::string::npos) << r.output;
+  hands::write_file_atomic((dir / "a" / "train.csv").string(), "frame,step,episode,episode_reward,success\n500,250,1,3,0\n");
+  r = run("plot runs=" + (dir / "a").string() + " episodes=1 out=" + png);
+  EXPECT_EQ(r.code, 0) << r.output;
+  r = run("plot runs=" + (dir / "a").string() + " out=" + (dir / "cmp.jpg").string());
+  EXPECT_EQ(r.code, 2) << r.output;
+  EXPECT_EQ(lines(r.output), 1) << r.output;
+  EXPECT_NE(r.output.find(".png or .svg"), std::string::npos) << r.output;
   // Missing run, wrong label count: one line naming the key, exit 2.
   r = run("plot runs=" + (dir / "nope").string() + " out=" + png);
   EXPECT_EQ(r.code, 2);
