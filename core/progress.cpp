@@ -6,8 +6,8 @@
 
 namespace hands {
 
-Progress::Progress(double every_seconds, std::FILE* out)
-    : out_(out), tty_(::isatty(::fileno(out)) != 0), every_(every_seconds) {}
+Progress::Progress(double every_seconds, std::FILE* out, double every_log_seconds)
+    : out_(out), tty_(::isatty(::fileno(out)) != 0), every_(tty_ ? every_seconds : every_log_seconds) {}
 
 Progress::~Progress() { finish(); }
 

@@ -9,8 +9,9 @@ namespace hands {
 
 class Progress {
  public:
-  // `every_seconds`: at most one update per this many seconds (plain lines: one line each).
-  explicit Progress(double every_seconds = 0.5, std::FILE* out = stderr);
+  // At most one update per `every_seconds` on a terminal (the line is rewritten in place) and one
+  // plain line per `every_log_seconds` elsewhere (a Slurm log would otherwise get a line a second).
+  explicit Progress(double every_seconds = 0.5, std::FILE* out = stderr, double every_log_seconds = 60.0);
   ~Progress();
   // Prints `text` if the interval has passed (or `force`); on a terminal it replaces the line.
   void update(const std::string& text, bool force = false);

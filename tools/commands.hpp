@@ -24,5 +24,8 @@ Command command_tasks();
 Command command_expert();
 Command command_export();
 Command command_plot();
+Command command_sweep();
+Command command_sweep_status();
+Command command_sweep_task();
 
 }  // namespace hands::tools

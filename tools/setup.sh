@@ -10,6 +10,8 @@ cd "$(dirname "$0")/.."
 
 packages=(g++ cmake ninja-build pkg-config libmujoco-dev libosmesa6-dev libeigen3-dev libtbb-dev
           libbenchmark-dev libgtest-dev libpng-dev nlohmann-json3-dev)
+# Sweep files (TOML), and a real one-node Slurm for the `slurm` ctest case (hands sweep backend=slurm).
+packages+=(libtomlplusplus-dev slurm-wlm munge)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -33,6 +33,9 @@ namespace {
 volatile std::sig_atomic_t g_signal = 0;
 void on_signal(int sig) { g_signal = sig; }
 
+// The exit code of a run stopped by `sig` after its checkpoint (the shell's 128 + signal).
+int stop_code(int sig) { return 128 + sig; }
+
 constexpr int kActionRepeat = 2;
 
 // The non-empty lines of a config text ("key=value" per line).
@@ -102,6 +105,13 @@ void plot_curves(const std::string& dir, const std::string& title) {
   spec.y_label = "success";
   spec.y_percent = true;
   write_line_plot((fs::path(dir) / "learning_curves.png").string(), spec, series);
+}
+
+int64_t replay_steps(const Args& a) {
+  const int64_t given = a.get_int("replay_capacity");
+  if (given > 0) return given;
+  const std::string& task = a.get_string("task");
+  return (task == "handle-press-side" || task == "button-press" || task == "reach-hard") ? 100000 : 400000;
 }
 
 class Trainer {
@@ -227,15 +237,11 @@ Trainer::Trainer(const Args& given) : args_(given) {
   threads_ = std::make_unique<ThreadLimit>(static_cast<int>(a.get_int("threads")));
   const std::string task = a.get_string("task"), agent_name = a.get_string("agent");
   // Checked before anything is written.
-  if (a.get_string("precision") == "bf16" && !kernels::bf16_supported(kernels::table())) {
-    throw ArgError("precision", std::string("bf16 needs AVX512-BF16 or AMX; the ") +
-                                    kernels::table().name + " kernels this process uses have no bf16 path");
-  }
+  check_train_args(a);
   if (dir_.empty()) {
     dir_ = a.get_string("run_dir");
     if (dir_.empty()) dir_ = "runs/" + task + "/" + agent_name + "/seed" + std::to_string(a.get_int("seed"));
   }
-  fs::create_directories(dir_);
   n_ = static_cast<int>(a.get_int("envs"));
   size_ = static_cast<int>(a.get_int("size"));
   total_frames_ = a.get_int("frames");
@@ -277,20 +283,6 @@ Trainer::Trainer(const Args& given) : args_(given) {
   eval_test_ = std::make_unique<envs::Batch>(ec);
   if (!cams.empty()) eval_atlas_ = std::make_unique<render::Atlas>(batch_->model(), 2 * ev, cams, rc);
 
-  learn::ReplayConfig replay_cfg;
-  replay_cfg.capacity = a.get_int("replay_capacity");
-  if (replay_cfg.capacity == 0) {
-    replay_cfg.capacity = (task == "handle-press-side" || task == "button-press" || task == "reach-hard") ? 100000 : 400000;
-  }
-  replay_cfg.num_envs = n_;
-  replay_cfg.cameras = static_cast<int>(cams.size());
-  replay_cfg.height = replay_cfg.width = size_;
-  replay_cfg.proprio_dim = p_dim_;
-  replay_cfg.action_dim = a_dim_;
-  std::printf("%s\n", learn::replay_budget(replay_cfg, dir_).c_str());
-  const bool resuming = !a.get_string("resume").empty();
-  replay_ = std::make_unique<learn::Replay>(replay_cfg, (fs::path(dir_) / "replay.bin").string(), resuming);
-
   learn::AgentConfig ac;
   ac.spec = spec;
   ac.height = ac.width = size_;
@@ -309,6 +301,31 @@ Trainer::Trainer(const Args& given) : args_(given) {
   if (!a.get_string("init").empty() && a.get_string("resume").empty()) {
     import_agent(*agent_, a.get_string("init"));
     std::printf("initialised the agent from %s\n", a.get_string("init").c_str());
+  }
+
+  // Everything above only reads; from here on the run directory is written. A sweep re-runs what
+  // it finds, so a fresh run refused below (no room for the replay file, say) leaves no directory.
+  const bool resuming = !a.get_string("resume").empty();
+  const bool made_dir = !resuming && !fs::exists(dir_);
+  try {
+    fs::create_directories(dir_);
+    learn::ReplayConfig replay_cfg;
+    replay_cfg.capacity = replay_steps(a);
+    replay_cfg.num_envs = n_;
+    replay_cfg.cameras = static_cast<int>(cams.size());
+    replay_cfg.height = replay_cfg.width = size_;
+    replay_cfg.proprio_dim = p_dim_;
+    replay_cfg.action_dim = a_dim_;
+    std::printf("%s\n", learn::replay_budget(replay_cfg, dir_).c_str());
+    replay_ = std::make_unique<learn::Replay>(replay_cfg, (fs::path(dir_) / "replay.bin").string(), resuming);
+  } catch (...) {
+    replay_.reset();
+    if (made_dir) {
+      fs::remove_all(dir_);
+    } else if (!resuming) {
+      fs::remove(fs::path(dir_) / "replay.bin");
+    }
+    throw;
   }
 
   act_rng_.reseed(seed, 0x41435400ull);
@@ -429,15 +446,14 @@ void Trainer::evaluate() {
 
 std::string Trainer::progress_line(double fps, double ups) const {
   const double frames = double(loop_.agent_steps * kActionRepeat);
-  const double left = double(total_frames_) - frames;
   auto pct = [](double v) { return v < 0 ? std::string("-") : std::to_string(int(100 * v + 0.5)) + "%"; };
   char buf[256];
   std::snprintf(buf, sizeof(buf),
-                "frames %s/%s | %.0f FPS | %.2f updates/s | train %s | eval train %s test %s | ETA %s",
+                "frames %s/%s | %.0f FPS | %.2f updates/s | train %s | eval train %s test %s | %s",
                 format_count(frames).c_str(), format_count(double(total_frames_)).c_str(), fps, ups,
                 pct(loop_.last_train_success).c_str(), pct(loop_.last_train_eval).c_str(),
                 pct(loop_.last_test_success).c_str(),
-                fps > 0 ? format_duration(left / fps).c_str() : "?");
+                phase_eta(int64_t(frames), total_frames_, seed_steps_ * kActionRepeat, fps).c_str());
   return buf;
 }
 
@@ -459,30 +475,33 @@ void Trainer::log_train(double fps, double ups) {
 }
 
 int Trainer::run() {
-  g_signal = 0;
-  std::signal(SIGINT, on_signal);
-  std::signal(SIGTERM, on_signal);
   std::printf("hands train: %s, agent %s, seed %lld, %d envs, %lld frames -> %s\n",
               args_.get_string("task").c_str(), args_.get_string("agent").c_str(),
               static_cast<long long>(args_.get_int("seed")), n_,
               static_cast<long long>(total_frames_), dir_.c_str());
   std::fflush(stdout);
-  Progress progress(1.0);
+  Progress progress(1.0, stderr, 60.0);
   Stopwatch clock;
   const double elapsed0 = loop_.elapsed;
   const int64_t frames0 = loop_.agent_steps * kActionRepeat, updates0 = loop_.updates;
-  // Rates over the last ~30 s (the seed phase runs far faster than learning, so a whole-run
-  // average would promise too early an end), sampled once a second.
+  // Rates of the current phase only (the seed phase runs ~100x faster than learning, so an
+  // average over both would promise too early an end), over its last ~5 minutes (long enough to
+  // include the evaluations' cost), sampled once a second.
   struct Sample {
     double t;
     int64_t frames, updates;
   };
   std::deque<Sample> window{{0.0, frames0, updates0}};
+  bool learning = loop_.agent_steps >= seed_steps_;
   auto rates = [&](double& fps, double& ups) {
     const double now = clock.seconds();
     const Sample cur{now, loop_.agent_steps * kActionRepeat, loop_.updates};
+    if (!learning && loop_.agent_steps >= seed_steps_) {  // the learning phase starts: new window
+      learning = true;
+      window.assign(1, cur);
+    }
     if (now - window.back().t >= 1.0) window.push_back(cur);
-    while (window.size() > 2 && now - window[1].t >= 30.0) window.pop_front();
+    while (window.size() > 2 && now - window[1].t >= 300.0) window.pop_front();
     const Sample& old = window.front();
     const double dt = std::max(1e-9, now - old.t);
     fps = double(cur.frames - old.frames) / dt;
@@ -529,7 +548,7 @@ int Trainer::run() {
       while (loop_.next_ckpt <= frames) loop_.next_ckpt += ckpt_every_ > 0 ? ckpt_every_ : INT64_MAX / 2;
       save_checkpoint();
       if (g_signal != 0 || halt) {
-        exit_code = g_signal == SIGINT ? 130 : 143;
+        exit_code = stop_code(g_signal != 0 ? int(g_signal) : SIGTERM);
         progress.finish();
         std::printf("stopped at %lld frames: checkpoint written, resume with hands train resume=%s\n",
                     static_cast<long long>(frames), dir_.c_str());
@@ -644,8 +663,49 @@ void Trainer::load_checkpoint() {
 }
 
 int train(const Args& args) {
+  // Installed before the (seconds-long) setup, so that a stop signal arriving then is remembered
+  // and honoured at the first step instead of killing the process (USR1's default action).
+  g_signal = 0;
+  std::signal(SIGINT, on_signal);
+  std::signal(SIGTERM, on_signal);
+  std::signal(SIGUSR1, on_signal);
   Trainer trainer(args);
   return trainer.run();
+}
+
+void check_train_args(const Args& a) {
+  if (a.get_string("precision") == "bf16" && !kernels::bf16_supported(kernels::table())) {
+    throw ArgError("precision", std::string("bf16 needs AVX512-BF16 or AMX; the ") +
+                                    kernels::table().name + " kernels this process uses have no bf16 path");
+  }
+  if (!a.get_string("init").empty() && a.get_string("resume").empty()) {
+    const fs::path manifest = fs::path(a.get_string("init")) / "manifest.json";
+    if (!fs::is_regular_file(manifest)) {
+      throw ArgError("init", "no `hands export` directory at " + a.get_string("init") + " (" +
+                                 manifest.string() + " is missing)");
+    }
+  }
+}
+
+std::string phase_eta(int64_t frames, int64_t total_frames, int64_t seed_frames, double fps) {
+  if (!(fps > 0)) return "ETA ?";
+  if (frames < seed_frames && seed_frames < total_frames) {
+    return "seed phase ends in " + format_duration(double(seed_frames - frames) / fps) +
+           ", ETA ? (learning rate not measured yet)";
+  }
+  return "ETA " + format_duration(double(std::max<int64_t>(0, total_frames - frames)) / fps);
+}
+
+uint64_t train_memory_bytes(const Args& a) {
+  learn::ReplayConfig rc;
+  rc.capacity = replay_steps(a);
+  rc.num_envs = static_cast<int>(a.get_int("envs"));
+  rc.cameras = static_cast<int>(learn::agent_preset(a.get_string("agent"), learn::task_regularisers(a.get_string("task")))
+                                    .cameras.size());
+  rc.height = rc.width = static_cast<int>(a.get_int("size"));
+  rc.proprio_dim = 16;  // upper bounds; the frames dominate
+  rc.action_dim = 5;
+  return learn::Replay::file_bytes(rc);
 }
 
 }  // namespace hands::tools

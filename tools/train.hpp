@@ -4,6 +4,7 @@
 // test layouts with the mean action, CSV logs, checkpoints (every K frames and on SIGINT/SIGTERM)
 // and exact resume.
 #pragma once
+#include <cstdint>
 #include <string>
 
 #include "core/args.hpp"
@@ -13,8 +14,22 @@ namespace hands::tools {
 // The keys of `hands train`.
 Args train_args();
 
-// Runs (or resumes) a training run; returns the process exit code (0 done, 130/143 when stopped by
-// SIGINT/SIGTERM after writing a checkpoint).
+// Runs (or resumes) a training run; returns the process exit code: 0 done, 128 + signal (130
+// SIGINT, 143 SIGTERM, 138 SIGUSR1) when stopped by a signal after writing a checkpoint (143 for
+// halt_at). Everything is checked before the run directory is written: a refused fresh run leaves
+// no directory (nor replay file) behind.
 int train(const Args& args);
+
+// The checks of a run's keys that need more than each key's own range (bf16 kernels present, an
+// init= directory that holds an export); throws ArgError naming the key. train() runs them first.
+void check_train_args(const Args& args);
+
+// The end of the progress line: the ETA from the current phase's frame rate; during the seed
+// phase (random actions, no updates) only when that phase ends, since its rate says nothing
+// about learning's.
+std::string phase_eta(int64_t frames, int64_t total_frames, int64_t seed_frames, double fps);
+
+// The replay file a run of these keys maps (bytes), for a scheduler's memory request.
+uint64_t train_memory_bytes(const Args& args);
 
 }  // namespace hands::tools

@@ -13,3 +13,16 @@ add_executable(test_learning test_learning.cpp)
 target_link_libraries(test_learning PRIVATE hands_tools_lib hands::core GTest::gtest_main hands_options)
 gtest_discover_tests(test_learning DISCOVERY_TIMEOUT 60
                      PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE LABELS learning)
+
+# Sweeps: expansion, refusals, the local backend on tiny runs (it starts the hands binary).
+hands_test(test_sweep SOURCES test_sweep.cpp LIBS hands_tools_lib)
+target_compile_definitions(test_sweep PRIVATE HANDS_BINARY="$<TARGET_FILE:hands>")
+add_dependencies(test_sweep hands)
+
+# A real one-node Slurm (munge, slurmctld, slurmd from slurm-wlm) running sweeps/tiny.toml as a
+# job array with a simulated preemption. Needs root; exit 77 = skipped.
+add_test(NAME slurm_sweep_preemption
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/test_slurm.sh $<TARGET_FILE:hands>
+                 ${PROJECT_SOURCE_DIR}/sweeps/tiny.toml)
+set_tests_properties(slurm_sweep_preemption PROPERTIES LABELS slurm TIMEOUT 300 SKIP_RETURN_CODE 77
+                     RUN_SERIAL TRUE)

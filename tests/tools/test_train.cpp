@@ -110,6 +110,29 @@ TEST(Train, RefusesCorruptOrTruncatedCheckpoints) {
   EXPECT_EQ(run({"resume=" + dir}), 0);
 }
 
+// A sweep re-runs what it finds, so a refused run must leave nothing: no run directory, no
+// replay file. (init= used to be checked after both were made, and the replay is GiBs at the
+// paper's sizes.)
+TEST(Train, RefusedRunLeavesNothingBehind) {
+  const std::string dir = fresh_dir("refused");
+  auto words = tiny(dir);
+  words.push_back("init=/nonexistent");
+  try {
+    run(words);
+    FAIL() << "init=/nonexistent was accepted";
+  } catch (const ArgError& e) {
+    EXPECT_EQ(e.key(), "init") << e.what();
+  }
+  EXPECT_FALSE(fs::exists(dir));
+  // An existing run directory (a sweep's, say) keeps what it had and gets no replay file.
+  fs::create_directories(dir);
+  write_file_atomic((fs::path(dir) / "attempts.log").string(), "start attempt=1\n");
+  EXPECT_THROW(run(words), ArgError);
+  EXPECT_TRUE(fs::exists(fs::path(dir) / "attempts.log"));
+  EXPECT_FALSE(fs::exists(fs::path(dir) / "replay.bin"));
+  EXPECT_FALSE(fs::exists(fs::path(dir) / "config.txt"));
+}
+
 TEST(Train, ResumeRefusesChangedKeys) {
   const std::string dir = fresh_dir("keys");
   ASSERT_EQ(run_halted(dir), 143);
