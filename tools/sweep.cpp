@@ -1,6 +1,7 @@
 #include "tools/sweep.hpp"
 
 #include <fcntl.h>
+#include <sys/file.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -9,7 +10,9 @@
 #include <chrono>
 #include <csignal>
 #include <cstdio>
+#include <cerrno>
 #include <cstdlib>
+#include <cstring>
 #include <ctime>
 #include <deque>
 #include <filesystem>
@@ -312,7 +315,7 @@ Args sweep_run_args(const SweepRun& run, const std::string& run_dir) {
 std::string sweep_json(const Sweep& sw) {
   ojson j;
   j["name"] = sw.name;
-  j["file"] = sw.file;
+  j["file"] = fs::absolute(sw.file).string();
   j["axes"] = sw.axes;
   j["seeds"] = sw.seeds;
   j["runs"] = ojson::array();
@@ -670,6 +673,11 @@ int run_slurm(const Sweep& sw, const fs::path& dir, const std::vector<int>& todo
     std::printf("%s\n# run table (%zu runs)\n%s", script.c_str(), todo.size(), run_table(sw, todo).c_str());
     return 0;
   }
+  std::string version;
+  if (run_command("sbatch --version", version) != 0) {
+    throw Error("backend=slurm needs sbatch, which does not run here (" + version.substr(0, version.find('\n')) +
+                "); dry_run=1 prints the script");
+  }
   prepare_dir(sw, dir);
   const fs::path path = dir / "sbatch.sh";
   write_file_atomic(path.string(), script);
@@ -797,6 +805,8 @@ Args sweep_task_args() {
                   ArgSpec::integer("threads", 0, 0, 1024, "worker threads (0 = SLURM_CPUS_PER_TASK, else all cores)"),
                   ArgSpec::integer("halt_at", 0, 0, int64_t{1} << 40,
                                    "checkpoint and stop at this frame, as a preemption would (tests)"),
+                  ArgSpec::integer("lock_wait", 60, 0, 86400,
+                                   "seconds to wait for another process running this run to end"),
               });
 }
 
@@ -817,6 +827,31 @@ int sweep_task(const Args& a) {
     return 0;
   }
   fs::create_directories(rd);
+  // One process per run at a time: a requeued Slurm task may start while the attempt it replaces
+  // still writes its checkpoint, or a local launcher may be pointed at a directory Slurm runs.
+  // The lock goes with the process (closed on exit, however it ends).
+  struct Fd {
+    int fd;
+    ~Fd() {
+      if (fd >= 0) ::close(fd);
+    }
+  } lock{::open((rd / "lock").c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644)};
+  if (lock.fd < 0) throw Error("cannot open " + (rd / "lock").string());
+  for (int64_t waited = 0;; ++waited) {
+    if (::flock(lock.fd, LOCK_EX | LOCK_NB) == 0) break;
+    if (errno != EWOULDBLOCK) {
+      std::printf("warning: no file locks on %s (%s); running unlocked\n", rd.c_str(), std::strerror(errno));
+      break;
+    }
+    if (waited >= a.get_int("lock_wait")) {
+      throw Error("run " + std::to_string(index) + " (" + rd.string() + ") is being run by another process");
+    }
+    std::this_thread::sleep_for(std::chrono::seconds(1));
+  }
+  if (fs::exists(rd / "DONE")) {  // finished while we waited
+    std::printf("run %lld of sweep %s is done; nothing to do\n", static_cast<long long>(index), sw.name.c_str());
+    return 0;
+  }
   const RunState before = read_run_state(rd);
   const int attempt = before.attempts + 1;
   const std::string restarts = env_or("SLURM_RESTART_COUNT", "0");

@@ -287,6 +287,37 @@ TEST(Sweep, SigtermCheckpointsEveryRunningRunAndStops) {
   EXPECT_EQ(count_lines_starting(s / "runs" / "0" / "attempts.log", "start "), 2);
 }
 
+TEST(Sweep, OneProcessPerRun) {
+  const fs::path dir = fresh("lock");
+  const fs::path s = dir / "s";
+  ASSERT_EQ(hands("sweep file=" + kTiny + " only=2 dir=" + s.string()).code, 0);  // makes the dir
+  fs::remove_all(s / "runs" / "0");
+  const pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    const std::string log = (dir / "task.out").string();
+    freopen(log.c_str(), "w", stdout);
+    freopen(log.c_str(), "a", stderr);
+    const std::string d = "dir=" + s.string();
+    execl(HANDS_BINARY, HANDS_BINARY, "sweep-task", d.c_str(), "index=0", "threads=1", nullptr);
+    _exit(127);
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  while (!fs::exists(s / "runs" / "0" / "attempts.log") &&
+         std::chrono::steady_clock::now() - t0 < std::chrono::seconds(60)) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  // While run 0 trains, a second process for it is refused and leaves its files alone.
+  const Result r = hands("sweep-task dir=" + s.string() + " index=0 lock_wait=0");
+  EXPECT_EQ(r.code, 1) << r.output;
+  EXPECT_NE(r.output.find("is being run by another process"), std::string::npos) << r.output;
+  int status = 0;
+  waitpid(pid, &status, 0);
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << read_file((dir / "task.out").string());
+  EXPECT_TRUE(fs::exists(s / "runs" / "0" / "DONE"));
+  EXPECT_EQ(count_lines_starting(s / "runs" / "0" / "attempts.log", "start "), 1);
+}
+
 TEST(Train, PhaseEtaUsesTheCurrentPhasesRate) {
   // Seed phase: only its own end, never a whole-run promise from the fast random-action rate.
   EXPECT_EQ(phase_eta(1000, 2000000, 4000, 1000.0), "seed phase ends in 3s, ETA ? (learning rate not measured yet)");
