@@ -1,1 +1,1 @@
-hands_test(test_core SOURCES test_rng.cpp test_args.cpp test_files.cpp test_plot.cpp test_threads.cpp LIBS hands::core)
+hands_test(test_core SOURCES test_rng.cpp test_args.cpp test_files.cpp test_plot.cpp test_threads.cpp test_progress.cpp LIBS hands::core)
