@@ -22,6 +22,9 @@ for c in munged mungekey slurmctld slurmd sbatch squeue scontrol scancel sinfo; 
   command -v "$c" > /dev/null || skip "$c is missing (bash tools/setup.sh installs slurm-wlm and munge)"
 done
 
+# Job steps run under slurmstepd, whose command line names no file of ours: note the ones that
+# exist before (another Slurm's), so that any new one left at the end is known to be ours.
+steps_before=" $( (pgrep -x slurmstepd || true) | tr '\n' ' ') "
 tmp=$(mktemp -d /tmp/hands_slurm.XXXXXX)
 chmod 0755 "$tmp"
 daemon_pids=()
@@ -63,6 +66,10 @@ cleanup() {
   done
   # Anything left that was started here (a job step, a hands process) names this directory.
   left=$(pgrep -f "$tmp" || true)
+  for pid in $(pgrep -x slurmstepd); do
+    case "$steps_before" in *" $pid "*) ;; *) left="$left $pid" ;; esac
+  done
+  left=$(echo $left)
   if [ -n "$left" ]; then
     echo "FAILED: processes left behind:"
     ps -o pid,ppid,cmd -p $left
