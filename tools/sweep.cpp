@@ -658,7 +658,17 @@ std::string run_table(const Sweep& sw, const std::vector<int>& todo) {
   return out;
 }
 
-int run_slurm(const Sweep& sw, const fs::path& dir, const std::vector<int>& todo, const Args& a) {
+int run_slurm(const Sweep& sw, const fs::path& dir, const std::vector<int>& selection, const Args& a) {
+  // Finished runs are not queued again (their task would only exit at once).
+  std::vector<int> todo;
+  for (int i : selection) {
+    if (!fs::exists(dir / "runs" / std::to_string(i) / "DONE")) todo.push_back(i);
+  }
+  if (todo.empty()) {
+    std::printf("hands sweep %s: all %zu runs are done in %s; nothing to submit\n", sw.name.c_str(), selection.size(),
+                dir.c_str());
+    return 0;
+  }
   std::string mem = a.get_string("mem");
   if (mem.empty()) {
     // The replay file (memory-mapped, so it counts against the job's memory as it fills) plus

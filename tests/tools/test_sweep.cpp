@@ -210,6 +210,10 @@ TEST(Sweep, LocalRunsWriteDoneSkipFinishedAndResumeInterrupted) {
   ASSERT_EQ(r.code, 0) << r.output;
   EXPECT_NE(r.output.find("2 already done, 0 to run"), std::string::npos) << r.output;
   EXPECT_EQ(count_lines_starting(a / "runs" / "0" / "attempts.log", "start "), 1);
+  // An array for this directory queues only the runs without DONE.
+  r = hands("sweep file=" + kTiny + " backend=slurm dry_run=1 jobs=2 dir=" + a.string());
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("#SBATCH --array=1,3%2\n"), std::string::npos) << r.output;
 
   // Sweep b: run 0 interrupted at frame 400 (as a preemption: checkpoint, exit 143), then the
   // sweep resumes it; its evaluations match sweep a's uninterrupted run 0 exactly.
