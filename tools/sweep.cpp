@@ -432,9 +432,12 @@ RunState read_run_state(const fs::path& run_dir) {
   }
   if (last.rfind("start ", 0) == 0) s.state = "running";
   if (last.rfind("end ", 0) == 0) {
-    s.state = "stopped";
     const size_t at = last.find("code=");
     if (at != std::string::npos) s.last_code = last.substr(at + 5, last.find(' ', at) - at - 5);
+    // 130/143/138: stopped by a signal after its checkpoint; anything else ended it badly.
+    s.state = s.last_code == "130" || s.last_code == "143" || s.last_code == "138" || s.last_code == "0"
+                  ? "stopped"
+                  : "failed";
   }
   if (fs::exists(run_dir / "FAILED")) s.state = "failed";
   if (fs::exists(run_dir / "DONE")) s.state = "done";
@@ -576,6 +579,12 @@ int run_local(const Sweep& sw, const fs::path& dir, const std::vector<int>& todo
       running.erase(pid);
       const int code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
       const std::string log = "logs/local_" + std::to_string(i) + ".out";
+      // A run killed before it could say so (SIGKILL, a crash) would look running forever.
+      const fs::path rd = dir / "runs" / std::to_string(i);
+      if (read_run_state(rd).state == "running") {
+        append_line(rd / "attempts.log", "end attempt=" + std::to_string(read_run_state(rd).attempts) + " time=" +
+                                             utc_now() + " code=" + std::to_string(code) + " by=launcher");
+      }
       if (code == 0 && fs::exists(dir / "runs" / std::to_string(i) / "DONE")) {
         ++done;
         event("run " + std::to_string(i) + " done");

@@ -322,6 +322,43 @@ TEST(Sweep, OneProcessPerRun) {
   EXPECT_EQ(count_lines_starting(s / "runs" / "0" / "attempts.log", "start "), 1);
 }
 
+TEST(Sweep, ARunKilledWithoutWarningIsMarkedAndRetried) {
+  const fs::path dir = fresh("killed");
+  const fs::path s = dir / "s";
+  const pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    const std::string log = (dir / "sweep.out").string();
+    freopen(log.c_str(), "w", stdout);
+    freopen(log.c_str(), "a", stderr);
+    const std::string file = "file=" + kTiny, d = "dir=" + s.string();
+    execl(HANDS_BINARY, HANDS_BINARY, "sweep", file.c_str(), d.c_str(), "jobs=1", "only=0,2", nullptr);
+    _exit(127);
+  }
+  // SIGKILL run 0's process (the pid its attempts.log names) as the OOM killer would.
+  const fs::path attempts = s / "runs" / "0" / "attempts.log";
+  const auto t0 = std::chrono::steady_clock::now();
+  std::string text;
+  while (text.find(" pid=") == std::string::npos && std::chrono::steady_clock::now() - t0 < std::chrono::seconds(60)) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    text = fs::exists(attempts) ? read_file(attempts.string()) : "";
+  }
+  const size_t at = text.find(" pid=");
+  ASSERT_NE(at, std::string::npos);
+  kill(std::atoi(text.c_str() + at + 5), SIGKILL);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 1) << read_file((dir / "sweep.out").string());
+  EXPECT_NE(read_file(attempts.string()).find("code=137 by=launcher"), std::string::npos) << read_file(attempts.string());
+  EXPECT_TRUE(fs::exists(s / "runs" / "2" / "DONE"));  // the others went on
+  const Result st = hands("sweep status dir=" + s.string());
+  EXPECT_NE(st.output.find("    0  failed"), std::string::npos) << st.output;
+  // The next launch runs it again.
+  const Result r = hands("sweep file=" + kTiny + " jobs=1 only=0,2 dir=" + s.string());
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_TRUE(fs::exists(s / "runs" / "0" / "DONE"));
+}
+
 TEST(Train, PhaseEtaUsesTheCurrentPhasesRate) {
   // Seed phase: only its own end, never a whole-run promise from the fast random-action rate.
   EXPECT_EQ(phase_eta(1000, 2000000, 4000, 1000.0), "seed phase ends in 3s, ETA ? (learning rate not measured yet)");
