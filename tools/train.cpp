@@ -52,7 +52,7 @@ std::vector<std::string> split_lines(const std::string& text) {
 
 // Keys that may differ between a run and its resumption (they do not change what is computed).
 bool resumable_key(const std::string& k) {
-  return k == "frames" || k == "threads" || k == "resume" || k == "halt_at";
+  return k == "frames" || k == "threads" || k == "resume" || k == "halt_at" || k == "halt_in_eval";
 }
 
 // The stacked observation of n envs for act(): frame pointers and proprioception stacks, kept
@@ -120,7 +120,8 @@ class Trainer {
   int run();
 
  private:
-  void evaluate();
+  bool evaluate();
+  int stop(const char* where);
   void save_checkpoint();
   void load_checkpoint();
   void act(float* actions);
@@ -133,6 +134,7 @@ class Trainer {
   int n_ = 0, a_dim_ = 0, p_dim_ = 0, stack_ = 3, size_ = 84;
   int64_t total_frames_ = 0, seed_steps_ = 0, update_every_ = 2, eval_every_ = 0, ckpt_every_ = 0;
   int64_t halt_at_ = 0;
+  bool halt_in_eval_ = false;
   std::unique_ptr<ThreadLimit> threads_;
   std::unique_ptr<envs::Batch> batch_, eval_train_, eval_test_;
   std::unique_ptr<render::Atlas> atlas_, eval_atlas_;
@@ -194,6 +196,8 @@ Args train_args() {
       ArgSpec::string("init", "", "start from the parameters in this `hands export` directory"),
       ArgSpec::integer("halt_at", 0, 0, int64_t{1} << 40,
                        "checkpoint and stop at this frame, as a preempted job would (0: never)"),
+      ArgSpec::boolean("halt_in_eval", false,
+                       "with halt_at: stop halfway through the evaluation due at that frame instead"),
       split_key(),
       threads_key(),
   };
@@ -215,13 +219,14 @@ Trainer::Trainer(const Args& given) : args_(given) {
     for (const auto& w : words) {
       const std::string key = w.substr(0, w.find('='));
       // A halt is a one-off event of the session that asked for it, never inherited.
-      if (key == "halt_at") continue;
+      if (key == "halt_at" || key == "halt_in_eval") continue;
       if (!(resumable_key(key) && given.given(key))) kept.push_back(w);
     }
     saved.parse(kept);
     for (const std::string key : {"frames", "threads", "halt_at"}) {
       if (given.given(key)) saved.set(key, std::to_string(given.get_int(key)));
     }
+    if (given.given("halt_in_eval")) saved.set("halt_in_eval", given.get_bool("halt_in_eval") ? "true" : "false");
     // Any other key given with the resumption must agree with the run's own (resolved) value.
     for (const std::string& line : split_lines(given.resolved())) {
       const std::string key = line.substr(0, line.find('='));
@@ -250,6 +255,7 @@ Trainer::Trainer(const Args& given) : args_(given) {
   eval_every_ = a.get_int("eval_every");
   ckpt_every_ = a.get_int("checkpoint_every");
   halt_at_ = a.get_int("halt_at");
+  halt_in_eval_ = a.get_bool("halt_in_eval");
   const uint64_t seed = static_cast<uint64_t>(a.get_int("seed"));
 
   envs::BatchConfig bc;
@@ -393,8 +399,12 @@ void Trainer::act(float* actions) {
               static_cast<uint64_t>(loop_.iteration));
 }
 
-// 20 fixed train and 20 fixed test layouts, one episode each, acting with the mean.
-void Trainer::evaluate() {
+// 20 fixed train and 20 fixed test layouts, one episode each, acting with the mean. A stop
+// signal (or halt_in_eval) abandons it before anything is written and returns false: the run
+// checkpoints at once (a Slurm KillWait is 30 s; an evaluation at the paper's sizes takes longer
+// on a busy node) and redoes the whole evaluation when it resumes, with the same results, since
+// it depends only on the agent's parameters and the evaluation count.
+bool Trainer::evaluate() {
   const int ev = eval_train_->size(), c = agent_->num_cameras();
   eval_train_->reset_all();
   eval_test_->reset_all();
@@ -415,7 +425,9 @@ void Trainer::evaluate() {
   std::vector<double> reward(2 * ev, 0.0);
   std::vector<int> first_success(2 * ev, -1);
   const int steps = eval_train_->config().episode_steps;
+  const bool halt_here = halt_in_eval_ && halt_at_ > 0 && loop_.agent_steps * kActionRepeat >= halt_at_;
   for (int t = 0; t < steps; ++t) {
+    if (g_signal != 0 || (halt_here && t == steps / 2)) return false;
     agent_->act(actions_.data(), stacks.ptrs.data(), stacks.proprio.data(), 2 * ev,
                 loop_.agent_steps, true, (uint64_t{1} << 40) + uint64_t(loop_.evals) * 100000 + t);
     eval_train_->step(actions_.data());
@@ -442,6 +454,15 @@ void Trainer::evaluate() {
                   double(loop_.episodes), succ[0] / ev, succ[1] / ev, rew[0] / ev, rew[1] / ev});
   plot_curves(dir_, args_.get_string("task") + " " + args_.get_string("agent") + " seed " +
                         std::to_string(args_.get_int("seed")));
+  return true;
+}
+
+// Checkpoint and stop, as on a signal (or halt_at); returns the exit code.
+int Trainer::stop(const char* where) {
+  save_checkpoint();
+  std::printf("stopped at %lld frames%s: checkpoint written, resume with hands train resume=%s\n",
+              static_cast<long long>(loop_.agent_steps * kActionRepeat), where, dir_.c_str());
+  return stop_code(g_signal != 0 ? int(g_signal) : SIGTERM);
 }
 
 std::string Trainer::progress_line(double fps, double ups) const {
@@ -507,7 +528,11 @@ int Trainer::run() {
     fps = double(cur.frames - old.frames) / dt;
     ups = double(cur.updates - old.updates) / dt;
   };
-  int exit_code = 0;
+  // A stop during an evaluation left it undone (next_eval not passed): do it first, where it was due.
+  if (loop_.agent_steps * kActionRepeat >= loop_.next_eval && loop_.agent_steps * kActionRepeat < total_frames_) {
+    if (!evaluate()) return stop(" (in an evaluation)");
+    loop_.next_eval += eval_every_ > 0 ? eval_every_ : total_frames_;
+  }
   while (loop_.agent_steps * kActionRepeat < total_frames_) {
     act(actions_.data());
     batch_->step(actions_.data());
@@ -537,8 +562,8 @@ int Trainer::run() {
     rates(fps, ups);
     if (!window_reward_.empty()) log_train(fps, ups);
     const int64_t frames = loop_.agent_steps * kActionRepeat;
-    if (frames >= loop_.next_eval) {
-      evaluate();
+    // An abandoned evaluation (a stop signal, halt_in_eval) falls through to the checkpoint below.
+    if (frames >= loop_.next_eval && evaluate()) {
       loop_.next_eval += eval_every_ > 0 ? eval_every_ : total_frames_;
       progress.update(progress_line(fps, ups), true);
     }
@@ -546,20 +571,20 @@ int Trainer::run() {
     const bool halt = halt_at_ > 0 && frames >= halt_at_;
     if (frames >= loop_.next_ckpt || g_signal != 0 || halt) {
       while (loop_.next_ckpt <= frames) loop_.next_ckpt += ckpt_every_ > 0 ? ckpt_every_ : INT64_MAX / 2;
-      save_checkpoint();
       if (g_signal != 0 || halt) {
-        exit_code = stop_code(g_signal != 0 ? int(g_signal) : SIGTERM);
         progress.finish();
-        std::printf("stopped at %lld frames: checkpoint written, resume with hands train resume=%s\n",
-                    static_cast<long long>(frames), dir_.c_str());
-        return exit_code;
+        return stop("");
       }
+      save_checkpoint();
     }
   }
   // The last evaluation covers the final frames unless one just ran.
   if (loop_.evals == 0 || loop_.next_eval - (eval_every_ > 0 ? eval_every_ : total_frames_) <
                               loop_.agent_steps * kActionRepeat) {
-    evaluate();
+    if (!evaluate()) {
+      progress.finish();
+      return stop(" (in the last evaluation)");
+    }
   }
   save_checkpoint();
   double fps = 0, ups = 0;

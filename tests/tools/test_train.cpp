@@ -76,6 +76,29 @@ TEST(Train, WritesLogsAndResumesExactly) {
   EXPECT_TRUE(fs::exists(fs::path(straight) / "learning_curves.png"));
 }
 
+// A stop that arrives during an evaluation abandons it (checkpoint at once, within a Slurm
+// KillWait) and the resumed run redoes it: same logs, same parameters as a run never stopped.
+TEST(Train, StopDuringAnEvaluationRedoesIt) {
+  const std::string straight = fresh_dir("eval_straight");
+  ASSERT_EQ(run(tiny(straight)), 0);
+  for (const std::string halt : {"240", "480"}) {  // an evaluation mid-run, and the last one
+    const std::string dir = fresh_dir("eval_halted_" + halt);
+    auto words = tiny(dir);
+    words.push_back("halt_at=" + halt);
+    words.push_back("halt_in_eval=1");
+    EXPECT_EQ(run(words), 143);
+    const std::string partial = read_file((fs::path(dir) / "eval.csv").string());
+    EXPECT_EQ(std::count(partial.begin(), partial.end(), '\n'), halt == "240" ? 1 : 2) << partial;
+    ASSERT_EQ(run({"resume=" + dir}), 0);
+    EXPECT_EQ(read_file((fs::path(straight) / "eval.csv").string()), read_file((fs::path(dir) / "eval.csv").string()))
+        << halt;
+    EXPECT_EQ(read_file((fs::path(straight) / "eval_episodes.csv").string()),
+              read_file((fs::path(dir) / "eval_episodes.csv").string()))
+        << halt;
+    EXPECT_EQ(agent_params(straight), agent_params(dir)) << halt;
+  }
+}
+
 TEST(Train, SameResultsForOneAndTwoThreads) {
   const std::string one = fresh_dir("t1"), two = fresh_dir("t2");
   auto a = tiny(one), b = tiny(two);
