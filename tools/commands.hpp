@@ -25,5 +25,8 @@ Command command_expert();
 Command command_export();
 Command command_plot();
 Command command_report();
+Command command_sweep();
+Command command_sweep_status();
+Command command_sweep_task();
 
 }  // namespace hands::tools

@@ -33,6 +33,9 @@ namespace {
 volatile std::sig_atomic_t g_signal = 0;
 void on_signal(int sig) { g_signal = sig; }
 
+// The exit code of a run stopped by `sig` after its checkpoint (the shell's 128 + signal).
+int stop_code(int sig) { return 128 + sig; }
+
 constexpr int kActionRepeat = 2;
 
 // The non-empty lines of a config text ("key=value" per line).
@@ -49,7 +52,7 @@ std::vector<std::string> split_lines(const std::string& text) {
 
 // Keys that may differ between a run and its resumption (they do not change what is computed).
 bool resumable_key(const std::string& k) {
-  return k == "frames" || k == "threads" || k == "resume" || k == "halt_at";
+  return k == "frames" || k == "threads" || k == "resume" || k == "halt_at" || k == "halt_in_eval";
 }
 
 // The stacked observation of n envs for act(): frame pointers and proprioception stacks, kept
@@ -106,13 +109,21 @@ void plot_curves(const std::string& dir, const std::string& title) {
   write_line_plot((fs::path(dir) / "learning_curves.png").string(), spec, series);
 }
 
+int64_t replay_steps(const Args& a) {
+  const int64_t given = a.get_int("replay_capacity");
+  if (given > 0) return given;
+  const std::string& task = a.get_string("task");
+  return (task == "handle-press-side" || task == "button-press" || task == "reach-hard") ? 100000 : 400000;
+}
+
 class Trainer {
  public:
   explicit Trainer(const Args& args);
   int run();
 
  private:
-  void evaluate();
+  bool evaluate();
+  int stop(const char* where);
   void save_checkpoint();
   void load_checkpoint();
   void act(float* actions);
@@ -125,6 +136,7 @@ class Trainer {
   int n_ = 0, a_dim_ = 0, p_dim_ = 0, stack_ = 3, size_ = 84;
   int64_t total_frames_ = 0, seed_steps_ = 0, update_every_ = 2, eval_every_ = 0, ckpt_every_ = 0;
   int64_t halt_at_ = 0;
+  bool halt_in_eval_ = false;
   std::unique_ptr<ThreadLimit> threads_;
   std::unique_ptr<envs::Batch> batch_, eval_train_, eval_test_;
   std::unique_ptr<render::Atlas> atlas_, eval_atlas_;
@@ -186,6 +198,8 @@ Args train_args() {
       ArgSpec::string("init", "", "start from the parameters in this `hands export` directory"),
       ArgSpec::integer("halt_at", 0, 0, int64_t{1} << 40,
                        "checkpoint and stop at this frame, as a preempted job would (0: never)"),
+      ArgSpec::boolean("halt_in_eval", false,
+                       "with halt_at: stop halfway through the evaluation due at that frame instead"),
       split_key(),
       threads_key(),
   };
@@ -207,13 +221,14 @@ Trainer::Trainer(const Args& given) : args_(given) {
     for (const auto& w : words) {
       const std::string key = w.substr(0, w.find('='));
       // A halt is a one-off event of the session that asked for it, never inherited.
-      if (key == "halt_at") continue;
+      if (key == "halt_at" || key == "halt_in_eval") continue;
       if (!(resumable_key(key) && given.given(key))) kept.push_back(w);
     }
     saved.parse(kept);
     for (const std::string key : {"frames", "threads", "halt_at"}) {
       if (given.given(key)) saved.set(key, std::to_string(given.get_int(key)));
     }
+    if (given.given("halt_in_eval")) saved.set("halt_in_eval", given.get_bool("halt_in_eval") ? "true" : "false");
     // Any other key given with the resumption must agree with the run's own (resolved) value.
     for (const std::string& line : split_lines(given.resolved())) {
       const std::string key = line.substr(0, line.find('='));
@@ -229,15 +244,11 @@ Trainer::Trainer(const Args& given) : args_(given) {
   threads_ = std::make_unique<ThreadLimit>(static_cast<int>(a.get_int("threads")));
   const std::string task = a.get_string("task"), agent_name = a.get_string("agent");
   // Checked before anything is written.
-  if (a.get_string("precision") == "bf16" && !kernels::bf16_supported(kernels::table())) {
-    throw ArgError("precision", std::string("bf16 needs AVX512-BF16 or AMX; the ") +
-                                    kernels::table().name + " kernels this process uses have no bf16 path");
-  }
+  check_train_args(a);
   if (dir_.empty()) {
     dir_ = a.get_string("run_dir");
     if (dir_.empty()) dir_ = "runs/" + task + "/" + agent_name + "/seed" + std::to_string(a.get_int("seed"));
   }
-  fs::create_directories(dir_);
   n_ = static_cast<int>(a.get_int("envs"));
   size_ = static_cast<int>(a.get_int("size"));
   total_frames_ = a.get_int("frames");
@@ -246,6 +257,7 @@ Trainer::Trainer(const Args& given) : args_(given) {
   eval_every_ = a.get_int("eval_every");
   ckpt_every_ = a.get_int("checkpoint_every");
   halt_at_ = a.get_int("halt_at");
+  halt_in_eval_ = a.get_bool("halt_in_eval");
   const uint64_t seed = static_cast<uint64_t>(a.get_int("seed"));
 
   envs::BatchConfig bc;
@@ -279,20 +291,6 @@ Trainer::Trainer(const Args& given) : args_(given) {
   eval_test_ = std::make_unique<envs::Batch>(ec);
   if (!cams.empty()) eval_atlas_ = std::make_unique<render::Atlas>(batch_->model(), 2 * ev, cams, rc);
 
-  learn::ReplayConfig replay_cfg;
-  replay_cfg.capacity = a.get_int("replay_capacity");
-  if (replay_cfg.capacity == 0) {
-    replay_cfg.capacity = (task == "handle-press-side" || task == "button-press" || task == "reach-hard") ? 100000 : 400000;
-  }
-  replay_cfg.num_envs = n_;
-  replay_cfg.cameras = static_cast<int>(cams.size());
-  replay_cfg.height = replay_cfg.width = size_;
-  replay_cfg.proprio_dim = p_dim_;
-  replay_cfg.action_dim = a_dim_;
-  std::printf("%s\n", learn::replay_budget(replay_cfg, dir_).c_str());
-  const bool resuming = !a.get_string("resume").empty();
-  replay_ = std::make_unique<learn::Replay>(replay_cfg, (fs::path(dir_) / "replay.bin").string(), resuming);
-
   learn::AgentConfig ac;
   ac.spec = spec;
   ac.height = ac.width = size_;
@@ -311,6 +309,31 @@ Trainer::Trainer(const Args& given) : args_(given) {
   if (!a.get_string("init").empty() && a.get_string("resume").empty()) {
     import_agent(*agent_, a.get_string("init"));
     std::printf("initialised the agent from %s\n", a.get_string("init").c_str());
+  }
+
+  // Everything above only reads; from here on the run directory is written. A sweep re-runs what
+  // it finds, so a fresh run refused below (no room for the replay file, say) leaves no directory.
+  const bool resuming = !a.get_string("resume").empty();
+  const bool made_dir = !resuming && !fs::exists(dir_);
+  try {
+    fs::create_directories(dir_);
+    learn::ReplayConfig replay_cfg;
+    replay_cfg.capacity = replay_steps(a);
+    replay_cfg.num_envs = n_;
+    replay_cfg.cameras = static_cast<int>(cams.size());
+    replay_cfg.height = replay_cfg.width = size_;
+    replay_cfg.proprio_dim = p_dim_;
+    replay_cfg.action_dim = a_dim_;
+    std::printf("%s\n", learn::replay_budget(replay_cfg, dir_).c_str());
+    replay_ = std::make_unique<learn::Replay>(replay_cfg, (fs::path(dir_) / "replay.bin").string(), resuming);
+  } catch (...) {
+    replay_.reset();
+    if (made_dir) {
+      fs::remove_all(dir_);
+    } else if (!resuming) {
+      fs::remove(fs::path(dir_) / "replay.bin");
+    }
+    throw;
   }
 
   act_rng_.reseed(seed, 0x41435400ull);
@@ -378,8 +401,12 @@ void Trainer::act(float* actions) {
               static_cast<uint64_t>(loop_.iteration));
 }
 
-// 20 fixed train and 20 fixed test layouts, one episode each, acting with the mean.
-void Trainer::evaluate() {
+// 20 fixed train and 20 fixed test layouts, one episode each, acting with the mean. A stop
+// signal (or halt_in_eval) abandons it before anything is written and returns false: the run
+// checkpoints at once (a Slurm KillWait is 30 s; an evaluation at the paper's sizes takes longer
+// on a busy node) and redoes the whole evaluation when it resumes, with the same results, since
+// it depends only on the agent's parameters and the evaluation count.
+bool Trainer::evaluate() {
   const int ev = eval_train_->size(), c = agent_->num_cameras();
   eval_train_->reset_all();
   eval_test_->reset_all();
@@ -400,7 +427,9 @@ void Trainer::evaluate() {
   std::vector<double> reward(2 * ev, 0.0);
   std::vector<int> first_success(2 * ev, -1);
   const int steps = eval_train_->config().episode_steps;
+  const bool halt_here = halt_in_eval_ && halt_at_ > 0 && loop_.agent_steps * kActionRepeat >= halt_at_;
   for (int t = 0; t < steps; ++t) {
+    if (g_signal != 0 || (halt_here && t == steps / 2)) return false;
     agent_->act(actions_.data(), stacks.ptrs.data(), stacks.proprio.data(), 2 * ev,
                 loop_.agent_steps, true, (uint64_t{1} << 40) + uint64_t(loop_.evals) * 100000 + t);
     eval_train_->step(actions_.data());
@@ -427,19 +456,27 @@ void Trainer::evaluate() {
                   double(loop_.episodes), succ[0] / ev, succ[1] / ev, rew[0] / ev, rew[1] / ev});
   plot_curves(dir_, args_.get_string("task") + " " + args_.get_string("agent") + " seed " +
                         std::to_string(args_.get_int("seed")));
+  return true;
+}
+
+// Checkpoint and stop, as on a signal (or halt_at); returns the exit code.
+int Trainer::stop(const char* where) {
+  save_checkpoint();
+  std::printf("stopped at %lld frames%s: checkpoint written, resume with hands train resume=%s\n",
+              static_cast<long long>(loop_.agent_steps * kActionRepeat), where, dir_.c_str());
+  return stop_code(g_signal != 0 ? int(g_signal) : SIGTERM);
 }
 
 std::string Trainer::progress_line(double fps, double ups) const {
   const double frames = double(loop_.agent_steps * kActionRepeat);
-  const double left = double(total_frames_) - frames;
   auto pct = [](double v) { return v < 0 ? std::string("-") : std::to_string(int(100 * v + 0.5)) + "%"; };
   char buf[256];
   std::snprintf(buf, sizeof(buf),
-                "frames %s/%s | %.0f FPS | %.2f updates/s | train %s | eval train %s test %s | ETA %s",
+                "frames %s/%s | %.0f FPS | %.2f updates/s | train %s | eval train %s test %s | %s",
                 format_count(frames).c_str(), format_count(double(total_frames_)).c_str(), fps, ups,
                 pct(loop_.last_train_success).c_str(), pct(loop_.last_train_eval).c_str(),
                 pct(loop_.last_test_success).c_str(),
-                fps > 0 ? format_duration(left / fps).c_str() : "?");
+                phase_eta(int64_t(frames), total_frames_, seed_steps_ * kActionRepeat, fps).c_str());
   return buf;
 }
 
@@ -461,36 +498,43 @@ void Trainer::log_train(double fps, double ups) {
 }
 
 int Trainer::run() {
-  g_signal = 0;
-  std::signal(SIGINT, on_signal);
-  std::signal(SIGTERM, on_signal);
   std::printf("hands train: %s, agent %s, seed %lld, %d envs, %lld frames -> %s\n",
               args_.get_string("task").c_str(), args_.get_string("agent").c_str(),
               static_cast<long long>(args_.get_int("seed")), n_,
               static_cast<long long>(total_frames_), dir_.c_str());
   std::fflush(stdout);
-  Progress progress(1.0);
+  Progress progress(1.0, stderr, 60.0);
   Stopwatch clock;
   const double elapsed0 = loop_.elapsed;
   const int64_t frames0 = loop_.agent_steps * kActionRepeat, updates0 = loop_.updates;
-  // Rates over the last ~30 s (the seed phase runs far faster than learning, so a whole-run
-  // average would promise too early an end), sampled once a second.
+  // Rates of the current phase only (the seed phase runs ~100x faster than learning, so an
+  // average over both would promise too early an end), over its last ~5 minutes (long enough to
+  // include the evaluations' cost), sampled once a second.
   struct Sample {
     double t;
     int64_t frames, updates;
   };
   std::deque<Sample> window{{0.0, frames0, updates0}};
+  bool learning = loop_.agent_steps >= seed_steps_;
   auto rates = [&](double& fps, double& ups) {
     const double now = clock.seconds();
     const Sample cur{now, loop_.agent_steps * kActionRepeat, loop_.updates};
+    if (!learning && loop_.agent_steps >= seed_steps_) {  // the learning phase starts: new window
+      learning = true;
+      window.assign(1, cur);
+    }
     if (now - window.back().t >= 1.0) window.push_back(cur);
-    while (window.size() > 2 && now - window[1].t >= 30.0) window.pop_front();
+    while (window.size() > 2 && now - window[1].t >= 300.0) window.pop_front();
     const Sample& old = window.front();
     const double dt = std::max(1e-9, now - old.t);
     fps = double(cur.frames - old.frames) / dt;
     ups = double(cur.updates - old.updates) / dt;
   };
-  int exit_code = 0;
+  // A stop during an evaluation left it undone (next_eval not passed): do it first, where it was due.
+  if (loop_.agent_steps * kActionRepeat >= loop_.next_eval && loop_.agent_steps * kActionRepeat < total_frames_) {
+    if (!evaluate()) return stop(" (in an evaluation)");
+    loop_.next_eval += eval_every_ > 0 ? eval_every_ : total_frames_;
+  }
   while (loop_.agent_steps * kActionRepeat < total_frames_) {
     act(actions_.data());
     batch_->step(actions_.data());
@@ -520,8 +564,8 @@ int Trainer::run() {
     rates(fps, ups);
     if (!window_reward_.empty()) log_train(fps, ups);
     const int64_t frames = loop_.agent_steps * kActionRepeat;
-    if (frames >= loop_.next_eval) {
-      evaluate();
+    // An abandoned evaluation (a stop signal, halt_in_eval) falls through to the checkpoint below.
+    if (frames >= loop_.next_eval && evaluate()) {
       loop_.next_eval += eval_every_ > 0 ? eval_every_ : total_frames_;
       progress.update(progress_line(fps, ups), true);
     }
@@ -529,20 +573,20 @@ int Trainer::run() {
     const bool halt = halt_at_ > 0 && frames >= halt_at_;
     if (frames >= loop_.next_ckpt || g_signal != 0 || halt) {
       while (loop_.next_ckpt <= frames) loop_.next_ckpt += ckpt_every_ > 0 ? ckpt_every_ : INT64_MAX / 2;
-      save_checkpoint();
       if (g_signal != 0 || halt) {
-        exit_code = g_signal == SIGINT ? 130 : 143;
         progress.finish();
-        std::printf("stopped at %lld frames: checkpoint written, resume with hands train resume=%s\n",
-                    static_cast<long long>(frames), dir_.c_str());
-        return exit_code;
+        return stop("");
       }
+      save_checkpoint();
     }
   }
   // The last evaluation covers the final frames unless one just ran.
   if (loop_.evals == 0 || loop_.next_eval - (eval_every_ > 0 ? eval_every_ : total_frames_) <
                               loop_.agent_steps * kActionRepeat) {
-    evaluate();
+    if (!evaluate()) {
+      progress.finish();
+      return stop(" (in the last evaluation)");
+    }
   }
   save_checkpoint();
   double fps = 0, ups = 0;
@@ -646,8 +690,49 @@ void Trainer::load_checkpoint() {
 }
 
 int train(const Args& args) {
+  // Installed before the (seconds-long) setup, so that a stop signal arriving then is remembered
+  // and honoured at the first step instead of killing the process (USR1's default action).
+  g_signal = 0;
+  std::signal(SIGINT, on_signal);
+  std::signal(SIGTERM, on_signal);
+  std::signal(SIGUSR1, on_signal);
   Trainer trainer(args);
   return trainer.run();
+}
+
+void check_train_args(const Args& a) {
+  if (a.get_string("precision") == "bf16" && !kernels::bf16_supported(kernels::table())) {
+    throw ArgError("precision", std::string("bf16 needs AVX512-BF16 or AMX; the ") +
+                                    kernels::table().name + " kernels this process uses have no bf16 path");
+  }
+  if (!a.get_string("init").empty() && a.get_string("resume").empty()) {
+    const fs::path manifest = fs::path(a.get_string("init")) / "manifest.json";
+    if (!fs::is_regular_file(manifest)) {
+      throw ArgError("init", "no `hands export` directory at " + a.get_string("init") + " (" +
+                                 manifest.string() + " is missing)");
+    }
+  }
+}
+
+std::string phase_eta(int64_t frames, int64_t total_frames, int64_t seed_frames, double fps) {
+  if (!(fps > 0)) return "ETA ?";
+  if (frames < seed_frames && seed_frames < total_frames) {
+    return "seed phase ends in " + format_duration(double(seed_frames - frames) / fps) +
+           ", ETA ? (learning rate not measured yet)";
+  }
+  return "ETA " + format_duration(double(std::max<int64_t>(0, total_frames - frames)) / fps);
+}
+
+uint64_t train_memory_bytes(const Args& a) {
+  learn::ReplayConfig rc;
+  rc.capacity = replay_steps(a);
+  rc.num_envs = static_cast<int>(a.get_int("envs"));
+  rc.cameras = static_cast<int>(learn::agent_preset(a.get_string("agent"), learn::task_regularisers(a.get_string("task")))
+                                    .cameras.size());
+  rc.height = rc.width = static_cast<int>(a.get_int("size"));
+  rc.proprio_dim = 16;  // upper bounds; the frames dominate
+  rc.action_dim = 5;
+  return learn::Replay::file_bytes(rc);
 }
 
 }  // namespace hands::tools

@@ -85,6 +85,29 @@ TEST(Train, WritesLogsAndResumesExactly) {
   EXPECT_EQ(be32(20), 450u);
 }
 
+// A stop that arrives during an evaluation abandons it (checkpoint at once, within a Slurm
+// KillWait) and the resumed run redoes it: same logs, same parameters as a run never stopped.
+TEST(Train, StopDuringAnEvaluationRedoesIt) {
+  const std::string straight = fresh_dir("eval_straight");
+  ASSERT_EQ(run(tiny(straight)), 0);
+  for (const std::string halt : {"240", "480"}) {  // an evaluation mid-run, and the last one
+    const std::string dir = fresh_dir("eval_halted_" + halt);
+    auto words = tiny(dir);
+    words.push_back("halt_at=" + halt);
+    words.push_back("halt_in_eval=1");
+    EXPECT_EQ(run(words), 143);
+    const std::string partial = read_file((fs::path(dir) / "eval.csv").string());
+    EXPECT_EQ(std::count(partial.begin(), partial.end(), '\n'), halt == "240" ? 1 : 2) << partial;
+    ASSERT_EQ(run({"resume=" + dir}), 0);
+    EXPECT_EQ(read_file((fs::path(straight) / "eval.csv").string()), read_file((fs::path(dir) / "eval.csv").string()))
+        << halt;
+    EXPECT_EQ(read_file((fs::path(straight) / "eval_episodes.csv").string()),
+              read_file((fs::path(dir) / "eval_episodes.csv").string()))
+        << halt;
+    EXPECT_EQ(agent_params(straight), agent_params(dir)) << halt;
+  }
+}
+
 TEST(Train, SameResultsForOneAndTwoThreads) {
   const std::string one = fresh_dir("t1"), two = fresh_dir("t2");
   auto a = tiny(one), b = tiny(two);
@@ -117,6 +140,29 @@ TEST(Train, RefusesCorruptOrTruncatedCheckpoints) {
   // The intact checkpoint still resumes.
   write_file_atomic(ck.string(), good);
   EXPECT_EQ(run({"resume=" + dir}), 0);
+}
+
+// A sweep re-runs what it finds, so a refused run must leave nothing: no run directory, no
+// replay file. (init= used to be checked after both were made, and the replay is GiBs at the
+// paper's sizes.)
+TEST(Train, RefusedRunLeavesNothingBehind) {
+  const std::string dir = fresh_dir("refused");
+  auto words = tiny(dir);
+  words.push_back("init=/nonexistent");
+  try {
+    run(words);
+    FAIL() << "init=/nonexistent was accepted";
+  } catch (const ArgError& e) {
+    EXPECT_EQ(e.key(), "init") << e.what();
+  }
+  EXPECT_FALSE(fs::exists(dir));
+  // An existing run directory (a sweep's, say) keeps what it had and gets no replay file.
+  fs::create_directories(dir);
+  write_file_atomic((fs::path(dir) / "attempts.log").string(), "start attempt=1\n");
+  EXPECT_THROW(run(words), ArgError);
+  EXPECT_TRUE(fs::exists(fs::path(dir) / "attempts.log"));
+  EXPECT_FALSE(fs::exists(fs::path(dir) / "replay.bin"));
+  EXPECT_FALSE(fs::exists(fs::path(dir) / "config.txt"));
 }
 
 TEST(Train, ResumeRefusesChangedKeys) {
