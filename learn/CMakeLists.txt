@@ -8,6 +8,7 @@ add_library(hands_learn
   kernels/avx512bf16.cpp
   kernels/amx.cpp
   kernels/conv.cpp
+  kernels/winograd.cpp
   kernels/linear.cpp
   kernels/elementwise.cpp
   kernels/optim.cpp

@@ -62,6 +62,7 @@ struct Avx2 {
 }  // namespace hands::kernels
 
 #include "learn/kernels/simd_impl.hpp"
+#include "learn/kernels/winograd_impl.hpp"
 
 namespace hands::kernels {
 namespace {
@@ -94,6 +95,23 @@ void u8_to_centered_avx2(float* out, const uint8_t* in, size_t n) {
 }
 double fma_peak_avx2_12chains(int64_t iters) { return fma_peak_impl<Avx2, 12>(iters); }
 
+void wino2_fwd_f32_avx2(float* out, const float* in, const float* u, const float* bias,
+                      const Conv3x3Dims& d, int pad, int ty0, int ty1, bool relu, float* scratch) {
+  wino_fwd_impl<Avx2, WinoF2<Avx2>>(out, in, u, bias, d, pad, ty0, ty1, relu, scratch);
+}
+void wino4_fwd_f32_avx2(float* out, const float* in, const float* u, const float* bias,
+                      const Conv3x3Dims& d, int pad, int ty0, int ty1, bool relu, float* scratch) {
+  wino_fwd_impl<Avx2, WinoF4<Avx2>>(out, in, u, bias, d, pad, ty0, ty1, relu, scratch);
+}
+void wino2_wgrad_f32_avx2(float* s, float* db, const float* in, const float* dout,
+                        const Conv3x3Dims& d, float* scratch) {
+  wino_wgrad_impl<Avx2, WinoF2<Avx2>>(s, db, in, dout, d, scratch);
+}
+void wino4_wgrad_f32_avx2(float* s, float* db, const float* in, const float* dout,
+                        const Conv3x3Dims& d, float* scratch) {
+  wino_wgrad_impl<Avx2, WinoF4<Avx2>>(s, db, in, dout, d, scratch);
+}
+
 }  // namespace
 
 void fill_avx2_table(Table& t) {
@@ -107,6 +125,10 @@ void fill_avx2_table(Table& t) {
   t.linear_bwd_weight = linear_bwd_weight_f32_avx2_4x32;
   t.u8_to_centered = u8_to_centered_avx2;
   t.fma_peak = fma_peak_avx2_12chains;
+  t.wino2_fwd = wino2_fwd_f32_avx2;
+  t.wino4_fwd = wino4_fwd_f32_avx2;
+  t.wino2_wgrad = wino2_wgrad_f32_avx2;
+  t.wino4_wgrad = wino4_wgrad_f32_avx2;
 }
 
 }  // namespace hands::kernels

@@ -8,6 +8,7 @@
 
 #include "learn/kernels/avx512_traits.hpp"
 #include "learn/kernels/simd_impl.hpp"
+#include "learn/kernels/winograd_impl.hpp"
 
 namespace hands::kernels {
 namespace {
@@ -40,6 +41,23 @@ void u8_to_centered_avx512(float* out, const uint8_t* in, size_t n) {
 }
 double fma_peak_avx512_24chains(int64_t iters) { return fma_peak_impl<Avx512, 24>(iters); }
 
+void wino2_fwd_f32_avx512(float* out, const float* in, const float* u, const float* bias,
+                      const Conv3x3Dims& d, int pad, int ty0, int ty1, bool relu, float* scratch) {
+  wino_fwd_impl<Avx512, WinoF2<Avx512>>(out, in, u, bias, d, pad, ty0, ty1, relu, scratch);
+}
+void wino4_fwd_f32_avx512(float* out, const float* in, const float* u, const float* bias,
+                      const Conv3x3Dims& d, int pad, int ty0, int ty1, bool relu, float* scratch) {
+  wino_fwd_impl<Avx512, WinoF4<Avx512>>(out, in, u, bias, d, pad, ty0, ty1, relu, scratch);
+}
+void wino2_wgrad_f32_avx512(float* s, float* db, const float* in, const float* dout,
+                        const Conv3x3Dims& d, float* scratch) {
+  wino_wgrad_impl<Avx512, WinoF2<Avx512>>(s, db, in, dout, d, scratch);
+}
+void wino4_wgrad_f32_avx512(float* s, float* db, const float* in, const float* dout,
+                        const Conv3x3Dims& d, float* scratch) {
+  wino_wgrad_impl<Avx512, WinoF4<Avx512>>(s, db, in, dout, d, scratch);
+}
+
 }  // namespace
 
 void fill_avx512_table(Table& t) {
@@ -53,6 +71,10 @@ void fill_avx512_table(Table& t) {
   t.linear_bwd_weight = linear_bwd_weight_f32_avx512_4x64;
   t.u8_to_centered = u8_to_centered_avx512;
   t.fma_peak = fma_peak_avx512_24chains;
+  t.wino2_fwd = wino2_fwd_f32_avx512;
+  t.wino4_fwd = wino4_fwd_f32_avx512;
+  t.wino2_wgrad = wino2_wgrad_f32_avx512;
+  t.wino4_wgrad = wino4_wgrad_f32_avx512;
 }
 
 }  // namespace hands::kernels

@@ -51,10 +51,15 @@ Conv3x3Dims make_conv3x3_dims(int ih, int iw, int cin, int cout, int stride) {
 }
 
 ConvWorkspace::ConvWorkspace(const Conv3x3Dims& d, int max_batch)
-    : wt_(static_cast<size_t>(9) * d.cin * d.cout),
-      partials_(static_cast<size_t>((max_batch + kWgradChunk - 1) / kWgradChunk) *
-                (static_cast<size_t>(9) * d.cin * d.cout + d.cout)),
-      max_batch_(max_batch) {}
+    : wt_(static_cast<size_t>(9) * d.cin * d.cout), max_batch_(max_batch) {
+  const size_t nw = static_cast<size_t>(d.cin) * d.cout;
+  size_t n = static_cast<size_t>((max_batch + kWgradChunk - 1) / kWgradChunk) * (9 * nw + d.cout);
+  if (d.stride == 1) {
+    n = std::max(n, static_cast<size_t>((max_batch + kWinoWgradChunk - 1) / kWinoWgradChunk) *
+                        (36 * nw + d.cout));
+  }
+  partials_.resize(n);
+}
 
 namespace {
 
@@ -102,8 +107,13 @@ void forward_bf16(float* out, const Pixel* in, const float* w, const float* bias
 }  // namespace
 
 void conv3x3_forward(float* out, const float* in, const float* w, const float* bias,
-                     const Conv3x3Dims& d, int batch, bool relu, const Table& k, Precision p) {
+                     const Conv3x3Dims& d, int batch, bool relu, const Table& k, Precision p,
+                     ConvAlgo a) {
   check_batch(batch, "conv3x3_forward", d);
+  if (uses_winograd(a, d, p)) {
+    detail::winograd_forward(out, in, w, bias, d, batch, relu, k, a);
+    return;
+  }
   if (p == Precision::bf16) {
     detail::require_bf16(k, "conv3x3_forward");
     forward_bf16(out, in, w, bias, d, batch, relu, k,
@@ -148,8 +158,13 @@ void conv3x3_forward_u8(float* out, const uint8_t* in, const float* w, const flo
 }
 
 void conv3x3_backward_input(float* din, const float* dout, const float* w, const Conv3x3Dims& d,
-                            int batch, ConvWorkspace& ws, const Table& k, Precision p) {
+                            int batch, ConvWorkspace& ws, const Table& k, Precision p,
+                            ConvAlgo a) {
   check_batch(batch, "conv3x3_backward_input", d);
+  if (uses_winograd(a, d, p)) {
+    detail::winograd_backward_input(din, dout, w, d, batch, ws, k, a);
+    return;
+  }
   const bool bf16 = p == Precision::bf16;
   if (bf16) detail::require_bf16(k, "conv3x3_backward_input");
   // din is the valid correlation of dout, zero-padded by 2 (and zero-dilated by the stride),
@@ -340,7 +355,12 @@ void wgrad_driver_bf16(float* dw, float* db, const Pixel* in, const float* dout,
 
 void conv3x3_backward_weight(float* dw, float* db, const float* in, const float* dout,
                              const Conv3x3Dims& d, int batch, ConvWorkspace& ws, const Table& k,
-                             Precision p) {
+                             Precision p, ConvAlgo a) {
+  if (uses_winograd(a, d, p)) {
+    check_batch(batch, "conv3x3_backward_weight", d);
+    detail::winograd_backward_weight(dw, db, in, dout, d, batch, ws, k, a);
+    return;
+  }
   if (p == Precision::bf16) {
     wgrad_driver_bf16(dw, db, in, dout, d, batch, ws, k,
                       [&k](uint32_t* dst, const float* lo, const float* hi, size_t n) {

@@ -29,6 +29,16 @@ void prefetch_l2(const T* p, size_t n) {
 inline size_t round16(size_t x) { return (x + 15) / 16 * 16; }
 inline size_t round32(size_t x) { return (x + 31) / 32 * 32; }
 
+// The Winograd drivers (winograd.cpp) behind conv3x3_forward / _backward_input /
+// _backward_weight when uses_winograd(a, d, p); the caller has checked batch and dims.
+void winograd_forward(float* out, const float* in, const float* w, const float* bias,
+                      const Conv3x3Dims& d, int batch, bool relu, const Table& k, ConvAlgo a);
+void winograd_backward_input(float* din, const float* dout, const float* w, const Conv3x3Dims& d,
+                             int batch, ConvWorkspace& ws, const Table& k, ConvAlgo a);
+void winograd_backward_weight(float* dw, float* db, const float* in, const float* dout,
+                              const Conv3x3Dims& d, int batch, ConvWorkspace& ws, const Table& k,
+                              ConvAlgo a);
+
 // Throws hands::Error naming `what` and the table unless `k` has every bf16 entry.
 void require_bf16(const Table& k, const char* what);
 

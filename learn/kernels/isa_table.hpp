@@ -56,6 +56,29 @@ struct Table {
   // Runs `iters` iterations of independent fp32 FMA chains; returns the flops executed.
   double (*fma_peak)(int64_t iters);
 
+  // ---- Winograd F(m x m, 3 x 3), stride 1, fp32 (winograd.hpp; m = 2: wino2_*, m = 4: wino4_*)
+  // alpha = m + 2, A2 = alpha^2. u (A2, Cin, Cout): the transformed weights G w G^T per channel
+  // pair (xi = xi1 alpha + xi2). Tiles are m x m output pixels; output tile (ty, tx) reads the
+  // alpha x alpha input pixels from (ty m - pad, tx m - pad); pixels outside the image read as
+  // zero and outputs beyond (OH, OW) are not written, so any size works (ragged edge tiles).
+  //
+  // Output tile rows [ty0, ty1) of one image: out (OH, OW, Cout) = [relu](conv(in (IH, IW, Cin)
+  // zero-padded by `pad`, w) + bias); d.oh = d.ih + 2 pad - 2, d.ow = d.iw + 2 pad - 2 (pad 0:
+  // the forward; pad 2 on dout with the flipped, transposed weights: the input gradient).
+  // bias may be null. scratch: A2 T (Cin + Cout) floats, T = (ty1 - ty0) ceil(OW / m) tiles.
+  void (*wino2_fwd)(float* out, const float* in, const float* u, const float* bias,
+                    const Conv3x3Dims& d, int pad, int ty0, int ty1, bool relu, float* scratch);
+  void (*wino4_fwd)(float* out, const float* in, const float* u, const float* bias,
+                    const Conv3x3Dims& d, int pad, int ty0, int ty1, bool relu, float* scratch);
+  // One image's weight gradient in the transformed domain (pad 0): s (A2, Cin, Cout) += sum over
+  // tiles of (B^T x B) (.) (A dout A^T) per channel pair, tiles in row-major order, in bands of
+  // kWinoWgradBand tile rows; db (Cout) += sum of dout over pixels (db may be null). The caller
+  // maps s back with G^T s G. scratch: A2 T (Cin + Cout) floats, T = kWinoWgradBand ceil(OW / m).
+  void (*wino2_wgrad)(float* s, float* db, const float* in, const float* dout,
+                      const Conv3x3Dims& d, float* scratch);
+  void (*wino4_wgrad)(float* s, float* db, const float* in, const float* dout,
+                      const Conv3x3Dims& d, float* scratch);
+
   // ---- bf16 entries (null in tables without bf16) ------------------------------------------
   // bf16 here means: every product's two operands rounded to bfloat16 (round to nearest even),
   // products summed in fp32, results fp32. Operand formats, shared by every ISA with bf16:
@@ -108,8 +131,14 @@ struct Table {
   double (*bf16_peak)(int64_t iters);
 };
 
+// Tile rows of one weight-gradient band (the transformed tiles of a band stay in L2).
+inline constexpr int kWinoWgradBand = 3;
+
 // Filled by each ISA's translation unit.
 void fill_reference_table(Table& t);
+// The scalar reference twins of the Winograd entries (winograd.cpp), called by
+// fill_reference_table.
+void fill_winograd_reference(Table& t);
 void fill_avx2_table(Table& t);
 void fill_avx512_table(Table& t);
 void fill_avx512bf16_table(Table& t);

@@ -58,6 +58,28 @@ Conv3x3Dims make_conv3x3_dims(int ih, int iw, int cin, int cout, int stride);
 
 // Fixed chunk of the batch that owns one weight-gradient partial (independent of threads).
 inline constexpr int kWgradChunk = 4;
+// The same for the Winograd weight gradient (its partials are alpha^2 / 9 = 4x larger, so 4x
+// fewer of them keep the workspace and the reduction the same size).
+inline constexpr int kWinoWgradChunk = 16;
+
+// Which algorithm computes the fp32 stride-1 convolutions (convs 2-4 of the encoder):
+//   direct     the 3x3 microkernels (default);
+//   winograd2  Winograd F(2x2, 3x3): 16 products per 4 outputs instead of 36;
+//   winograd4  Winograd F(4x4, 3x3): 36 products per 16 outputs instead of 144.
+// "winograd" names winograd4 (the faster one here; README, Winograd). Stride-2 layers, the
+// uint8 first layer and bf16 always run direct. Winograd's error bound: winograd.hpp / README.
+enum class ConvAlgo { direct, winograd2, winograd4 };
+const char* conv_algo_name(ConvAlgo a);
+// Parses "direct" | "winograd" | "winograd2" | "winograd4"; throws hands::Error naming the value.
+ConvAlgo parse_conv_algo(const char* name);
+// The process default: set_conv_algo's last value, else HANDS_CONV (read once; an unknown value
+// throws hands::Error), else direct. The encoder layers read it at every call.
+ConvAlgo conv_algo();
+// Overrides the process default (benchmarks and tests compare algorithms in one process; do
+// not call while another thread runs the learner).
+void set_conv_algo(ConvAlgo a);
+// Whether `a` changes how the convolution (d, p) is computed (Winograd: fp32, stride 1).
+bool uses_winograd(ConvAlgo a, const Conv3x3Dims& d, Precision p);
 
 // Scratch a convolution's backward needs, sized once for a maximum batch.
 class ConvWorkspace {
@@ -65,7 +87,9 @@ class ConvWorkspace {
   ConvWorkspace() = default;
   ConvWorkspace(const Conv3x3Dims& d, int max_batch);
   float* wt() { return wt_.data(); }            // (3, 3, Cout, Cin) flipped, transposed weights
-  float* partials() { return partials_.data(); }  // (chunks, 9 * Cin * Cout + Cout)
+  // (chunks, 9 * Cin * Cout + Cout); stride 1 also fits the Winograd partials
+  // (wino chunks, 36 * Cin * Cout + Cout).
+  float* partials() { return partials_.data(); }
   int max_batch() const { return max_batch_; }
 
  private:
@@ -76,7 +100,7 @@ class ConvWorkspace {
 // out (B, OH, OW, Cout) = [relu](conv(in (B, IH, IW, Cin), w (3, 3, Cin, Cout)) + bias (Cout)).
 void conv3x3_forward(float* out, const float* in, const float* w, const float* bias,
                      const Conv3x3Dims& d, int batch, bool relu, const Table& k = table(),
-                     Precision p = Precision::fp32);
+                     Precision p = Precision::fp32, ConvAlgo a = ConvAlgo::direct);
 // The same on uint8 pixels in (B, IH, IW, Cin), applying x / 255 - 0.5 on the fly.
 void conv3x3_forward_u8(float* out, const uint8_t* in, const float* w, const float* bias,
                         const Conv3x3Dims& d, int batch, bool relu, const Table& k = table(),
@@ -84,12 +108,13 @@ void conv3x3_forward_u8(float* out, const uint8_t* in, const float* w, const flo
 // din (B, IH, IW, Cin) = gradient w.r.t. the input given dout (B, OH, OW, Cout) (overwrites).
 void conv3x3_backward_input(float* din, const float* dout, const float* w, const Conv3x3Dims& d,
                             int batch, ConvWorkspace& ws, const Table& k = table(),
-                            Precision p = Precision::fp32);
+                            Precision p = Precision::fp32, ConvAlgo a = ConvAlgo::direct);
 // dw (3, 3, Cin, Cout) += ..., db (Cout) += ... from in (B, IH, IW, Cin), dout (B, OH, OW, Cout).
 // In bf16, db is still summed in fp32 from the fp32 dout.
 void conv3x3_backward_weight(float* dw, float* db, const float* in, const float* dout,
                              const Conv3x3Dims& d, int batch, ConvWorkspace& ws,
-                             const Table& k = table(), Precision p = Precision::fp32);
+                             const Table& k = table(), Precision p = Precision::fp32,
+                             ConvAlgo a = ConvAlgo::direct);
 // The same with uint8 input (B, IH, IW, Cin) read as x / 255 - 0.5.
 void conv3x3_backward_weight_u8(float* dw, float* db, const uint8_t* in, const float* dout,
                                 const Conv3x3Dims& d, int batch, ConvWorkspace& ws,

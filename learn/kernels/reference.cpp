@@ -126,6 +126,7 @@ void fill_reference_table(Table& t) {
   t.linear_bwd_weight = linear_bwd_weight_f32_ref;
   t.u8_to_centered = u8_to_centered_ref;
   t.fma_peak = fma_peak_ref;
+  fill_winograd_reference(t);
 }
 
 }  // namespace hands::kernels

@@ -122,7 +122,7 @@ const float* Encoder::forward(const ParamStore& ps, Acts& acts, const uint8_t* o
                              true, k, p);
     } else {
       kn::conv3x3_forward(acts.a[i].data(), acts.a[i - 1].data(), ps.param(c.w), ps.param(c.b),
-                          c.dims, batch, true, k, p);
+                          c.dims, batch, true, k, p, kn::conv_algo());
     }
   }
   return acts.a.back().data();
@@ -142,10 +142,12 @@ void Encoder::backward(ParamStore& ps, Acts& acts, const float* d_out, const kn:
       kn::conv3x3_backward_weight_u8(ps.grad(c.w), ps.grad(c.b), acts.obs, grad(0), c.dims, batch,
                                      acts.ws[0], k, p);
     } else {
+      // HANDS_CONV / set_conv_algo pick direct or Winograd (fp32 stride-1 layers only).
+      const kn::ConvAlgo algo = kn::conv_algo();
       kn::conv3x3_backward_weight(ps.grad(c.w), ps.grad(c.b), acts.a[i - 1].data(), grad(i),
-                                  c.dims, batch, acts.ws[i], k, p);
+                                  c.dims, batch, acts.ws[i], k, p, algo);
       kn::conv3x3_backward_input(grad(i - 1), grad(i), ps.param(c.w), c.dims, batch, acts.ws[i],
-                                 k, p);
+                                 k, p, algo);
       kn::relu_backward(grad(i - 1), grad(i - 1), acts.a[i - 1].data(),
                         image_size(convs_[i - 1].dims) * batch);
     }

@@ -1,5 +1,6 @@
 hands_test(test_learn
   SOURCES test_conv.cpp test_kernels.cpp test_gradcheck.cpp test_layers.cpp test_bf16.cpp
+    test_winograd.cpp
     test_amx_emulated.cpp
   LIBS hands::learn)
 

@@ -1,0 +1,380 @@
+// Winograd F(m x m, 3 x 3) convolutions (m = 2, 4; winograd.hpp): the algorithm choice
+// (HANDS_CONV), the threaded drivers behind conv3x3_forward / _backward_input /
+// _backward_weight, the weight transforms, and the scalar reference twins of the table entries.
+//
+// Forward: u = G w G^T once per call (fp64, rounded once), then per (image, tile row) task the
+// table's kernel transforms the input tiles, runs the alpha^2 GEMMs and transforms back.
+// Input gradient: the same kernel on dout zero-padded by 2 with the flipped, transposed weights
+// (the direct driver's identity). Weight gradient: per fixed chunk of kWinoWgradChunk samples the
+// kernel accumulates S = sum (B^T x B) (.) (A dY A^T) in the transformed domain; the chunks' S
+// are summed in chunk order and mapped back once, dw += G^T S G (fp64), so the result does not
+// depend on the thread count.
+#include "learn/kernels/winograd.hpp"
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cstdlib>
+#include <cstring>
+#include <string>
+#include <vector>
+
+#include "core/error.hpp"
+#include "learn/kernels/driver_util.hpp"
+#include "learn/kernels/kernels.hpp"
+
+namespace hands::kernels {
+
+// ---- algorithm choice ---------------------------------------------------------------------------
+
+const char* conv_algo_name(ConvAlgo a) {
+  switch (a) {
+    case ConvAlgo::direct:
+      return "direct";
+    case ConvAlgo::winograd2:
+      return "winograd2";
+    case ConvAlgo::winograd4:
+      return "winograd4";
+  }
+  return "?";
+}
+
+ConvAlgo parse_conv_algo(const char* name) {
+  const std::string s = name;
+  if (s == "direct") return ConvAlgo::direct;
+  if (s == "winograd" || s == "winograd4") return ConvAlgo::winograd4;
+  if (s == "winograd2") return ConvAlgo::winograd2;
+  throw Error("HANDS_CONV: unknown convolution algorithm '" + s +
+              "' (expected direct, winograd, winograd2 or winograd4)");
+}
+
+namespace {
+
+std::atomic<int>& algo_state() {
+  static std::atomic<int> state{[] {
+    const char* env = std::getenv("HANDS_CONV");
+    return static_cast<int>(env && *env ? parse_conv_algo(env) : ConvAlgo::direct);
+  }()};
+  return state;
+}
+
+}  // namespace
+
+ConvAlgo conv_algo() { return static_cast<ConvAlgo>(algo_state().load(std::memory_order_relaxed)); }
+
+void set_conv_algo(ConvAlgo a) { algo_state().store(static_cast<int>(a), std::memory_order_relaxed); }
+
+bool uses_winograd(ConvAlgo a, const Conv3x3Dims& d, Precision p) {
+  return a != ConvAlgo::direct && d.stride == 1 && p == Precision::fp32;
+}
+
+// ---- scalar reference twins ---------------------------------------------------------------------
+
+namespace {
+
+// The matrices' entries as the fp32 kernels use them.
+template <class F>
+struct Mat {
+  static constexpr int m = F::m, a = F::a;
+  float bt[a][a], at[m][a];
+  Mat() {
+    for (int i = 0; i < a; ++i) {
+      for (int j = 0; j < a; ++j) bt[i][j] = static_cast<float>(F::BT[i][j]);
+    }
+    for (int i = 0; i < m; ++i) {
+      for (int j = 0; j < a; ++j) at[i][j] = static_cast<float>(F::AT[i][j]);
+    }
+  }
+};
+
+// v[xi * vs] = (B^T d B)[xi] of the alpha x alpha tile of channel c of img (h, w, C) at (y0, x0).
+template <class F>
+void ref_input_tile(float* v, size_t vs, const Mat<F>& mt, const float* img, int h, int w, int nc,
+                    int c, int y0, int x0) {
+  constexpr int a = F::a;
+  float dt[a][a], tmp[a][a];
+  for (int p = 0; p < a; ++p) {
+    for (int q = 0; q < a; ++q) {
+      const int y = y0 + p, x = x0 + q;
+      dt[p][q] = y >= 0 && y < h && x >= 0 && x < w
+                     ? img[(static_cast<size_t>(y) * w + x) * nc + c]
+                     : 0.0f;
+    }
+  }
+  for (int i = 0; i < a; ++i) {
+    for (int q = 0; q < a; ++q) {
+      float s = 0.0f;
+      for (int p = 0; p < a; ++p) s += mt.bt[i][p] * dt[p][q];
+      tmp[i][q] = s;
+    }
+  }
+  for (int i = 0; i < a; ++i) {
+    for (int j = 0; j < a; ++j) {
+      float s = 0.0f;
+      for (int q = 0; q < a; ++q) s += tmp[i][q] * mt.bt[j][q];
+      v[(i * a + j) * vs] = s;
+    }
+  }
+}
+
+template <class F>
+void wino_fwd_ref(float* out, const float* in, const float* u, const float* bias,
+                  const Conv3x3Dims& d, int pad, int ty0, int ty1, bool relu, float*) {
+  constexpr int m = F::m, a = F::a, A2 = a * a;
+  static const Mat<F> mt;
+  const int ntx = (d.ow + m - 1) / m;
+  std::vector<float> v(static_cast<size_t>(A2) * d.cin), mm(static_cast<size_t>(A2) * d.cout);
+  for (int ty = ty0; ty < ty1; ++ty) {
+    for (int tx = 0; tx < ntx; ++tx) {
+      for (int ci = 0; ci < d.cin; ++ci) {
+        ref_input_tile<F>(v.data() + ci, static_cast<size_t>(d.cin), mt, in, d.ih, d.iw, d.cin, ci,
+                          ty * m - pad, tx * m - pad);
+      }
+      for (int xi = 0; xi < A2; ++xi) {
+        for (int co = 0; co < d.cout; ++co) {
+          float s = 0.0f;
+          for (int ci = 0; ci < d.cin; ++ci) {
+            s += v[static_cast<size_t>(xi) * d.cin + ci] *
+                 u[(static_cast<size_t>(xi) * d.cin + ci) * d.cout + co];
+          }
+          mm[static_cast<size_t>(xi) * d.cout + co] = s;
+        }
+      }
+      for (int co = 0; co < d.cout; ++co) {
+        float tmp[m][a];
+        for (int i = 0; i < m; ++i) {
+          for (int q = 0; q < a; ++q) {
+            float s = 0.0f;
+            for (int p = 0; p < a; ++p) s += mt.at[i][p] * mm[static_cast<size_t>(p * a + q) * d.cout + co];
+            tmp[i][q] = s;
+          }
+        }
+        for (int i = 0; i < m; ++i) {
+          const int oy = ty * m + i;
+          if (oy >= d.oh) break;
+          for (int j = 0; j < m; ++j) {
+            const int ox = tx * m + j;
+            if (ox >= d.ow) break;
+            float s = 0.0f;
+            for (int q = 0; q < a; ++q) s += tmp[i][q] * mt.at[j][q];
+            s += bias ? bias[co] : 0.0f;
+            if (relu && !(s > 0.0f)) s = 0.0f;
+            out[(static_cast<size_t>(oy) * d.ow + ox) * d.cout + co] = s;
+          }
+        }
+      }
+    }
+  }
+}
+
+template <class F>
+void wino_wgrad_ref(float* s, float* db, const float* in, const float* dout,
+                    const Conv3x3Dims& d, float*) {
+  constexpr int m = F::m, a = F::a, A2 = a * a;
+  static const Mat<F> mt;
+  const int ntx = (d.ow + m - 1) / m, nty = (d.oh + m - 1) / m;
+  std::vector<float> v(static_cast<size_t>(A2) * d.cin), g(static_cast<size_t>(A2) * d.cout);
+  for (int ty = 0; ty < nty; ++ty) {
+    for (int tx = 0; tx < ntx; ++tx) {
+      for (int ci = 0; ci < d.cin; ++ci) {
+        ref_input_tile<F>(v.data() + ci, static_cast<size_t>(d.cin), mt, in, d.ih, d.iw, d.cin, ci,
+                          ty * m, tx * m);
+      }
+      for (int co = 0; co < d.cout; ++co) {
+        float y[m][m], tmp[a][m];
+        for (int i = 0; i < m; ++i) {
+          for (int j = 0; j < m; ++j) {
+            const int oy = ty * m + i, ox = tx * m + j;
+            y[i][j] = oy < d.oh && ox < d.ow ? dout[(static_cast<size_t>(oy) * d.ow + ox) * d.cout + co]
+                                             : 0.0f;
+          }
+        }
+        // (A dY A^T)[p][q] with A[p][i] = A^T[i][p].
+        for (int p = 0; p < a; ++p) {
+          for (int j = 0; j < m; ++j) {
+            float acc = 0.0f;
+            for (int i = 0; i < m; ++i) acc += mt.at[i][p] * y[i][j];
+            tmp[p][j] = acc;
+          }
+        }
+        for (int p = 0; p < a; ++p) {
+          for (int q = 0; q < a; ++q) {
+            float acc = 0.0f;
+            for (int j = 0; j < m; ++j) acc += tmp[p][j] * mt.at[j][q];
+            g[static_cast<size_t>(p * a + q) * d.cout + co] = acc;
+          }
+        }
+      }
+      for (int xi = 0; xi < A2; ++xi) {
+        for (int ci = 0; ci < d.cin; ++ci) {
+          const float x = v[static_cast<size_t>(xi) * d.cin + ci];
+          float* sr = s + (static_cast<size_t>(xi) * d.cin + ci) * d.cout;
+          for (int co = 0; co < d.cout; ++co) sr[co] += x * g[static_cast<size_t>(xi) * d.cout + co];
+        }
+      }
+    }
+  }
+  if (db) {
+    for (int px = 0; px < d.oh * d.ow; ++px) {
+      for (int co = 0; co < d.cout; ++co) db[co] += dout[static_cast<size_t>(px) * d.cout + co];
+    }
+  }
+}
+
+}  // namespace
+
+void fill_winograd_reference(Table& t) {
+  t.wino2_fwd = wino_fwd_ref<wino::F2>;
+  t.wino4_fwd = wino_fwd_ref<wino::F4>;
+  t.wino2_wgrad = wino_wgrad_ref<wino::F2>;
+  t.wino4_wgrad = wino_wgrad_ref<wino::F4>;
+}
+
+// ---- drivers ------------------------------------------------------------------------------------
+
+namespace {
+
+size_t image_size(int h, int w, int c) { return static_cast<size_t>(h) * w * c; }
+
+// u (A2, cin, cout) = G w G^T per channel pair for w (3, 3, cin, cout), in fp64, rounded once.
+template <class F>
+void transform_weights(float* u, const float* w, int cin, int cout) {
+  constexpr int a = F::a;
+  const size_t nw = static_cast<size_t>(cin) * cout;
+  std::vector<double> acc(nw);
+  for (int p = 0; p < a; ++p) {
+    for (int q = 0; q < a; ++q) {
+      std::fill(acc.begin(), acc.end(), 0.0);
+      for (int k = 0; k < 3; ++k) {
+        for (int l = 0; l < 3; ++l) {
+          const double c = F::G[p][k] * F::G[q][l];
+          if (c == 0.0) continue;
+          const float* wk = w + static_cast<size_t>(k * 3 + l) * nw;
+          for (size_t j = 0; j < nw; ++j) acc[j] += c * wk[j];
+        }
+      }
+      float* up = u + static_cast<size_t>(p * a + q) * nw;
+      for (size_t j = 0; j < nw; ++j) up[j] = static_cast<float>(acc[j]);
+    }
+  }
+}
+
+int tile_size(ConvAlgo a) { return a == ConvAlgo::winograd2 ? 2 : 4; }
+
+void transform_weights(float* u, const float* w, int cin, int cout, int m) {
+  if (m == 2) {
+    transform_weights<wino::F2>(u, w, cin, cout);
+  } else {
+    transform_weights<wino::F4>(u, w, cin, cout);
+  }
+}
+
+// The forward kernel over (image, tile row) tasks: out (B, OH, OW, Cout) from in (B, IH, IW,
+// Cin) padded by `pad` (dp describes one image as the kernel sees it).
+void run_forward(float* out, const float* in, const float* u, const float* bias,
+                 const Conv3x3Dims& dp, int pad, int batch, bool relu, const Table& k, int m) {
+  auto fwd = m == 2 ? k.wino2_fwd : k.wino4_fwd;
+  const int a = m + 2, nty = (dp.oh + m - 1) / m, ntx = (dp.ow + m - 1) / m;
+  const size_t isz = image_size(dp.ih, dp.iw, dp.cin), osz = image_size(dp.oh, dp.ow, dp.cout);
+  const size_t nscratch = static_cast<size_t>(a) * a * ntx * (dp.cin + dp.cout);
+  tbb::parallel_for(tbb::blocked_range<int>(0, batch * nty), [&](const tbb::blocked_range<int>& r) {
+    float* sc = detail::thread_scratch<12, float>(nscratch);
+    for (int t = r.begin(); t < r.end(); ++t) {
+      const int b = t / nty, ty = t % nty;
+      fwd(out + b * osz, in + b * isz, u, bias, dp, pad, ty, ty + 1, relu, sc);
+    }
+  });
+}
+
+}  // namespace
+
+void detail::winograd_forward(float* out, const float* in, const float* w, const float* bias,
+                              const Conv3x3Dims& d, int batch, bool relu, const Table& k,
+                              ConvAlgo a) {
+  const int m = tile_size(a);
+  float* u = thread_scratch<10, float>(static_cast<size_t>(m + 2) * (m + 2) * d.cin * d.cout);
+  transform_weights(u, w, d.cin, d.cout, m);
+  run_forward(out, in, u, bias, d, 0, batch, relu, k, m);
+}
+
+void detail::winograd_backward_input(float* din, const float* dout, const float* w,
+                                     const Conv3x3Dims& d, int batch, ConvWorkspace& ws,
+                                     const Table& k, ConvAlgo a) {
+  const int m = tile_size(a);
+  // wt (3, 3, Cout, Cin): the flipped, transposed kernel (as the direct driver builds it).
+  float* wt = ws.wt();
+  for (int ky = 0; ky < 3; ++ky) {
+    for (int kx = 0; kx < 3; ++kx) {
+      const float* src = w + static_cast<size_t>((2 - ky) * 3 + (2 - kx)) * d.cin * d.cout;
+      float* dst = wt + static_cast<size_t>(ky * 3 + kx) * d.cout * d.cin;
+      for (int ci = 0; ci < d.cin; ++ci) {
+        for (int co = 0; co < d.cout; ++co) dst[co * d.cin + ci] = src[ci * d.cout + co];
+      }
+    }
+  }
+  float* u = thread_scratch<11, float>(static_cast<size_t>(m + 2) * (m + 2) * d.cin * d.cout);
+  transform_weights(u, wt, d.cout, d.cin, m);
+  const Conv3x3Dims dp{d.oh, d.ow, d.cout, d.cin, 1, d.ih, d.iw};
+  run_forward(din, dout, u, nullptr, dp, 2, batch, false, k, m);
+}
+
+void detail::winograd_backward_weight(float* dw, float* db, const float* in, const float* dout,
+                                      const Conv3x3Dims& d, int batch, ConvWorkspace& ws,
+                                      const Table& k, ConvAlgo a) {
+  if (batch > ws.max_batch()) throw Error("conv3x3_backward_weight: batch exceeds workspace");
+  const int m = tile_size(a), al = m + 2, A2 = al * al;
+  auto wgrad = m == 2 ? k.wino2_wgrad : k.wino4_wgrad;
+  const int chunks = (batch + kWinoWgradChunk - 1) / kWinoWgradChunk;
+  const size_t nw = static_cast<size_t>(d.cin) * d.cout, ns = A2 * nw, stride = ns + d.cout;
+  const size_t isz = image_size(d.ih, d.iw, d.cin), osz = image_size(d.oh, d.ow, d.cout);
+  const int ntx = (d.ow + m - 1) / m;
+  const size_t nscratch = static_cast<size_t>(A2) * kWinoWgradBand * ntx * (d.cin + d.cout);
+  float* partials = ws.partials();
+  tbb::parallel_for(0, chunks, [&](int c) {
+    float* p = partials + c * stride;
+    std::memset(p, 0, sizeof(float) * stride);
+    float* sc = thread_scratch<13, float>(nscratch);
+    const int b1 = std::min(batch, (c + 1) * kWinoWgradChunk);
+    for (int b = c * kWinoWgradChunk; b < b1; ++b) {
+      wgrad(p, p + ns, in + b * isz, dout + b * osz, d, sc);
+    }
+  });
+  // Sum the chunks in chunk order, then dw += G^T S G per channel pair (fp64).
+  const double (*G)[3] = m == 2 ? wino::F2::G : wino::F4::G;
+  constexpr size_t kBlock = 256;
+  const size_t nblocks = (nw + kBlock - 1) / kBlock;
+  tbb::parallel_for(size_t{0}, nblocks, [&](size_t blk) {
+    const size_t j0 = blk * kBlock, j1 = std::min(nw, j0 + kBlock);
+    std::vector<double> sx(A2);
+    for (size_t j = j0; j < j1; ++j) {
+      for (int xi = 0; xi < A2; ++xi) {
+        float acc = partials[xi * nw + j];
+        for (int c = 1; c < chunks; ++c) acc += partials[c * stride + xi * nw + j];
+        sx[xi] = acc;
+      }
+      for (int ky = 0; ky < 3; ++ky) {
+        for (int kx = 0; kx < 3; ++kx) {
+          double acc = 0.0;
+          for (int p = 0; p < al; ++p) {
+            if (G[p][ky] == 0.0) continue;
+            double row = 0.0;
+            for (int q = 0; q < al; ++q) row += G[q][kx] * sx[p * al + q];
+            acc += G[p][ky] * row;
+          }
+          dw[(ky * 3 + kx) * nw + j] += static_cast<float>(acc);
+        }
+      }
+    }
+  });
+  if (db) {
+    for (int co = 0; co < d.cout; ++co) {
+      float acc = partials[ns + co];
+      for (int c = 1; c < chunks; ++c) acc += partials[c * stride + ns + co];
+      db[co] += acc;
+    }
+  }
+}
+
+}  // namespace hands::kernels

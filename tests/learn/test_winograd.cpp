@@ -1,0 +1,496 @@
+// Winograd F(2x2, 3x3) and F(4x4, 3x3) convolutions: every kernel (the scalar reference twin and
+// each SIMD table this CPU runs) against a direct convolution in fp64, within the error bound
+// stated in winograd.hpp / README (computed here from the transform matrices); the adjoint
+// identities between forward, input gradient and weight gradient; bit-identical results for 1
+// and 2 threads; the algorithm switch.
+//
+// The bound. For one output y_ij of a tile (i, j < m) and one channel pair, Winograd computes
+//   y_ij = sum_xi AT[i][xi1] AT[j][xi2] (G g G^T)[xi] (B^T d B)[xi],
+// and with K_i(k, p) = sum_xi |AT[i][xi]| |G[xi][k]| |BT[xi][p]| the same expression in absolute
+// values is S_ij = sum_{k,l,p,q} K_i(k, p) K_j(l, q) |g_kl| |d_pq| (summed over input channels).
+// Every stage rounds at most n_s times along any term (fl(a + b) = (a + b)(1 + e), |e| <= u =
+// 2^-24), so to first order (standard componentwise analysis of a product chain)
+//   |y^ - y| <= gamma_n S,  gamma_n = n u / (1 - n u),
+//   n = 1 (u = G g G^T in fp64, rounded once) + 2 alpha (B^T d B, <= alpha terms per pass)
+//       + (C + 1) (the GEMM over C channels) + 2 alpha (A^T M A) + 1 (bias),
+// and the weight gradient sum_tiles (B^T d B) (.) (A dY A^T) mapped back by G^T . G in fp64:
+//   n = 2 alpha + 2 m + 16 T (a chunk of 16 samples of T tiles) + (chunks - 1) + 2.
+// Since sum_p K_i(k, p) <= kappa, S <= kappa^2 sum_ci ||g_ci||_1 max_tile |d_ci|: the bound has the
+// form c u sum |x| |w| with c = n kappa^2 (kappa: 4 for F(2x2), 88/3 = 29.3 for F(4x4), printed
+// below), which is why the error grows with the tile and with the input range.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include "core/error.hpp"
+#include "core/threads.hpp"
+#include "learn/kernels/kernels.hpp"
+#include "learn/kernels/winograd.hpp"
+#include "learn/nn/layers.hpp"
+#include "tests/learn/test_util.hpp"
+
+namespace hands::kernels {
+namespace {
+
+using test::random_vec;
+
+constexpr double kU = 1.0 / 16777216.0;  // 2^-24
+
+double gamma(int n) { return n * kU / (1.0 - n * kU); }
+
+// K_i(k, p) of one transform, and kappa = max_{i,k} sum_p K_i(k, p).
+struct Kmat {
+  int m = 0, a = 0;
+  std::vector<double> k;  // (m, 3, a)
+  double at(int i, int kk, int p) const { return k[(static_cast<size_t>(i) * 3 + kk) * a + p]; }
+  double kappa() const {
+    double best = 0.0;
+    for (int i = 0; i < m; ++i) {
+      for (int kk = 0; kk < 3; ++kk) {
+        double s = 0.0;
+        for (int p = 0; p < a; ++p) s += at(i, kk, p);
+        best = std::max(best, s);
+      }
+    }
+    return best;
+  }
+};
+
+template <class F>
+Kmat kmat() {
+  Kmat r;
+  r.m = F::m;
+  r.a = F::a;
+  r.k.assign(static_cast<size_t>(F::m) * 3 * F::a, 0.0);
+  for (int i = 0; i < F::m; ++i) {
+    for (int kk = 0; kk < 3; ++kk) {
+      for (int p = 0; p < F::a; ++p) {
+        double s = 0.0;
+        for (int xi = 0; xi < F::a; ++xi) {
+          s += std::fabs(F::AT[i][xi]) * std::fabs(F::G[xi][kk]) * std::fabs(F::BT[xi][p]);
+        }
+        r.k[(static_cast<size_t>(i) * 3 + kk) * F::a + p] = s;
+      }
+    }
+  }
+  return r;
+}
+
+const Kmat& kmat_for(int m) {
+  static const Kmat k2 = kmat<wino::F2>(), k4 = kmat<wino::F4>();
+  return m == 2 ? k2 : k4;
+}
+
+ConvAlgo algo_for(int m) { return m == 2 ? ConvAlgo::winograd2 : ConvAlgo::winograd4; }
+
+// One image x (H, W, C) zero-padded by `pad`, as the Winograd tiles of size m see it:
+// X[(i, j)][(k, l)][c] = sum_{p,q} K_i(k, p) K_j(l, q) |x(y0 + p, x0 + q, c)| for the tile at
+// (y0, x0) (in padded coordinates minus pad).
+void tile_abs(std::vector<double>& X, const Kmat& K, const float* x, int h, int w, int c, int y0,
+              int x0) {
+  const int m = K.m, a = K.a;
+  std::vector<double> r(static_cast<size_t>(m) * 3 * a * c, 0.0);  // (i, k, q, c)
+  for (int i = 0; i < m; ++i) {
+    for (int kk = 0; kk < 3; ++kk) {
+      for (int q = 0; q < a; ++q) {
+        double* rr = &r[((static_cast<size_t>(i) * 3 + kk) * a + q) * c];
+        for (int p = 0; p < a; ++p) {
+          const int y = y0 + p, xx = x0 + q;
+          if (y < 0 || y >= h || xx < 0 || xx >= w) continue;
+          const double kv = K.at(i, kk, p);
+          const float* px = x + (static_cast<size_t>(y) * w + xx) * c;
+          for (int ci = 0; ci < c; ++ci) rr[ci] += kv * std::fabs(px[ci]);
+        }
+      }
+    }
+  }
+  X.assign(static_cast<size_t>(m) * m * 9 * c, 0.0);
+  for (int i = 0; i < m; ++i) {
+    for (int j = 0; j < m; ++j) {
+      for (int kk = 0; kk < 3; ++kk) {
+        for (int l = 0; l < 3; ++l) {
+          double* xo = &X[((static_cast<size_t>(i) * m + j) * 9 + kk * 3 + l) * c];
+          for (int q = 0; q < a; ++q) {
+            const double kv = K.at(j, l, q);
+            const double* rr = &r[((static_cast<size_t>(i) * 3 + kk) * a + q) * c];
+            for (int ci = 0; ci < c; ++ci) xo[ci] += kv * rr[ci];
+          }
+        }
+      }
+    }
+  }
+}
+
+// The exact (fp64) valid correlation of x (B, H, W, C) padded by `pad` with w (3, 3, C, Cout) +
+// bias, and per output the absolute-value sum S of the Winograd F(m) expression (+ |bias|).
+void exact_forward(std::vector<double>& y, std::vector<double>& s, const float* x, int batch,
+                   int h, int w, int c, int pad, const float* wt, int cout, const float* bias,
+                   int m) {
+  const Kmat& K = kmat_for(m);
+  const int oh = h + 2 * pad - 2, ow = w + 2 * pad - 2;
+  y.assign(static_cast<size_t>(batch) * oh * ow * cout, 0.0);
+  s.assign(y.size(), 0.0);
+  std::vector<double> X;
+  for (int b = 0; b < batch; ++b) {
+    const float* xb = x + static_cast<size_t>(b) * h * w * c;
+    for (int ty = 0; ty * m < oh; ++ty) {
+      for (int tx = 0; tx * m < ow; ++tx) {
+        tile_abs(X, K, xb, h, w, c, ty * m - pad, tx * m - pad);
+        for (int i = 0; i < m && ty * m + i < oh; ++i) {
+          for (int j = 0; j < m && tx * m + j < ow; ++j) {
+            const int oy = ty * m + i, ox = tx * m + j;
+            double* yo = &y[((static_cast<size_t>(b) * oh + oy) * ow + ox) * cout];
+            double* so = &s[((static_cast<size_t>(b) * oh + oy) * ow + ox) * cout];
+            for (int co = 0; co < cout; ++co) {
+              yo[co] = bias ? bias[co] : 0.0;
+              so[co] = bias ? std::fabs(bias[co]) : 0.0;
+            }
+            for (int kk = 0; kk < 3; ++kk) {
+              for (int l = 0; l < 3; ++l) {
+                const int iy = oy + kk - pad, ix = ox + l - pad;
+                const bool in = iy >= 0 && iy < h && ix >= 0 && ix < w;
+                const double* xa = &X[((static_cast<size_t>(i) * m + j) * 9 + kk * 3 + l) * c];
+                for (int ci = 0; ci < c; ++ci) {
+                  const float* wr = wt + ((static_cast<size_t>(kk) * 3 + l) * c + ci) * cout;
+                  const double xv = in ? xb[(static_cast<size_t>(iy) * w + ix) * c + ci] : 0.0;
+                  for (int co = 0; co < cout; ++co) {
+                    yo[co] += xv * wr[co];
+                    so[co] += xa[ci] * std::fabs(wr[co]);
+                  }
+                }
+              }
+            }
+          }
+        }
+      }
+    }
+  }
+}
+
+// The flipped, transposed kernel (3, 3, Cout, Cin) whose correlation with dout padded by 2 is
+// the input gradient.
+std::vector<float> flip_transpose(const std::vector<float>& w, int cin, int cout) {
+  std::vector<float> wt(w.size());
+  for (int k = 0; k < 9; ++k) {
+    for (int ci = 0; ci < cin; ++ci) {
+      for (int co = 0; co < cout; ++co) {
+        wt[(static_cast<size_t>(k) * cout + co) * cin + ci] =
+            w[(static_cast<size_t>(8 - k) * cin + ci) * cout + co];
+      }
+    }
+  }
+  return wt;
+}
+
+struct Shape {
+  int ih, iw, cin, cout, batch;
+};
+
+std::string name(const Shape& s) {
+  return std::to_string(s.ih) + "x" + std::to_string(s.iw) + "x" + std::to_string(s.cin) + "->" +
+         std::to_string(s.cout) + " b" + std::to_string(s.batch);
+}
+
+// The DrQ-v2 layers (41 -> 39 -> 37 -> 35, 32 channels) and ragged ones: odd sizes, sizes
+// below one tile, every width residue mod 4, channels below / above a vector, batch 1 and 3,
+// and 17 / 40 samples (several weight-gradient chunks).
+std::vector<Shape> shapes() {
+  std::vector<Shape> out = {{41, 41, 32, 32, 3}, {39, 39, 32, 32, 1}, {37, 37, 32, 32, 3},
+                            {3, 3, 1, 1, 1},     {5, 7, 3, 5, 3},     {6, 9, 32, 32, 1},
+                            {4, 10, 13, 16, 3},  {8, 8, 32, 48, 1},   {7, 11, 17, 33, 17},
+                            {9, 6, 8, 9, 40}};
+  for (int iw = 3; iw <= 12; ++iw) out.push_back({5 + iw % 3, iw, 5, 7, 1});
+  return out;
+}
+
+struct Data {
+  Conv3x3Dims d;
+  int batch;
+  std::vector<float> in, w, b, dout;
+  explicit Data(const Shape& s)
+      : d(make_conv3x3_dims(s.ih, s.iw, s.cin, s.cout, 1)), batch(s.batch) {
+    in = random_vec(static_cast<size_t>(s.batch) * s.ih * s.iw * s.cin, 11);
+    w = random_vec(static_cast<size_t>(9) * s.cin * s.cout, 12, 0.3f);
+    b = random_vec(static_cast<size_t>(s.cout), 13);
+    dout = random_vec(static_cast<size_t>(s.batch) * d.oh * d.ow * d.cout, 14);
+  }
+};
+
+std::vector<const Table*> tables() {
+  std::vector<const Table*> out = {&table_for(Isa::reference)};
+  for (Isa isa : test::simd_isas()) out.push_back(&table_for(isa));
+  return out;
+}
+
+// Max over elements of |got - want| / bound (<= 1 passes); also NaN-safe.
+double worst_ratio(const std::vector<float>& got, const std::vector<double>& want,
+                   const std::vector<double>& bound) {
+  double worst = 0.0;
+  for (size_t i = 0; i < got.size(); ++i) {
+    const double e = std::fabs(got[i] - want[i]) / bound[i];
+    if (!(e <= worst)) worst = e;
+  }
+  return worst;
+}
+
+int alpha(int m) { return m + 2; }
+
+TEST(Winograd, TransformConstants) {
+  // kappa from the matrices; the README and the header comment quote these.
+  EXPECT_NEAR(kmat_for(2).kappa(), 4.0, 1e-9);
+  EXPECT_NEAR(kmat_for(4).kappa(), 88.0 / 3.0, 1e-9);
+  std::printf("kappa F(2x2,3x3) = %.4f, F(4x4,3x3) = %.4f\n", kmat_for(2).kappa(),
+              kmat_for(4).kappa());
+  // The transforms are exact on polynomials: the K-weighted sums include the direct terms
+  // (K_i(k, i + k) >= 1), so S >= sum |x| |w| of the direct convolution.
+  for (int m : {2, 4}) {
+    for (int i = 0; i < m; ++i) {
+      for (int k = 0; k < 3; ++k) EXPECT_GE(kmat_for(m).at(i, k, i + k), 1.0 - 1e-12);
+    }
+  }
+}
+
+TEST(Winograd, ForwardWithinBound) {
+  for (const Table* k : tables()) {
+    for (int m : {2, 4}) {
+      double worst = 0.0;
+      for (const Shape& s : shapes()) {
+        SCOPED_TRACE(std::string(k->name) + " F" + std::to_string(m) + " " + name(s));
+        const Data x(s);
+        std::vector<double> y, sabs;
+        exact_forward(y, sabs, x.in.data(), x.batch, s.ih, s.iw, s.cin, 0, x.w.data(), s.cout,
+                      x.b.data(), m);
+        const double g = gamma(s.cin + 4 * alpha(m) + 3);
+        std::vector<double> bound(sabs.size()), yr(y.size());
+        for (size_t i = 0; i < y.size(); ++i) {
+          bound[i] = g * sabs[i];
+          yr[i] = y[i] > 0.0 ? y[i] : 0.0;
+        }
+        std::vector<float> out(y.size(), -7.0f), out_lin(y.size(), -7.0f);
+        conv3x3_forward(out.data(), x.in.data(), x.w.data(), x.b.data(), x.d, x.batch, true, *k,
+                        Precision::fp32, algo_for(m));
+        conv3x3_forward(out_lin.data(), x.in.data(), x.w.data(), x.b.data(), x.d, x.batch, false,
+                        *k, Precision::fp32, algo_for(m));
+        const double r = worst_ratio(out, yr, bound), rl = worst_ratio(out_lin, y, bound);
+        EXPECT_LE(r, 1.0);
+        EXPECT_LE(rl, 1.0);
+        worst = std::max({worst, r, rl});
+      }
+      std::printf("%s F(%dx%d) forward: worst |err| / bound = %.3g\n", k->name, m, m, worst);
+    }
+  }
+}
+
+TEST(Winograd, InputGradientWithinBound) {
+  for (const Table* k : tables()) {
+    for (int m : {2, 4}) {
+      double worst = 0.0;
+      for (const Shape& s : shapes()) {
+        SCOPED_TRACE(std::string(k->name) + " F" + std::to_string(m) + " " + name(s));
+        const Data x(s);
+        const std::vector<float> wt = flip_transpose(x.w, s.cin, s.cout);
+        std::vector<double> y, sabs;
+        exact_forward(y, sabs, x.dout.data(), x.batch, x.d.oh, x.d.ow, s.cout, 2, wt.data(), s.cin,
+                      nullptr, m);
+        const double g = gamma(s.cout + 4 * alpha(m) + 2);
+        std::vector<double> bound(sabs.size());
+        for (size_t i = 0; i < y.size(); ++i) bound[i] = g * sabs[i];
+        ConvWorkspace ws(x.d, x.batch);
+        std::vector<float> din(x.in.size(), -7.0f);
+        conv3x3_backward_input(din.data(), x.dout.data(), x.w.data(), x.d, x.batch, ws, *k,
+                               Precision::fp32, algo_for(m));
+        const double r = worst_ratio(din, y, bound);
+        EXPECT_LE(r, 1.0);
+        worst = std::max(worst, r);
+      }
+      std::printf("%s F(%dx%d) input gradient: worst |err| / bound = %.3g\n", k->name, m, m,
+                  worst);
+    }
+  }
+}
+
+TEST(Winograd, WeightGradientWithinBound) {
+  for (const Table* k : tables()) {
+    for (int m : {2, 4}) {
+      double worst = 0.0;
+      for (const Shape& s : shapes()) {
+        SCOPED_TRACE(std::string(k->name) + " F" + std::to_string(m) + " " + name(s));
+        const Data x(s);
+        const Conv3x3Dims& d = x.d;
+        const Kmat& K = kmat_for(m);
+        const size_t nw = x.w.size();
+        // dw and db accumulate: start non-zero on purpose.
+        std::vector<double> want(nw, 0.5), sabs(nw, 0.5), dbw(s.cout, 0.25), dbs(s.cout, 0.25);
+        std::vector<double> X;
+        for (int b = 0; b < x.batch; ++b) {
+          const float* xb = x.in.data() + static_cast<size_t>(b) * s.ih * s.iw * s.cin;
+          const float* gb = x.dout.data() + static_cast<size_t>(b) * d.oh * d.ow * d.cout;
+          for (int ty = 0; ty * m < d.oh; ++ty) {
+            for (int tx = 0; tx * m < d.ow; ++tx) {
+              tile_abs(X, K, xb, s.ih, s.iw, s.cin, ty * m, tx * m);
+              for (int i = 0; i < m && ty * m + i < d.oh; ++i) {
+                for (int j = 0; j < m && tx * m + j < d.ow; ++j) {
+                  const int oy = ty * m + i, ox = tx * m + j;
+                  const float* g = gb + (static_cast<size_t>(oy) * d.ow + ox) * d.cout;
+                  for (int co = 0; co < s.cout; ++co) {
+                    dbw[co] += g[co];
+                    dbs[co] += std::fabs(g[co]);
+                  }
+                  for (int kk = 0; kk < 9; ++kk) {
+                    const float* px =
+                        xb + (static_cast<size_t>(oy + kk / 3) * s.iw + ox + kk % 3) * s.cin;
+                    const double* xa = &X[((static_cast<size_t>(i) * m + j) * 9 + kk) * s.cin];
+                    for (int ci = 0; ci < s.cin; ++ci) {
+                      double* wo = &want[(static_cast<size_t>(kk) * s.cin + ci) * s.cout];
+                      double* so = &sabs[(static_cast<size_t>(kk) * s.cin + ci) * s.cout];
+                      for (int co = 0; co < s.cout; ++co) {
+                        wo[co] += static_cast<double>(px[ci]) * g[co];
+                        so[co] += xa[ci] * std::fabs(g[co]);
+                      }
+                    }
+                  }
+                }
+              }
+            }
+          }
+        }
+        const int tiles = ((d.oh + m - 1) / m) * ((d.ow + m - 1) / m);
+        const int chunks = (x.batch + kWinoWgradChunk - 1) / kWinoWgradChunk;
+        const double g = gamma(2 * alpha(m) + 2 * m + kWinoWgradChunk * tiles + chunks + 1);
+        // db is a plain fp32 sum of B * OH * OW values per channel (+ the chunk sum).
+        const double gb = gamma(x.batch * d.oh * d.ow + chunks + 1);
+        std::vector<double> bound(nw), bbound(s.cout);
+        for (size_t i = 0; i < nw; ++i) bound[i] = g * sabs[i];
+        for (int co = 0; co < s.cout; ++co) bbound[co] = gb * dbs[co];
+        ConvWorkspace ws(d, x.batch);
+        std::vector<float> dw(nw, 0.5f), db(s.cout, 0.25f);
+        conv3x3_backward_weight(dw.data(), db.data(), x.in.data(), x.dout.data(), d, x.batch, ws,
+                                *k, Precision::fp32, algo_for(m));
+        const double r = worst_ratio(dw, want, bound);
+        EXPECT_LE(r, 1.0);
+        EXPECT_LE(worst_ratio(db, dbw, bbound), 1.0);
+        worst = std::max(worst, r);
+      }
+      std::printf("%s F(%dx%d) weight gradient: worst |err| / bound = %.3g\n", k->name, m, m,
+                  worst);
+    }
+  }
+}
+
+// <conv(x; w), g> = <x, conv_x^T(g)> = <w, conv_w^T(x, g)>: three numbers from the three
+// kernels that are equal in exact arithmetic; they differ by at most the sum of their bounds
+// (sum |g| gamma S, etc.), which for these sizes is ~1e-6 relative.
+TEST(Winograd, AdjointIdentities) {
+  for (const Table* k : tables()) {
+    for (int m : {2, 4}) {
+      for (const Shape& s : {Shape{41, 41, 32, 32, 2}, Shape{7, 11, 17, 33, 3}, Shape{5, 5, 3, 4, 1}}) {
+        SCOPED_TRACE(std::string(k->name) + " F" + std::to_string(m) + " " + name(s));
+        const Data x(s);
+        const Conv3x3Dims& d = x.d;
+        ConvWorkspace ws(d, x.batch);
+        std::vector<float> y(x.dout.size()), din(x.in.size()), dw(x.w.size(), 0.0f);
+        conv3x3_forward(y.data(), x.in.data(), x.w.data(), nullptr, d, x.batch, false, *k,
+                        Precision::fp32, algo_for(m));
+        conv3x3_backward_input(din.data(), x.dout.data(), x.w.data(), d, x.batch, ws, *k,
+                               Precision::fp32, algo_for(m));
+        conv3x3_backward_weight(dw.data(), nullptr, x.in.data(), x.dout.data(), d, x.batch, ws, *k,
+                                Precision::fp32, algo_for(m));
+        double a = 0.0, b = 0.0, c = 0.0, tol = 0.0;
+        std::vector<double> ye, sy, de, sd;
+        exact_forward(ye, sy, x.in.data(), x.batch, s.ih, s.iw, s.cin, 0, x.w.data(), s.cout,
+                      nullptr, m);
+        const std::vector<float> wt = flip_transpose(x.w, s.cin, s.cout);
+        exact_forward(de, sd, x.dout.data(), x.batch, d.oh, d.ow, s.cout, 2, wt.data(), s.cin,
+                      nullptr, m);
+        for (size_t i = 0; i < y.size(); ++i) {
+          a += static_cast<double>(y[i]) * x.dout[i];
+          tol += gamma(s.cin + 4 * alpha(m) + 3) * sy[i] * std::fabs(x.dout[i]);
+        }
+        for (size_t i = 0; i < din.size(); ++i) {
+          b += static_cast<double>(din[i]) * x.in[i];
+          tol += gamma(s.cout + 4 * alpha(m) + 2) * sd[i] * std::fabs(x.in[i]);
+        }
+        for (size_t i = 0; i < dw.size(); ++i) c += static_cast<double>(dw[i]) * x.w[i];
+        EXPECT_LE(std::fabs(a - b), tol) << a << " vs " << b;
+        // The weight-gradient side's own bound is looser; the forward's covers it here by 10x.
+        EXPECT_LE(std::fabs(a - c), 10.0 * tol) << a << " vs " << c;
+      }
+    }
+  }
+}
+
+TEST(Winograd, BitIdenticalAcrossThreads) {
+  const Shape s{39, 39, 32, 32, 40};
+  const Data x(s);
+  for (const Table* k : tables()) {
+    if (k->isa == Isa::reference) continue;  // slow; its determinism is the same driver's
+    for (int m : {2, 4}) {
+      std::vector<float> r[2][3];
+      for (int t = 0; t < 2; ++t) {
+        test::Threads limit(t + 1);
+        ConvWorkspace ws(x.d, x.batch);
+        r[t][0].resize(x.dout.size());
+        r[t][1].resize(x.in.size());
+        r[t][2].assign(x.w.size() + x.b.size(), 0.0f);
+        conv3x3_forward(r[t][0].data(), x.in.data(), x.w.data(), x.b.data(), x.d, x.batch, true,
+                        *k, Precision::fp32, algo_for(m));
+        conv3x3_backward_input(r[t][1].data(), x.dout.data(), x.w.data(), x.d, x.batch, ws, *k,
+                               Precision::fp32, algo_for(m));
+        conv3x3_backward_weight(r[t][2].data(), r[t][2].data() + x.w.size(), x.in.data(),
+                                x.dout.data(), x.d, x.batch, ws, *k, Precision::fp32,
+                                algo_for(m));
+      }
+      for (int i = 0; i < 3; ++i) EXPECT_EQ(r[0][i], r[1][i]) << k->name << " F" << m << " " << i;
+    }
+  }
+}
+
+TEST(Winograd, AlgorithmNamesAndScope) {
+  EXPECT_EQ(parse_conv_algo("direct"), ConvAlgo::direct);
+  EXPECT_EQ(parse_conv_algo("winograd"), ConvAlgo::winograd4);
+  EXPECT_EQ(parse_conv_algo("winograd2"), ConvAlgo::winograd2);
+  EXPECT_EQ(parse_conv_algo("winograd4"), ConvAlgo::winograd4);
+  EXPECT_THROW(parse_conv_algo("winograd3"), Error);
+  EXPECT_THROW(parse_conv_algo(""), Error);
+  const Conv3x3Dims s1 = make_conv3x3_dims(9, 9, 32, 32, 1), s2 = make_conv3x3_dims(9, 9, 9, 32, 2);
+  EXPECT_TRUE(uses_winograd(ConvAlgo::winograd4, s1, Precision::fp32));
+  EXPECT_FALSE(uses_winograd(ConvAlgo::winograd4, s2, Precision::fp32));
+  EXPECT_FALSE(uses_winograd(ConvAlgo::winograd4, s1, Precision::bf16));
+  EXPECT_FALSE(uses_winograd(ConvAlgo::direct, s1, Precision::fp32));
+}
+
+// The encoder follows set_conv_algo: Winograd changes the bits of convs 2-4's outputs and
+// gradients (it is really used) but stays within 1e-4 relative of direct.
+TEST(Winograd, EncoderFollowsTheSwitch) {
+  learn::ParamStore ps;
+  learn::Encoder::Config cfg;
+  cfg.height = cfg.width = 32;
+  const learn::Encoder enc(ps, cfg);
+  ps.finalize();
+  enc.init(ps, 3, 0);
+  const int batch = 3;
+  learn::Encoder::Acts acts(enc, batch);
+  const auto obs = test::random_u8(static_cast<size_t>(batch) * 32 * 32 * cfg.channels, 5);
+  const auto dout = random_vec(static_cast<size_t>(batch) * enc.out_dim(), 6);
+  const ConvAlgo before = conv_algo();
+  std::vector<float> out[2], grad[2];
+  for (int t = 0; t < 2; ++t) {
+    set_conv_algo(t ? ConvAlgo::winograd4 : ConvAlgo::direct);
+    ps.zero_grad();
+    const float* y = enc.forward(ps, acts, obs.data(), batch);
+    out[t].assign(y, y + static_cast<size_t>(batch) * enc.out_dim());
+    enc.backward(ps, acts, dout.data());
+    grad[t].assign(ps.grads(), ps.grads() + ps.size());
+  }
+  set_conv_algo(before);
+  EXPECT_NE(out[0], out[1]);
+  EXPECT_NE(grad[0], grad[1]);
+  EXPECT_LE(test::max_err(out[1], out[0], 1e-5, 1e-4), 1.0);
+  EXPECT_LE(test::max_err(grad[1], grad[0], 1e-4, 1e-3), 1.0);
+}
+
+}  // namespace
+}  // namespace hands::kernels
