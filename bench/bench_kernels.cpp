@@ -1,7 +1,8 @@
 // Learner kernel benchmarks: the fp32 FMA peak of each ISA and the bf16 dot-product peak
 // (VDPBF16PS; TDPBF16PS where AMX runs), 1 and 2 threads, and in the same run GFLOP/s and % of
 // the peak of the precision used for the convolutions at the DrQ-v2 shapes, the trunk Linear and
-// a whole encoder forward + backward, each in fp32 (precision:0) and bf16 (precision:1).
+// a whole encoder forward + backward, each in fp32 (precision:0) and bf16 (precision:1); and
+// direct vs Winograd F(2x2) / F(4x4) on conv2-4, interleaved in one benchmark (BM_ConvAlgos).
 //
 //   bench_kernels --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 //                 --benchmark_out=kernels.json --benchmark_out_format=json
@@ -242,6 +243,70 @@ BENCHMARK(BM_ConvBackwardWeight)
     ->ArgsProduct({{0, 1, 2, 3}, {1, 2}, {0, 1}})
     ->UseManualTime()
     ->Unit(benchmark::kMillisecond);
+
+// Direct vs Winograd F(2x2) vs F(4x4) on conv2-4 (fp32), interleaved: every iteration runs the
+// three algorithms back to back (after one FMA-peak slice), so their ratios see the same load.
+// op 0 forward (+bias, ReLU), 1 input gradient, 2 weight gradient (+bias gradient). Counters per
+// algorithm (direct, wino2, wino4): <algo>_ms (median), <algo>_GFLOPS = the direct convolution's
+// FLOP count / time ("effective" for Winograd, which executes fewer), <algo>_pct_peak against
+// the FMA peak slice of the same iteration; speedup_wino2 / speedup_wino4 = median over
+// iterations of direct time / Winograd time.
+void BM_ConvAlgos(benchmark::State& state) {
+  const int layer = static_cast<int>(state.range(0)), threads = static_cast<int>(state.range(1));
+  const int op = static_cast<int>(state.range(2));
+  const kn::Table& k = kn::table();
+  ConvData x(layer, bench_batch());
+  const kn::ConvAlgo algos[3] = {kn::ConvAlgo::direct, kn::ConvAlgo::winograd2,
+                                 kn::ConvAlgo::winograd4};
+  const char* names[3] = {"direct", "wino2", "wino4"};
+  auto run = [&](kn::ConvAlgo a) {
+    if (op == 0) {
+      kn::conv3x3_forward(x.out.data(), x.in.data(), x.w.data(), x.b.data(), x.d, x.batch, true, k,
+                          kn::Precision::fp32, a);
+    } else if (op == 1) {
+      kn::conv3x3_backward_input(x.din.data(), x.dout.data(), x.w.data(), x.d, x.batch, x.ws, k,
+                                 kn::Precision::fp32, a);
+    } else {
+      kn::conv3x3_backward_weight(x.dw.data(), x.db.data(), x.in.data(), x.dout.data(), x.d,
+                                  x.batch, x.ws, k, kn::Precision::fp32, a);
+    }
+  };
+  Threads limit(threads);
+  for (kn::ConvAlgo a : algos) run(a);  // warm-up
+  const double flops = conv_flops(x.d, x.batch);
+  std::vector<double> ms[3], pct[3], sp2, sp4;
+  for (auto _ : state) {
+    const double p = measure_peak(k, threads, 4'000'000);
+    double t[3];
+    for (int i = 0; i < 3; ++i) {
+      const auto t0 = Clock::now();
+      run(algos[i]);
+      t[i] = std::chrono::duration<double>(Clock::now() - t0).count();
+      ms[i].push_back(1e3 * t[i]);
+      pct[i].push_back(100.0 * flops / t[i] * 1e-9 / p);
+    }
+    state.SetIterationTime(t[0] + t[1] + t[2]);
+    sp2.push_back(t[0] / t[1]);
+    sp4.push_back(t[0] / t[2]);
+  }
+  for (int i = 0; i < 3; ++i) {
+    const std::string n = names[i];
+    state.counters[n + "_ms"] = median(ms[i]);
+    state.counters[n + "_GFLOPS"] = flops / (median(ms[i]) * 1e-3) * 1e-9;
+    state.counters[n + "_pct_peak"] = median(pct[i]);
+  }
+  state.counters["speedup_wino2"] = median(sp2);
+  state.counters["speedup_wino4"] = median(sp4);
+  static const char* ops[3] = {"forward", "input-grad", "weight-grad"};
+  state.SetLabel(std::string(k.name) + " conv" + std::to_string(layer + 1) + " " + ops[op] +
+                 " threads=" + std::to_string(threads) + " batch=" + std::to_string(bench_batch()));
+}
+BENCHMARK(BM_ConvAlgos)
+    ->ArgNames({"layer", "threads", "op"})
+    ->ArgsProduct({{1, 2, 3}, {1, 2}, {0, 1, 2}})
+    ->UseManualTime()
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(7);
 
 // The trunk's Linear 39200 -> 50: forward, and backward (input + weight gradients).
 struct TrunkData {

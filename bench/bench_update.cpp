@@ -2,7 +2,8 @@
 // h+3+p and h+3+p+vib3 in fp32 (bf16:0) and bf16 (bf16:1, every layer's products in bf16), next
 // to the rate the update's FLOP count allows at the peak measured in the same run (FMA peak for
 // fp32, bf16 dot-product peak for bf16); batched acting (actor forward for N envs); and training
-// frames/s end to end.
+// frames/s end to end; and direct vs Winograd convolutions interleaved in one agent
+// (BM_UpdateConv). BM_Update follows HANDS_CONV (direct by default; the label says which).
 //
 //   bench_update --benchmark_repetitions=3 --benchmark_report_aggregates_only=true
 //                --benchmark_out=update.json --benchmark_out_format=json
@@ -14,6 +15,7 @@
 #include <benchmark/benchmark.h>
 #include <tbb/parallel_for.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdlib>
 #include <filesystem>
@@ -95,7 +97,8 @@ void BM_Update(benchmark::State& state) {
     ++updates;
   }
   state.SetLabel(std::string(kPresets[state.range(0)]) + " " + hands::kernels::isa_name(hands::kernels::table().isa) +
-                 " " + hands::kernels::precision_name(cfg.precision));
+                 " " + hands::kernels::precision_name(cfg.precision) + " conv=" +
+                 hands::kernels::conv_algo_name(hands::kernels::conv_algo()));
   using benchmark::Counter;
   const double flops = agent.update_flops();
   state.counters["updates_per_s"] = Counter(double(updates), Counter::kIsRate);
@@ -104,6 +107,60 @@ void BM_Update(benchmark::State& state) {
   state.counters["fp32_peak_GFLOPS"] = fp32_peak;
   state.counters["GFLOP_per_update"] = flops * 1e-9;
   state.counters["bound_updates_per_s"] = peak / (flops * 1e-9);
+}
+
+// Direct vs Winograd convolutions (conv2-4, fp32) in one agent, interleaved: each iteration
+// runs 2 updates with set_conv_algo(direct) and 2 with winograd (F(4x4)), alternating which
+// goes first, so both see the same machine load. Counters: direct_updates_per_s,
+// winograd_updates_per_s (total updates / total time of each), speedup (median over iterations
+// of the per-iteration ratio). Arg: preset index (kPresets), 2 threads, fp32.
+void BM_UpdateConv(benchmark::State& state) {
+  hands::ThreadLimit limit(2);
+  AgentConfig cfg;
+  cfg.spec = hands::learn::agent_preset(kPresets[state.range(0)], hands::learn::task_regularisers("soccer"));
+  cfg.batch = bench_batch();
+  Agent agent(cfg);
+  auto replay = random_replay(cfg);
+  hands::Rng rng(2, 2);
+  namespace kn = hands::kernels;
+  const kn::ConvAlgo before = kn::conv_algo();
+  int64_t updates = 0;
+  double t_direct = 0.0, t_wino = 0.0;
+  int64_t n_direct = 0, n_wino = 0;
+  std::vector<double> ratio;
+  constexpr int kPer = 2;
+  auto run = [&](kn::ConvAlgo a) {
+    kn::set_conv_algo(a);
+    hands::Stopwatch w;
+    for (int i = 0; i < kPer; ++i) agent.update(*replay, rng, 100000, updates++);
+    return w.seconds();
+  };
+  run(kn::ConvAlgo::winograd4);  // warm-up: first-touch of both paths' scratch
+  run(kn::ConvAlgo::direct);
+  bool wino_first = false;
+  for (auto _ : state) {
+    double td, tw;
+    if (wino_first) {
+      tw = run(kn::ConvAlgo::winograd4);
+      td = run(kn::ConvAlgo::direct);
+    } else {
+      td = run(kn::ConvAlgo::direct);
+      tw = run(kn::ConvAlgo::winograd4);
+    }
+    wino_first = !wino_first;
+    t_direct += td;
+    t_wino += tw;
+    n_direct += kPer;
+    n_wino += kPer;
+    ratio.push_back(td / tw);
+  }
+  kn::set_conv_algo(before);
+  std::sort(ratio.begin(), ratio.end());
+  state.counters["direct_updates_per_s"] = double(n_direct) / t_direct;
+  state.counters["winograd_updates_per_s"] = double(n_wino) / t_wino;
+  state.counters["speedup"] = ratio.empty() ? 0.0 : ratio[ratio.size() / 2];
+  state.SetLabel(std::string(kPresets[state.range(0)]) + " " + kn::isa_name(kn::table().isa) +
+                 " fp32 batch=" + std::to_string(cfg.batch));
 }
 
 // Batched acting: one actor forward (encoders + trunk + policy) for N envs on their stacks.
@@ -145,6 +202,7 @@ void BM_TrainFrames(benchmark::State& state) {
 }
 
 BENCHMARK(BM_Update)->ArgNames({"preset", "threads", "bf16"})->ArgsProduct({{0, 1, 2}, {2}, {0, 1}})->Unit(benchmark::kMillisecond)->MinTime(5.0)->UseRealTime();
+BENCHMARK(BM_UpdateConv)->ArgName("preset")->Arg(2)->Iterations(6)->Unit(benchmark::kSecond)->UseRealTime();
 BENCHMARK(BM_Act)->ArgName("envs")->Arg(8)->Arg(32)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_TrainFrames)->ArgName("envs")->Arg(8)->Iterations(1)->Unit(benchmark::kSecond)->UseRealTime();
 

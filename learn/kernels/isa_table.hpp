@@ -65,7 +65,7 @@ struct Table {
   // Output tile rows [ty0, ty1) of one image: out (OH, OW, Cout) = [relu](conv(in (IH, IW, Cin)
   // zero-padded by `pad`, w) + bias); d.oh = d.ih + 2 pad - 2, d.ow = d.iw + 2 pad - 2 (pad 0:
   // the forward; pad 2 on dout with the flipped, transposed weights: the input gradient).
-  // bias may be null. scratch: A2 T (Cin + Cout) floats, T = (ty1 - ty0) ceil(OW / m) tiles.
+  // bias may be null. scratch: A2 T (Cin + Cout) floats, T = min(kWinoGroup, (ty1 - ty0) ceil(OW / m)).
   void (*wino2_fwd)(float* out, const float* in, const float* u, const float* bias,
                     const Conv3x3Dims& d, int pad, int ty0, int ty1, bool relu, float* scratch);
   void (*wino4_fwd)(float* out, const float* in, const float* u, const float* bias,
@@ -133,6 +133,9 @@ struct Table {
 
 // Tile rows of one weight-gradient band (the transformed tiles of a band stay in L2).
 inline constexpr int kWinoWgradBand = 3;
+// Most tiles the forward kernels transform and multiply at once (one GEMM register block; 12 =
+// a whole tile row of conv2-4 in F(4x4); smaller groups, 3-5, measured no faster).
+inline constexpr int kWinoGroup = 12;
 
 // Filled by each ISA's translation unit.
 void fill_reference_table(Table& t);

@@ -296,43 +296,53 @@ void wino_input_band(float* vb, const float* in, int ih, int iw, int cin, int pa
   }
 }
 
+// The tiles of rows [ty0, ty1) in balanced groups of at most min(kWinoGroup, P) tiles: input
+// transform of the group -> (A2, G, Cin), alpha^2 GEMMs of one register block each ->
+// (A2, G, Cout), output transform (+ bias, ReLU) straight into the image.
 template <class T, class F>
 void wino_fwd_impl(float* out, const float* in, const float* u, const float* bias,
                    const Conv3x3Dims& d, int pad, int ty0, int ty1, bool relu, float* scratch) {
-  constexpr int L = T::L, m = F::m, a = F::a, A2 = a * a, PMAX = T::kConvP;
+  constexpr int L = T::L, m = F::m, a = F::a, A2 = a * a;
+  constexpr int G = kWinoGroup < T::kConvP ? kWinoGroup : T::kConvP;
   const int cin = d.cin, cout = d.cout;
   const int ntx = (d.ow + m - 1) / m, nt = (ty1 - ty0) * ntx;
-  float* vb = scratch;
-  float* mb = scratch + static_cast<size_t>(A2) * nt * cin;
-  wino_input_band<T, F>(vb, in, d.ih, d.iw, cin, pad, ty0, ntx, nt);
-  // alpha^2 GEMMs, each over balanced blocks of at most PMAX tiles.
-  const int nb = (nt + PMAX - 1) / PMAX;
-  for (int xi = 0; xi < A2; ++xi) {
-    const float* vx = vb + static_cast<size_t>(xi) * nt * cin;
-    float* mx = mb + static_cast<size_t>(xi) * nt * cout;
-    const float* ux = u + static_cast<size_t>(xi) * cin * cout;
-    for (int blk = 0; blk < nb; ++blk) {
-      const int t0 = blk * nt / nb, t1 = (blk + 1) * nt / nb;
-      for (int oc0 = 0; oc0 < cout; oc0 += 2 * L) {
-        const int left = cout - oc0;
-        wino_gemm_pick<T, PMAX>(t1 - t0, left >= 2 * L, mx + static_cast<size_t>(t0) * cout + oc0,
-                                vx + static_cast<size_t>(t0) * cin, ux + oc0, cin, cout,
-                                T::mask(left), T::mask(left - L));
+  const int ng = (nt + G - 1) / G;
+  for (int g = 0; g < ng; ++g) {
+    const int t0 = g * nt / ng, t1 = (g + 1) * nt / ng, n = t1 - t0;
+    float* vb = scratch;
+    float* mb = scratch + static_cast<size_t>(A2) * n * cin;
+    const size_t vxs = static_cast<size_t>(n) * cin, mxs = static_cast<size_t>(n) * cout;
+    for (int t = t0; t < t1; ++t) {
+      const int y0 = (ty0 + t / ntx) * m - pad, x0 = (t % ntx) * m - pad;
+      for (int c0 = 0; c0 < cin; c0 += L) {
+        float* v = vb + static_cast<size_t>(t - t0) * cin + c0;
+        if (cin - c0 >= L) {
+          wino_input_tile<T, F, true>(v, vxs, in + c0, d.ih, d.iw, cin, y0, x0, T::mask(L));
+        } else {
+          wino_input_tile<T, F, false>(v, vxs, in + c0, d.ih, d.iw, cin, y0, x0, T::mask(cin - c0));
+        }
       }
     }
-  }
-  const size_t xs = static_cast<size_t>(nt) * cout;
-  for (int t = 0; t < nt; ++t) {
-    const int oy0 = (ty0 + t / ntx) * m, ox0 = (t % ntx) * m;
-    for (int c0 = 0; c0 < cout; c0 += L) {
-      const float* mt = mb + static_cast<size_t>(t) * cout + c0;
-      const float* bc = bias ? bias + c0 : nullptr;
-      if (cout - c0 >= L) {
-        wino_output_tile<T, F, true>(out + c0, d.oh, d.ow, cout, oy0, ox0, mt, xs, bc, relu,
-                                     T::mask(L));
-      } else {
-        wino_output_tile<T, F, false>(out + c0, d.oh, d.ow, cout, oy0, ox0, mt, xs, bc, relu,
-                                      T::mask(cout - c0));
+    for (int xi = 0; xi < A2; ++xi) {
+      const float* ux = u + static_cast<size_t>(xi) * cin * cout;
+      for (int oc0 = 0; oc0 < cout; oc0 += 2 * L) {
+        const int left = cout - oc0;
+        wino_gemm_pick<T, G>(n, left >= 2 * L, mb + xi * mxs + oc0, vb + xi * vxs, ux + oc0, cin,
+                             cout, T::mask(left), T::mask(left - L));
+      }
+    }
+    for (int t = t0; t < t1; ++t) {
+      const int oy0 = (ty0 + t / ntx) * m, ox0 = (t % ntx) * m;
+      for (int c0 = 0; c0 < cout; c0 += L) {
+        const float* mt = mb + static_cast<size_t>(t - t0) * cout + c0;
+        const float* bc = bias ? bias + c0 : nullptr;
+        if (cout - c0 >= L) {
+          wino_output_tile<T, F, true>(out + c0, d.oh, d.ow, cout, oy0, ox0, mt, mxs, bc, relu,
+                                       T::mask(L));
+        } else {
+          wino_output_tile<T, F, false>(out + c0, d.oh, d.ow, cout, oy0, ox0, mt, mxs, bc, relu,
+                                        T::mask(cout - c0));
+        }
       }
     }
   }
