@@ -217,6 +217,16 @@ void check_golden(const std::string& dir, const std::string& name) {
   // Measured (reference, AVX2 and AVX-512 kernels): losses <= 3e-6 relative (the actor loss of
   // `p`, a mean of Q values that nearly cancel), gradients <= 3e-6
   // of the tensor's max, parameters <= 4e-9.
+  // HANDS_CONV=winograd (F(4x4) for convs 2-4): its transforms amplify rounding. The tested
+  // worst-case bound (test_winograd.cpp) is kappa^2 (C + 27) / (9 C + 1) = 176x the direct one
+  // for C = 32; in practice its RMS error against fp64 on these layer shapes is at most 4.3x the
+  // direct kernels' (Winograd.ErrorAgainstDirect asserts <= 5x), and here the largest gradient
+  // error is 1.06e-5 of the tensor's max (conv2's bias gradient of h+3+p+vib3, after three
+  // Winograd input gradients) against 1.1e-6 for direct. So the gradient tolerance is scaled by
+  // 5 for winograd4 (4.7x headroom over the measured error, as 1e-5 has over direct's). Losses
+  // and parameters pass with their tolerances unchanged; winograd2 (32-term sums instead of 288)
+  // is more accurate than direct and keeps everything.
+  const double winograd_factor = kernels::conv_algo() == kernels::ConvAlgo::winograd4 ? 5.0 : 1.0;
   const NpyArray losses_file = read_npy(ex + "/losses.npy");
   const std::vector<float> want = losses_file.f32("losses");
   ASSERT_EQ(want.size(), 7u);
@@ -243,7 +253,7 @@ void check_golden(const std::string& dir, const std::string& name) {
       g_want = read_npy(ex + "/grad." + t.name + ".npy").f32(t.name);
       double g_max = 0;
       for (float v : g_want) g_max = std::max(g_max, double(std::fabs(v)));
-      g_tol = 1e-5 * g_max + 1e-9;
+      g_tol = 1e-5 * winograd_factor * g_max + 1e-9;
       for (size_t i = 0; i < g.size(); ++i) {
         const double e = std::fabs(double(g[i]) - g_want[i]);
         ASSERT_LE(e, g_tol) << name << " grad " << t.name << "[" << i << "] " << g[i] << " vs " << g_want[i];

@@ -422,6 +422,78 @@ TEST(Winograd, AdjointIdentities) {
   }
 }
 
+// How much larger Winograd's error is than the direct kernels' in practice, on the golden
+// test's encoder (24 x 24 input: 11 -> 9 -> 7 -> 5) and the DrQ-v2 sizes: RMS error against
+// fp64 over all outputs of the forward, input gradient and weight gradient, direct vs F(2x2) vs
+// F(4x4) on this machine's best table. test_golden.cpp scales its gradient tolerance for
+// winograd4 by this factor and relies on F(4x4)'s error being at most that many times direct's
+// here; F(2x2) (32-term sums instead of 288) is more accurate than direct and keeps the direct
+// tolerance.
+constexpr double kGoldenWino4Factor = 5.0;  // measured: at most 4.3 (input gradient, 9 x 9)
+
+TEST(Winograd, ErrorAgainstDirect) {
+  const Table& k = table();
+  for (const Shape& s : {Shape{11, 11, 32, 32, 8}, Shape{9, 9, 32, 32, 8}, Shape{7, 7, 32, 32, 8},
+                         Shape{41, 41, 32, 32, 2}, Shape{37, 37, 32, 32, 2}}) {
+    SCOPED_TRACE(name(s));
+    Data x(s);
+    // Activations are ReLU outputs: non-negative, as in the encoder.
+    for (float& v : x.in) v = std::fabs(v);
+    const Conv3x3Dims& d = x.d;
+    std::vector<double> y, sy, de, sd;
+    exact_forward(y, sy, x.in.data(), x.batch, s.ih, s.iw, s.cin, 0, x.w.data(), s.cout, nullptr, 4);
+    const std::vector<float> wt = flip_transpose(x.w, s.cin, s.cout);
+    exact_forward(de, sd, x.dout.data(), x.batch, d.oh, d.ow, s.cout, 2, wt.data(), s.cin, nullptr, 4);
+    std::vector<double> dwe(x.w.size(), 0.0);
+    for (int b = 0; b < x.batch; ++b) {
+      for (int oy = 0; oy < d.oh; ++oy) {
+        for (int ox = 0; ox < d.ow; ++ox) {
+          const float* g = x.dout.data() + ((static_cast<size_t>(b) * d.oh + oy) * d.ow + ox) * s.cout;
+          for (int kk = 0; kk < 9; ++kk) {
+            const float* px = x.in.data() + ((static_cast<size_t>(b) * s.ih + oy + kk / 3) * s.iw + ox + kk % 3) * s.cin;
+            for (int ci = 0; ci < s.cin; ++ci) {
+              for (int co = 0; co < s.cout; ++co) {
+                dwe[(static_cast<size_t>(kk) * s.cin + ci) * s.cout + co] += static_cast<double>(px[ci]) * g[co];
+              }
+            }
+          }
+        }
+      }
+    }
+    auto rms = [](const std::vector<float>& a, const std::vector<double>& e) {
+      double se = 0.0, sv = 0.0;
+      for (size_t i = 0; i < a.size(); ++i) {
+        se += (a[i] - e[i]) * (a[i] - e[i]);
+        sv += e[i] * e[i];
+      }
+      return std::sqrt(se / sv);
+    };
+    double err[3][3];
+    const ConvAlgo algos[3] = {ConvAlgo::direct, ConvAlgo::winograd2, ConvAlgo::winograd4};
+    for (int a = 0; a < 3; ++a) {
+      ConvWorkspace ws(d, x.batch);
+      std::vector<float> out(y.size()), din(x.in.size()), dw(x.w.size(), 0.0f);
+      conv3x3_forward(out.data(), x.in.data(), x.w.data(), nullptr, d, x.batch, false, k,
+                      Precision::fp32, algos[a]);
+      conv3x3_backward_input(din.data(), x.dout.data(), x.w.data(), d, x.batch, ws, k,
+                             Precision::fp32, algos[a]);
+      conv3x3_backward_weight(dw.data(), nullptr, x.in.data(), x.dout.data(), d, x.batch, ws, k,
+                              Precision::fp32, algos[a]);
+      err[a][0] = rms(out, y);
+      err[a][1] = rms(din, de);
+      err[a][2] = rms(dw, dwe);
+    }
+    std::printf("%s relative RMS error vs fp64 (fwd / din / dw): direct %.2e %.2e %.2e, F2 %.2e "
+                "%.2e %.2e, F4 %.2e %.2e %.2e\n",
+                name(s).c_str(), err[0][0], err[0][1], err[0][2], err[1][0], err[1][1], err[1][2],
+                err[2][0], err[2][1], err[2][2]);
+    for (int op = 0; op < 3; ++op) {
+      EXPECT_LE(err[1][op], 2.0 * err[0][op] + 1e-7) << op;
+      EXPECT_LE(err[2][op], kGoldenWino4Factor * err[0][op] + 1e-7) << op;
+    }
+  }
+}
+
 TEST(Winograd, BitIdenticalAcrossThreads) {
   const Shape s{39, 39, 32, 32, 40};
   const Data x(s);
