@@ -97,6 +97,9 @@ class ConvWorkspace {
   int max_batch_ = 0;
 };
 
+// The trailing ConvAlgo of conv3x3_forward / _backward_input / _backward_weight picks direct or
+// Winograd where uses_winograd(a, d, p) holds; results match direct within the Winograd bound.
+//
 // out (B, OH, OW, Cout) = [relu](conv(in (B, IH, IW, Cin), w (3, 3, Cin, Cout)) + bias (Cout)).
 void conv3x3_forward(float* out, const float* in, const float* w, const float* bias,
                      const Conv3x3Dims& d, int batch, bool relu, const Table& k = table(),
