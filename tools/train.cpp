@@ -161,7 +161,7 @@ Args train_args() {
       ArgSpec::integer("size", 84, 24, 256, "image height and width"),
       ArgSpec::integer("seed_frames", 4000, 0, int64_t{1} << 40, "frames of uniform random actions"),
       ArgSpec::integer("eval_every", 10000, 0, int64_t{1} << 40,
-                       "frames between evaluations (0: only at the end)"),
+                       "frames between evaluations (0: only at frame 0 and the end)"),
       ArgSpec::integer("eval_episodes", 20, 1, 32, "fixed layouts per split (seeds 0..n-1)"),
       ArgSpec::integer("checkpoint_every", 50000, 0, int64_t{1} << 40,
                        "frames between checkpoints (0: only at the end and on SIGINT/SIGTERM)"),
@@ -189,8 +189,8 @@ Args train_args() {
   };
   return Args("train",
               "Trains a DrQ-v2 agent (optionally with the paper's VIB) on one task and evaluates it\n"
-              "on 20 fixed train and 20 fixed test layouts every eval_every frames. Writes\n"
-              "config.txt, train.csv, eval.csv and checkpoint.bin in the run directory.",
+              "on 20 fixed train and 20 fixed test layouts at frame 0 and every eval_every frames.\n"
+              "Writes config.txt, train.csv, eval.csv and checkpoint.bin in the run directory.",
               keys);
 }
 
@@ -489,6 +489,12 @@ int Trainer::run() {
     ups = double(cur.updates - old.updates) / dt;
   };
   int exit_code = 0;
+  // The first evaluation is of the initial policy, at frame 0, as the authors' train_drqv2.py
+  // (it evaluates at global_step 0). A resumed run has already logged it.
+  if (loop_.agent_steps == 0 && loop_.evals == 0) {
+    evaluate();
+    progress.update(progress_line(0, 0), true);
+  }
   while (loop_.agent_steps * kActionRepeat < total_frames_) {
     act(actions_.data());
     batch_->step(actions_.data());

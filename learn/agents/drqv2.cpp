@@ -121,6 +121,10 @@ Agent::Agent(const AgentConfig& config) : config_(config) {
   const int F = config_.feature_dim, B = config_.batch, C = num_cameras();
   const int stack = config_.frame_stack;
   if (spec.vib_beta.size() != spec.cameras.size()) throw Error("agent: vib_beta per camera");
+  // The init stream scheme (init_stream) has room for this many cameras and conv layers.
+  if (C >= kActorModule || config_.encoder_layers >= kTrunkLayer) {
+    throw Error("agent: too many cameras or encoder layers");
+  }
   repr_dim_ = C * F + (spec.proprio ? stack * config_.proprio_dim : 0);
   if (repr_dim_ == 0) throw Error("agent: no cameras and no proprioception: nothing to act on");
   const kn::Precision prec = config_.precision;
@@ -150,8 +154,8 @@ Agent::Agent(const AgentConfig& config) : config_(config) {
     const int width = cam->vib() ? 2 * F : F;
     cam->trunk = std::make_unique<Trunk>(cam->ps, cam->enc->out_dim(), width, prec);
     cam->ps.finalize();
-    cam->enc->init(cam->ps, config_.seed, 100 + 2 * static_cast<uint64_t>(c));
-    cam->trunk->init(cam->ps, config_.seed, 101 + 2 * static_cast<uint64_t>(c));
+    cam->enc->init(cam->ps, config_.seed, init_stream(c, 0));
+    cam->trunk->init(cam->ps, config_.seed, init_stream(c, kTrunkLayer));
     cam->enc_acts = std::make_unique<Encoder::Acts>(*cam->enc, B);
     cam->act_enc_acts = std::make_unique<Encoder::Acts>(*cam->enc, config_.max_act_batch);
     cam->trunk_acts = std::make_unique<Trunk::Acts>(*cam->trunk, B);
@@ -168,12 +172,12 @@ Agent::Agent(const AgentConfig& config) : config_(config) {
   const int A = config_.action_dim, H = config_.hidden;
   actor_ = std::make_unique<Mlp>(actor_ps_, repr_dim_, H, A, prec);
   actor_ps_.finalize();
-  actor_->init(actor_ps_, config_.seed, 200);
+  actor_->init(actor_ps_, config_.seed, init_stream(kActorModule, 0));
   q1_ = std::make_unique<Mlp>(critic_ps_, repr_dim_ + A, H, 1, prec);
   q2_ = std::make_unique<Mlp>(critic_ps_, repr_dim_ + A, H, 1, prec);
   critic_ps_.finalize();
-  q1_->init(critic_ps_, config_.seed, 300);
-  q2_->init(critic_ps_, config_.seed, 301);
+  q1_->init(critic_ps_, config_.seed, init_stream(kQ1Module, 0));
+  q2_->init(critic_ps_, config_.seed, init_stream(kQ2Module, 0));
   q1_t_ = std::make_unique<Mlp>(target_ps_, repr_dim_ + A, H, 1, prec);
   q2_t_ = std::make_unique<Mlp>(target_ps_, repr_dim_ + A, H, 1, prec);
   target_ps_.finalize();
@@ -451,18 +455,24 @@ double Agent::critic_loss_backward(int64_t update_index, UpdateMetrics& m) {
     if (p_cols > 0) parts.push_back({nullptr, p_cols});
     parts.push_back({nullptr, A});
     kn::concat_rows_backward(parts.data(), static_cast<int>(parts.size()), b.dx1.data(), B);
-    // l2(z_from -> stopgrad z_to): alpha * mean((z_from - z_to)^2), added to the critic loss.
+    // l2(z_from -> stopgrad z_to) as the authors' code (meta_drqv2.py update_critic): rows of
+    // both normalised to unit length, (alpha / B) * mean((z^_from - z^_to)^2) added to the
+    // critic loss, the gradient through the normalisation into z_from only. Their second, equal
+    // term on next_obs is computed without gradient, so it changes only their logged loss and
+    // is left out.
     const AgentSpec& s = config_.spec;
     if (s.l2_from >= 0) {
       const size_t n = static_cast<size_t>(B) * F;
-      m.l2 = kn::mse_loss(b.dz.data() + s.l2_from * n, b.z.data() + s.l2_from * n,
-                          b.z.data() + s.l2_to * n, n, s.l2_alpha);
+      const float w = s.l2_alpha / static_cast<float>(B);
+      m.l2 = kn::normalized_mse_loss(b.dz.data() + s.l2_from * n, b.z.data() + s.l2_from * n,
+                                     b.z.data() + s.l2_to * n, B, F, w);
+      m.l2_weighted = w * m.l2;
     }
     for (auto& cam : cams_) {
       encode_backward(*cam, b.dz.data() + static_cast<size_t>(cam->index) * B * F, B, m);
     }
   }
-  return m.critic_loss + m.l2 * config_.spec.l2_alpha + m.kl_weighted;
+  return m.critic_loss + m.l2_weighted + m.kl_weighted;
 }
 
 void Agent::update_actor(int64_t step, int64_t update_index, UpdateMetrics& m) {

@@ -22,7 +22,8 @@ struct AgentSpec {
   std::vector<std::string> cameras;  // one encoder per camera, in replay/obs camera order
   bool proprio = true;               // concatenate the stacked proprioception
   std::vector<float> vib_beta;       // per camera: < 0 no VIB, else KL weight beta
-  int l2_from = -1, l2_to = -1;      // l2: alpha ||z[from] - stopgrad(z[to])||^2 (mean)
+  // l2: (alpha / B) mean((z^[from] - stopgrad z^[to])^2), z^ = z / |z| per row (the authors')
+  int l2_from = -1, l2_to = -1;
   float l2_alpha = 0;
 };
 
@@ -58,7 +59,8 @@ struct AgentConfig {
 struct UpdateMetrics {
   double critic_loss = 0, actor_loss = 0, q_mean = 0, target_mean = 0;
   double kl = 0, kl_weighted = 0;  // sum over VIB cameras of KL and of beta * KL
-  double l2 = 0;                   // mean squared z_from - z_to (before alpha)
+  double l2 = 0;                   // mean squared z^_from - z^_to of the normalised rows
+  double l2_weighted = 0;          // (alpha / B) * l2, the term in the critic objective
 };
 
 class Agent {
@@ -119,8 +121,17 @@ class Agent {
     float* discount;                  // the bootstrap discount
   };
   BatchInputs batch_inputs();
-  enum Purpose : uint64_t { kAugObs = 1, kAugNext, kVibObs, kVibNext, kTargetNoise, kActorNoise, kActNoise, kActVib };
+  enum Purpose : uint64_t { kAugObs = 1, kAugNext, kVibObs, kVibNext, kTargetNoise, kActorNoise, kActNoise, kActVib, kInit };
   static uint64_t stream(Purpose p, int cam, int64_t index);
+  // Initial weights: every layer draws from its own stream, init_stream(module, layer) =
+  // stream(kInit, module, layer), so no two layers share Gaussian draws (as PyTorch's one
+  // sequential generator gives independent layers). Module c < kActorModule is camera c's
+  // encoder: layer i < encoder_layers its conv i, kTrunkLayer its trunk; kActorModule,
+  // kQ1Module and kQ2Module are the actor and the two Q heads, layers 0..2 their Linears.
+  // (Encoder::init and Mlp::init take their first layer's stream and add the layer index.)
+  static constexpr int kActorModule = 0x80, kQ1Module = 0x81, kQ2Module = 0x82;
+  static constexpr int64_t kTrunkLayer = 0x10000;
+  static uint64_t init_stream(int module, int64_t layer) { return stream(kInit, module, layer); }
 
  private:
   struct Camera;

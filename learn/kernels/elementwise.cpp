@@ -2,6 +2,7 @@
 // compiler vectorises for the baseline ISA serve every kernel set.
 #include <cmath>
 #include <cstring>
+#include <vector>
 
 #include <emmintrin.h>
 #include <tbb/parallel_for.h>
@@ -149,6 +150,41 @@ double mse_loss(float* dpred, const float* pred, const float* target, size_t n, 
     if (dpred) dpred[i] += k * e;
   }
   return s / static_cast<double>(n);
+}
+
+double normalized_mse_loss(float* dpred, const float* pred, const float* target, int rows,
+                           int cols, float scale) {
+  double s = 0.0;
+  const size_t n = static_cast<size_t>(rows) * cols;
+  // d loss / d u = 2 (u - v) / n; through u = p / |p| that is (g - u (u . g)) / |p|, and g / eps
+  // where the norm is clamped (the clamp has no gradient).
+  const float k = 2.0f * scale / static_cast<float>(n);
+  std::vector<float> u(static_cast<size_t>(cols)), g(static_cast<size_t>(cols));
+  for (int r = 0; r < rows; ++r) {
+    const float* p = pred + static_cast<size_t>(r) * cols;
+    const float* t = target + static_cast<size_t>(r) * cols;
+    double pp = 0.0, tt = 0.0;
+    for (int j = 0; j < cols; ++j) {
+      pp += static_cast<double>(p[j]) * p[j];
+      tt += static_cast<double>(t[j]) * t[j];
+    }
+    const float pn = static_cast<float>(std::sqrt(pp)), tn = static_cast<float>(std::sqrt(tt));
+    const bool clamped = pn < kNormalizeEps;
+    const float pd = std::max(pn, kNormalizeEps), td = std::max(tn, kNormalizeEps);
+    double ug = 0.0;
+    for (int j = 0; j < cols; ++j) {
+      u[j] = p[j] / pd;
+      const float e = u[j] - t[j] / td;
+      s += static_cast<double>(e) * e;
+      g[j] = k * e;
+      ug += static_cast<double>(u[j]) * g[j];
+    }
+    if (!dpred) continue;
+    float* d = dpred + static_cast<size_t>(r) * cols;
+    const float proj = clamped ? 0.0f : static_cast<float>(ug);
+    for (int j = 0; j < cols; ++j) d[j] += (g[j] - u[j] * proj) / pd;
+  }
+  return n > 0 ? s / static_cast<double>(n) : 0.0;
 }
 
 void min_forward(float* out, const float* a, const float* b, size_t n) {

@@ -144,6 +144,14 @@ void concat_rows_backward(const ConcatGrad* parts, int nparts, const float* dout
 // loss's gradient (2 (pred - target) / n) if dpred is not null.
 double mse_loss(float* dpred, const float* pred, const float* target, size_t n,
                 float scale = 1.0f);
+// The l2 ablation's loss between row-normalised features, as the authors' F.normalize +
+// F.mse_loss: with u = pred_r / max(|pred_r|, eps) and v = target_r / max(|target_r|, eps) per
+// row r of (rows, cols), returns mean over rows * cols of (u - v)^2; dpred (rows, cols) += scale
+// * its gradient with respect to pred through the normalisation (the target is a constant: stop
+// gradient), if dpred is not null. Below eps the norm is the constant eps, as clamp_min.
+inline constexpr float kNormalizeEps = 1e-12f;  // F.normalize's default
+double normalized_mse_loss(float* dpred, const float* pred, const float* target, int rows,
+                           int cols, float scale = 1.0f);
 // out (n) = min(a, b).
 void min_forward(float* out, const float* a, const float* b, size_t n);
 // da (n) += dout where a <= b, db (n) += dout elsewhere (ties go to a, as torch.min does not

@@ -72,7 +72,8 @@ class Encoder {
   };
 
   Encoder(ParamStore& ps, const Config& cfg);
-  void init(ParamStore& ps, uint64_t seed, uint64_t stream) const;  // gain sqrt(2), zero bias
+  // Gain sqrt(2), zero bias; conv i draws from stream + i (callers space their streams).
+  void init(ParamStore& ps, uint64_t seed, uint64_t stream) const;
   int out_dim() const;
   const std::vector<ConvRelu>& convs() const { return convs_; }
   const Config& config() const { return cfg_; }
@@ -145,7 +146,8 @@ class Mlp {
   // `p`: the precision of the three Linear layers (ReLU is fp32).
   Mlp(ParamStore& ps, int in_dim, int hidden, int out_dim,
       kernels::Precision p = kernels::Precision::fp32);
-  void init(ParamStore& ps, uint64_t seed, uint64_t stream) const;  // gain 1, zero bias
+  // Gain 1, zero bias; Linear i (0..2) draws from stream + i (callers space their streams).
+  void init(ParamStore& ps, uint64_t seed, uint64_t stream) const;
   int in_dim() const { return l1_.in; }
   int out_dim() const { return l3_.out; }
   const Linear& layer(int i) const { return i == 0 ? l1_ : i == 1 ? l2_ : l3_; }

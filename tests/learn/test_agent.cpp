@@ -5,7 +5,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
+#include <string>
 #include <vector>
 
 #include "core/error.hpp"
@@ -24,7 +26,8 @@ AgentConfig tiny(const std::string& preset) {
   c.spec = agent_preset(preset, task_regularisers("button-press"));
   // Large enough betas that the KL term matters in the gradient.
   for (float& b : c.spec.vib_beta) b = b >= 0 ? 0.5f : b;
-  if (c.spec.l2_from >= 0) c.spec.l2_alpha = 3.0f;
+  // alpha / B = 20: the l2 term's gradient comparable to the critic's in the l2 camera.
+  if (c.spec.l2_from >= 0) c.spec.l2_alpha = 100.0f;
   c.height = c.width = 24;
   c.feature_dim = 6;
   c.hidden = 16;
@@ -39,7 +42,10 @@ AgentConfig tiny(const std::string& preset) {
 // Compares the analytic gradient g (a copy of ps's gradients) at the `top` largest coordinates
 // with central differences of `objective`; returns how many coordinates were compared.
 // Two step sizes: where they disagree a ReLU kink lies inside the step and the coordinate is
-// skipped; fp32 noise makes tiny gradients meaningless, so those are skipped too.
+// skipped; where the one-sided differences disagree a kink sits at the point itself (a ReLU
+// input exactly 0, e.g. a second layer's bias when every first-layer unit of a sample is off:
+// the central difference then averages the two slopes at every step size) and it is skipped
+// too; fp32 noise makes tiny gradients meaningless, so those are skipped as well.
 template <class Objective>
 int compare_with_differences(ParamStore& ps, const std::vector<float>& g, int top,
                              Objective objective, const std::string& what) {
@@ -49,22 +55,25 @@ int compare_with_differences(ParamStore& ps, const std::vector<float>& g, int to
   std::partial_sort(order.begin(), order.begin() + static_cast<std::ptrdiff_t>(k), order.end(),
                     [&](size_t a, size_t b) { return std::fabs(g[a]) > std::fabs(g[b]); });
   int compared = 0;
+  const double base = objective();
   for (size_t j = 0; j < k; ++j) {
     const size_t i = order[j];
     if (std::fabs(g[i]) < 1e-4f) continue;
     float& p = ps.params()[i];
     const float p0 = p;
-    double fd[2];
+    double fd[2], up = 0, down = 0;
     const float hs[2] = {2e-3f, 1e-3f};
     for (int h = 0; h < 2; ++h) {
       p = p0 + hs[h];
-      const double up = objective();
+      up = objective();
       p = p0 - hs[h];
-      const double down = objective();
+      down = objective();
       fd[h] = (up - down) / (2.0 * hs[h]);
     }
     p = p0;
     if (std::fabs(fd[0] - fd[1]) > 0.01 * std::fabs(fd[1]) + 1e-4) continue;
+    const double forward = (up - base) / hs[1], backward = (base - down) / hs[1];
+    if (std::fabs(forward - backward) > 0.01 * std::fabs(fd[1]) + 1e-3) continue;
     EXPECT_NEAR(g[i], fd[1], 0.03 * std::fabs(fd[1]) + 2e-4) << what << " index " << i;
     ++compared;
   }
@@ -88,7 +97,7 @@ void check_critic_gradient(const std::string& preset, int hidden = 16, int batch
   auto objective = [&] {
     UpdateMetrics mm;
     const double total = agent.critic_loss_backward(0, mm);
-    return skip_l2 ? total - cfg.spec.l2_alpha * mm.l2 : total;
+    return skip_l2 ? total - mm.l2_weighted : total;
   };
   objective();
   auto stores = agent.stores();
@@ -158,6 +167,98 @@ TEST(Agent, UpdatesAreIdenticalForOneAndTwoThreads) {
     for (ParamStore* ps : agent.stores()) params[threads - 1].insert(params[threads - 1].end(), ps->params(), ps->params() + ps->size());
   }
   EXPECT_EQ(params[0], params[1]);
+}
+
+// Every layer starts from its own random draws (PyTorch draws each layer from one sequential
+// generator, so its layers are independent). Under the previous stream scheme hand conv 4 and
+// third-person conv 2 were bit-identical (cosine 1), third-person conv 1 matched hand conv 3's
+// leading columns (mean row cosine 0.92) and q1's output row matched a row of q2's middle layer
+// (|cos| 0.67). Compares every row of every weight matrix (PyTorch layout) with every row of
+// every other, over their common leading length k, against a bound independent rows stay
+// under: max(0.5, 6 / sqrt(k)) (six standard deviations of a random cosine at length k).
+TEST(Agent, LayersStartFromIndependentDraws) {
+  AgentConfig cfg = tiny("h+3+p");
+  cfg.height = cfg.width = 84;
+  cfg.filters = 32;
+  cfg.feature_dim = 50;
+  cfg.hidden = 256;
+  cfg.batch = 2;
+  cfg.max_act_batch = 1;
+  Agent agent(cfg);
+  auto stores = agent.stores();
+  struct Layer {
+    std::string name;
+    int rows, cols;
+    std::vector<float> w;  // (rows, cols)
+  };
+  std::vector<Layer> layers;
+  for (int c = 0; c < agent.num_cameras(); ++c) {
+    const ParamStore& ps = *stores[c];
+    const std::string cam = cfg.spec.cameras[c];
+    const auto& convs = agent.encoder(c).convs();
+    for (size_t i = 0; i < convs.size(); ++i) {
+      const auto& d = convs[i].dims;
+      Layer l{cam + ".conv" + std::to_string(i + 1), d.cout, 9 * d.cin, {}};
+      l.w.resize(static_cast<size_t>(l.rows) * l.cols);
+      const float* w = ps.params() + convs[i].w;  // (3, 3, Cin, Cout)
+      for (int co = 0; co < d.cout; ++co) {
+        for (int ci = 0; ci < d.cin; ++ci) {
+          for (int k = 0; k < 9; ++k) {
+            l.w[static_cast<size_t>(co) * l.cols + ci * 9 + k] = w[(static_cast<size_t>(k) * d.cin + ci) * d.cout + co];
+          }
+        }
+      }
+      layers.push_back(std::move(l));
+    }
+    const Linear& fc = agent.trunk(c).fc();
+    layers.push_back({cam + ".trunk", fc.out, fc.in,
+                      std::vector<float>(ps.params() + fc.w, ps.params() + fc.w + static_cast<size_t>(fc.out) * fc.in)});
+  }
+  auto add_mlp = [&](const Mlp& m, const ParamStore& ps, const std::string& name) {
+    for (int i = 0; i < 3; ++i) {
+      const Linear& l = m.layer(i);
+      layers.push_back({name + ".l" + std::to_string(i + 1), l.out, l.in,
+                        std::vector<float>(ps.params() + l.w, ps.params() + l.w + static_cast<size_t>(l.out) * l.in)});
+    }
+  };
+  const size_t n_cams = static_cast<size_t>(agent.num_cameras());
+  add_mlp(agent.actor(), *stores[n_cams], "actor");
+  add_mlp(agent.q(0, false), *stores[n_cams + 1], "q1");
+  add_mlp(agent.q(1, false), *stores[n_cams + 1], "q2");
+
+  double worst_excess = -1;
+  std::string worst;
+  for (size_t a = 0; a < layers.size(); ++a) {
+    for (size_t b = a + 1; b < layers.size(); ++b) {
+      const Layer &la = layers[a], &lb = layers[b];
+      const int k = std::min(la.cols, lb.cols);
+      if (k < 16) continue;  // too short for a cosine to mean anything
+      const double bound = std::max(0.5, 6.0 / std::sqrt(double(k)));
+      double max_cos = 0;
+      for (int i = 0; i < la.rows; ++i) {
+        const float* x = &la.w[static_cast<size_t>(i) * la.cols];
+        double xx = 0;
+        for (int t = 0; t < k; ++t) xx += double(x[t]) * x[t];
+        for (int j = 0; j < lb.rows; ++j) {
+          const float* y = &lb.w[static_cast<size_t>(j) * lb.cols];
+          double xy = 0, yy = 0;
+          for (int t = 0; t < k; ++t) {
+            xy += double(x[t]) * y[t];
+            yy += double(y[t]) * y[t];
+          }
+          max_cos = std::max(max_cos, std::fabs(xy) / std::sqrt(xx * yy + 1e-300));
+        }
+      }
+      EXPECT_LT(max_cos, bound) << la.name << " vs " << lb.name << " over " << k << " columns";
+      if (max_cos - bound > worst_excess) {
+        worst_excess = max_cos - bound;
+        worst = la.name + " vs " + lb.name + ": max |cos| " + std::to_string(max_cos) +
+                " (bound " + std::to_string(bound) + ", k " + std::to_string(k) + ")";
+      }
+    }
+  }
+  std::printf("closest to its bound: %s\n", worst.c_str());
+  EXPECT_EQ(layers.size(), 2u * 5 + 9);
 }
 
 TEST(Agent, PresetsAndStd) {

@@ -186,6 +186,20 @@ TEST(GradCheck, MseAndMin) {
   check("min db", b.data(), db.data(), n, fm, 1e-3);
 }
 
+// The l2 ablation's normalised MSE: d loss / d pred through the row normalisation, against
+// central differences (target held fixed: it is behind a stop-gradient). Rows of tanh-like
+// size as the trunk's outputs, one much shorter row so the 1 / |p| factor is exercised.
+TEST(GradCheck, NormalizedMse) {
+  const int rows = 4, cols = 7;
+  const size_t n = static_cast<size_t>(rows) * cols;
+  auto p = random_vec(n, 11), t = random_vec(n, 12);
+  for (int j = 0; j < cols; ++j) p[2 * cols + j] *= 0.05f;
+  std::vector<float> dp(n, 0.0f);
+  auto f = [&] { return Eval{kn::normalized_mse_loss(nullptr, p.data(), t.data(), rows, cols, 2.5f) * 2.5, 0}; };
+  kn::normalized_mse_loss(dp.data(), p.data(), t.data(), rows, cols, 2.5f);
+  check("normalized mse dpred", p.data(), dp.data(), n, f, 1e-3, static_cast<int>(n));
+}
+
 // Encoder (u8 pixels) -> trunk -> MLP, every parameter block checked through the whole chain.
 TEST(GradCheck, EncoderTrunkMlp) {
   const int batch = 2;

@@ -2,8 +2,10 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <string>
+#include <vector>
 
 #include "core/error.hpp"
 #include "core/threads.hpp"
@@ -247,6 +249,103 @@ TEST(Elementwise, LayerNormMinMseConcat) {
   concat_rows_backward(grads, 2, want, 2);
   for (int i = 0; i < 4; ++i) EXPECT_EQ(g0[i], p0[i]);
   EXPECT_EQ(g1[1], 6.0f);
+}
+
+// The l2 ablation's loss as the authors' code: rows normalised to unit length before the MSE,
+// the gradient through the normalisation into pred only. Hand-built rows whose answers are
+// known in closed form; the plain MSE of the raw rows (the previous formula) gets every one wrong.
+TEST(NormalizedMse, HandBuiltRows) {
+  // Row 0: pred = 2 * target (same direction): loss 0 and no gradient, whatever the length
+  // (the raw MSE: mean((2t - t)^2) = |t|^2 / 3 = 25 / 3, gradient 2 t / 6 != 0).
+  // Row 1: pred = (0, 2, 0) orthogonal to target (1, 0, 0): u - v = (-1, 1, 0), squared sum 2.
+  const float pred[] = {6, 8, 0, 0, 2, 0};
+  const float target[] = {3, 4, 0, 1, 0, 0};
+  float d[6] = {};
+  const double loss = normalized_mse_loss(d, pred, target, 2, 3, 1.5f);
+  EXPECT_NEAR(loss, 2.0 / 6.0, 1e-7);
+  for (int j = 0; j < 3; ++j) EXPECT_NEAR(d[j], 0.0, 1e-7) << j;
+  // Row 1: dL/du = 2 (u - v) / 6 * 1.5 = (-0.5, 0.5, 0); projected off u = (0, 1, 0) and divided
+  // by |p| = 2: (-0.25, 0, 0). Moving pred along itself changes nothing (d . pred = 0).
+  EXPECT_NEAR(d[3], -0.25, 1e-7);
+  EXPECT_NEAR(d[4], 0.0, 1e-7);
+  EXPECT_NEAR(d[5], 0.0, 1e-7);
+  EXPECT_NE(mse_loss(nullptr, pred, target, 6), loss);  // the raw formula differs
+  // Scaling either input by any positive factor leaves the loss unchanged and scales pred's
+  // gradient by its inverse.
+  const float pred10[] = {60, 80, 0, 0, 20, 0}, target_small[] = {0.03f, 0.04f, 0, 1e-3f, 0, 0};
+  float d10[6] = {};
+  EXPECT_NEAR(normalized_mse_loss(d10, pred10, target_small, 2, 3, 1.5f), loss, 1e-7);
+  for (int j = 0; j < 6; ++j) EXPECT_NEAR(d10[j], d[j] / 10, 1e-8) << j;
+  // Accumulates (+=) and skips the gradient when dpred is null.
+  normalized_mse_loss(d, pred, target, 2, 3, 1.5f);
+  EXPECT_NEAR(d[3], -0.5, 1e-7);
+  EXPECT_NEAR(normalized_mse_loss(nullptr, pred, target, 2, 3), loss, 1e-7);
+  // A zero row: the norm is clamped to eps (F.normalize), so u = 0, u - v = -v, loss |v|^2 = 1
+  // over 3 values, and the gradient is g / eps (no projection: the clamp has no gradient).
+  const float zero[] = {0, 0, 0}, t1[] = {0, 0, 1};
+  float dz[3] = {};
+  EXPECT_NEAR(normalized_mse_loss(dz, zero, t1, 1, 3), 1.0 / 3.0, 1e-7);
+  EXPECT_NEAR(dz[2] * kNormalizeEps, -2.0 / 3.0, 1e-6);
+  EXPECT_EQ(dz[0], 0.0f);
+}
+
+// Against a double-precision reference written from the definition, at the training sizes
+// (B = 256, F = 50, z = tanh(N(0, 1)) as a trunk's output), and the gap to the raw formula
+// the agent used before, weighted as each is weighted in the objective: alpha / B for the
+// authors', alpha for the raw one (alpha = 1e8).
+TEST(NormalizedMse, MatchesDoubleReferenceAtTrainingSize) {
+  const int B = 256, F = 50;
+  const size_t n = static_cast<size_t>(B) * F;
+  std::vector<float> p(n), t(n);
+  normal_fill(p.data(), n, 5, 1, 0);
+  normal_fill(t.data(), n, 5, 2, 0);
+  for (size_t i = 0; i < n; ++i) {
+    p[i] = std::tanh(p[i]);
+    t[i] = std::tanh(t[i]);
+  }
+  const float alpha = 1e8f, w = alpha / B;
+  std::vector<float> d(n, 0.0f);
+  const double loss = normalized_mse_loss(d.data(), p.data(), t.data(), B, F, w);
+  double want = 0, grad_err = 0, grad_max = 0, grad_ss = 0;
+  for (int r = 0; r < B; ++r) {
+    const float* pr = &p[static_cast<size_t>(r) * F];
+    const float* tr = &t[static_cast<size_t>(r) * F];
+    double pn = 0, tn = 0;
+    for (int j = 0; j < F; ++j) {
+      pn += double(pr[j]) * pr[j];
+      tn += double(tr[j]) * tr[j];
+    }
+    pn = std::sqrt(pn);
+    tn = std::sqrt(tn);
+    // g_j = 2 w (u_j - v_j) / n; dp_k = sum_j g_j (delta_jk - u_j u_k) / |p|.
+    std::vector<double> g(F);
+    double ug = 0;
+    for (int j = 0; j < F; ++j) {
+      const double e = pr[j] / pn - tr[j] / tn;
+      want += e * e;
+      g[j] = 2.0 * w * e / double(n);
+      ug += pr[j] / pn * g[j];
+    }
+    for (int k = 0; k < F; ++k) {
+      const double ref = (g[k] - pr[k] / pn * ug) / pn;
+      grad_err = std::max(grad_err, std::fabs(ref - d[static_cast<size_t>(r) * F + k]));
+      grad_max = std::max(grad_max, std::fabs(ref));
+      grad_ss += ref * ref;
+    }
+  }
+  want /= double(n);
+  EXPECT_NEAR(loss, want, 1e-6 * want);
+  EXPECT_LE(grad_err, 1e-5 * grad_max);
+  std::vector<float> d_raw(n, 0.0f);
+  const double raw = mse_loss(d_raw.data(), p.data(), t.data(), n, alpha);
+  double raw_ss = 0;
+  for (float v : d_raw) raw_ss += double(v) * v;
+  const double rms_new = std::sqrt(grad_ss / double(n)), rms_raw = std::sqrt(raw_ss / double(n));
+  std::printf("B=%d F=%d alpha=%.0e: weighted loss %.3g (authors', alpha/B) vs %.3g (raw, alpha); "
+              "rms gradient per element %.3g vs %.3g (%.0fx)\n",
+              B, F, double(alpha), w * loss, alpha * raw, rms_new, rms_raw, rms_raw / rms_new);
+  // The raw formula pulls thousands of times harder (a factor B and about |z|^2).
+  EXPECT_GT(rms_raw / rms_new, 1000.0);
 }
 
 TEST(Dispatch, TablesAndForcedChoice) {

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "core/checkpoint.hpp"
+#include "core/csv.hpp"
 #include "core/error.hpp"
 #include "core/files.hpp"
 #include "tools/commands.hpp"
@@ -66,8 +67,14 @@ TEST(Train, WritesLogsAndResumesExactly) {
   EXPECT_EQ(read_file((fs::path(straight) / "eval_episodes.csv").string()),
             read_file((fs::path(halted) / "eval_episodes.csv").string()));
   EXPECT_EQ(agent_params(straight), agent_params(halted));
-  // Header + evaluations at 240 and 480 frames.
-  EXPECT_EQ(std::count(eval.begin(), eval.end(), '\n'), 3) << eval;
+  // Header + evaluations at 0 (the initial policy, as the authors), 240 and 480 frames.
+  EXPECT_EQ(std::count(eval.begin(), eval.end(), '\n'), 4) << eval;
+  const auto ev = read_csv_columns((fs::path(straight) / "eval.csv").string());
+  EXPECT_EQ(ev.at("frame"), (std::vector<double>{0, 240, 480})) << eval;
+  EXPECT_EQ(ev.at("step").front(), 0) << eval;
+  // Each evaluation writes one row per layout and split (2 + 2) to eval_episodes.csv.
+  const std::string episodes = read_file((fs::path(straight) / "eval_episodes.csv").string());
+  EXPECT_EQ(std::count(episodes.begin(), episodes.end(), '\n'), 1 + 3 * 4) << episodes;
   const std::string train = read_file((fs::path(straight) / "train.csv").string());
   EXPECT_EQ(train.rfind("frame,step,episode,episode_reward,success,fps", 0), 0u);
   EXPECT_GE(std::count(train.begin(), train.end(), '\n'), 5);

@@ -5,7 +5,9 @@ tests/learn/test_golden.cpp.
 It reads a directory written by `hands export` (parameters in PyTorch's layout + manifest.json,
 one augmented batch + batch.json, and the exact standard normals the C++ update draws), performs
   critic + encoder step (MSE of both heads against the n-step target of the target critic, plus
-  beta * KL of each VIB camera and alpha * MSE(z_from, stopgrad z_to) for l2) -> actor step
+  beta * KL of each VIB camera and, for l2, (alpha / B) * MSE(normalize(z_from),
+  stopgrad normalize(z_to)) with rows normalised to unit length, as the authors' meta_drqv2.py;
+  their equal term on next_obs has no gradient and is left out) -> actor step
   (-min(Q1, Q2) of a straight-through clamped policy sample on the detached features) -> soft
   target update (tau),
 with one Adam per encoder and one each for actor and critic (lr from the manifest, betas 0.9 /
@@ -22,7 +24,7 @@ Regenerate the committed cases (from the repository root, with Debian's python3-
   for c in "h+3+p" "h+3+p+vib3" "h+3+p+vibh+vib3" "h+3+p+l2" "p"; do
     d=tests/data/golden/$c
     ./build/release/hands export out=$d/input agent=$c size=24 feature_dim=6 hidden=16 \
-        filters=8 batch=5 seed=3 step=200000 update_index=7 l2_alpha=3 \
+        filters=8 batch=5 seed=6 step=200000 update_index=7 l2_alpha=100 \
         actor_gain=6
     /usr/bin/python3 tools/golden/drqv2_update.py $d/input $d/expected
   done
@@ -194,8 +196,12 @@ def main(inp, out):
             kl_weighted += betas[i] * kl.item()
     l2 = 0.0
     if cfg["l2_from"] >= 0:
-        l2_t = F.mse_loss(zs[cfg["l2_from"]], zs[cfg["l2_to"]].detach())
-        total = total + cfg["l2_alpha"] * l2_t
+        # Unit-length rows (F.normalize: z / max(|z|, 1e-12)), the target camera's detached, and
+        # the MSE weighted by alpha / batch size.
+        z_from = F.normalize(zs[cfg["l2_from"]], dim=1, eps=1e-12)
+        z_to = F.normalize(zs[cfg["l2_to"]], dim=1, eps=1e-12).detach()
+        l2_t = F.mse_loss(z_from, z_to)
+        total = total + cfg["l2_alpha"] / z_from.shape[0] * l2_t
         l2 = l2_t.item()
     for o in enc_opts + [critic_opt]:
         o.zero_grad(set_to_none=False)
