@@ -121,7 +121,9 @@ class Agent {
     float* discount;                  // the bootstrap discount
   };
   BatchInputs batch_inputs();
-  enum Purpose : uint64_t { kAugObs = 1, kAugNext, kVibObs, kVibNext, kTargetNoise, kActorNoise, kActNoise, kActVib, kInit };
+  enum Purpose : uint64_t {
+    kAugObs = 1, kAugNext, kVibObs, kVibNext, kTargetNoise, kActorNoise, kActNoise, kActVib, kInit
+  };
   static uint64_t stream(Purpose p, int cam, int64_t index);
   // Initial weights: every layer draws from its own stream, init_stream(module, layer) =
   // stream(kInit, module, layer), so no two layers share Gaussian draws (as PyTorch's one

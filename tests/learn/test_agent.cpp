@@ -204,21 +204,24 @@ TEST(Agent, LayersStartFromIndependentDraws) {
       for (int co = 0; co < d.cout; ++co) {
         for (int ci = 0; ci < d.cin; ++ci) {
           for (int k = 0; k < 9; ++k) {
-            l.w[static_cast<size_t>(co) * l.cols + ci * 9 + k] = w[(static_cast<size_t>(k) * d.cin + ci) * d.cout + co];
+            l.w[static_cast<size_t>(co) * l.cols + ci * 9 + k] =
+                w[(static_cast<size_t>(k) * d.cin + ci) * d.cout + co];
           }
         }
       }
       layers.push_back(std::move(l));
     }
     const Linear& fc = agent.trunk(c).fc();
+    const float* tw = ps.params() + fc.w;
     layers.push_back({cam + ".trunk", fc.out, fc.in,
-                      std::vector<float>(ps.params() + fc.w, ps.params() + fc.w + static_cast<size_t>(fc.out) * fc.in)});
+                      std::vector<float>(tw, tw + static_cast<size_t>(fc.out) * fc.in)});
   }
   auto add_mlp = [&](const Mlp& m, const ParamStore& ps, const std::string& name) {
     for (int i = 0; i < 3; ++i) {
       const Linear& l = m.layer(i);
+      const float* lw = ps.params() + l.w;
       layers.push_back({name + ".l" + std::to_string(i + 1), l.out, l.in,
-                        std::vector<float>(ps.params() + l.w, ps.params() + l.w + static_cast<size_t>(l.out) * l.in)});
+                        std::vector<float>(lw, lw + static_cast<size_t>(l.out) * l.in)});
     }
   };
   const size_t n_cams = static_cast<size_t>(agent.num_cameras());

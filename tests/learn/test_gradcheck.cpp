@@ -195,7 +195,9 @@ TEST(GradCheck, NormalizedMse) {
   auto p = random_vec(n, 11), t = random_vec(n, 12);
   for (int j = 0; j < cols; ++j) p[2 * cols + j] *= 0.05f;
   std::vector<float> dp(n, 0.0f);
-  auto f = [&] { return Eval{kn::normalized_mse_loss(nullptr, p.data(), t.data(), rows, cols, 2.5f) * 2.5, 0}; };
+  auto f = [&] {
+    return Eval{kn::normalized_mse_loss(nullptr, p.data(), t.data(), rows, cols, 2.5f) * 2.5, 0};
+  };
   kn::normalized_mse_loss(dp.data(), p.data(), t.data(), rows, cols, 2.5f);
   check("normalized mse dpred", p.data(), dp.data(), n, f, 1e-3, static_cast<int>(n));
 }
