@@ -19,7 +19,7 @@ const CagingParams kPegCaging = {.obj_radius = 0.0075,
                                  .desired_gripper_effort = 1.0,
                                  .density = CagingParams::Density::High};
 // The expert's stages (EpisodeMemo::phase); memo.v[7] counts agent steps within a stage.
-enum Phase { kAbove = 0, kDescend, kClose, kLift, kAlign, kInsert };
+enum Phase { kAbove = 0, kDescend, kClose, kLift, kAlign, kInsert, kDrag };
 // EpisodeMemo::v slots.
 enum Slot { kInPlaceMargin = 0, kObjInit = 1, kTcpInit = 4, kStageSteps = 7 };
 
@@ -180,8 +180,19 @@ void PegTask::expert(const mjModel*, const mjData* d, const Robot& robot, Episod
     }
     case kDescend: {
       move_towards(action, tcp, {c[0], c[1], grasp_z});
-      // The hand box's floor (or the arm's reach) may stop the hand above grasp_z.
-      if (tcp[2] < grasp_z + 0.006 || steps > 30) next(kClose);
+      // The hand box's floor stops the hand a little above grasp_z. Beyond the arm's reach (the
+      // far side, envs::Workspace) it stops higher, with the pads above the peg: then drag the peg
+      // nearer first.
+      if (tcp[2] < grasp_z + 0.006) next(kClose);
+      if (steps > 30) next(tcp[2] < centre[2] + 0.006 ? kClose : kDrag);
+      break;
+    }
+    case kDrag: {
+      // Fingertips closed together press on the peg's top and pull it towards the robot (-y);
+      // then start over.
+      grip = 1.0f;
+      move_towards(action, tcp, {c[0], c[1] - 0.1, centre[2] - 0.02});
+      if (steps >= 20) next(kAbove);
       break;
     }
     case kClose: {
