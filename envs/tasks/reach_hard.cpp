@@ -2,7 +2,8 @@
 // vertical motion (hand box z fixed at 0.05). A coin flip picks the side per episode; at reset the
 // goal lies outside the hand camera's view and inside the third-person camera's.
 // Layout: pos[0] = goal. Train: left (-0.2, 0.85) or right (-0.2, 0.35); test: x in [-0.5, 0.1]
-// at y 0.9 (left) or 0.3 (right); z 0.05. Success: |tcp - goal| <= 0.06.
+// at y 0.9 (left) or 0.3 (right); z 0.05. Success: |tcp - goal| <= 0.06. Reward (the fork's):
+// tolerance(|tcp - goal|, (0, 0.06), margin = the initial distance) in [0, 1], 10 at success.
 #include <cmath>
 
 #include "envs/reward.hpp"
@@ -73,7 +74,9 @@ class ReachHard final : public Task {
   float reward(const mjModel*, const mjData* d, const Robot& robot,
                const EpisodeMemo& memo) const override {
     const double dist = distance(robot.tcp(d), goal(d));
-    return top_band(10.0 * tolerance(dist, 0, kSuccessRadius, memo.v[0]), dist <= kSuccessRadius);
+    // The authors' fork: the bare tolerance in [0, 1] (Meta-World v2 proper scales it by 10), and
+    // 10 at success, so the success bonus dominates the shaping ten times more than in v2.
+    return top_band(tolerance(dist, 0, kSuccessRadius, memo.v[0]), dist <= kSuccessRadius);
   }
 
   bool success(const mjModel*, const mjData* d, const Robot& robot) const override {

@@ -297,3 +297,79 @@ TEST(Arm, WristCameraTurnsWithTheGripperOnlyInTheRotationVariants) {
 }
 
 }  // namespace hands::envs
+
+namespace hands::envs {
+
+// reach-hard's reward is the fork's: tolerance(|tcp - goal|, (0, 0.06), margin = initial
+// distance) in [0, 1], and 10 at success (the old one was 10 * tolerance, up to 9.5 unsuccessful).
+TEST(ReachHard, RewardIsTheForksBareToleranceAndTenAtSuccess) {
+  BatchConfig c = one_env("reach-hard");
+  Layout l;
+  l.flip = 0;
+  l.pos[0] = {-0.2, 0.85, 0.05};
+  c.fixed_layouts = {l};
+  Batch batch(c);
+  const mjData* d = batch.data()[0];
+  const double margin = distance(batch.robot().tcp(d), l.pos[0]);
+  std::vector<float> a(4, 0.f);
+  a[3] = -1.f;
+  bool saw_success = false;
+  double max_unsuccessful = 0;
+  for (int t = 0; t < 60; ++t) {
+    batch.expert_actions(a.data());
+    batch.step(a.data());
+    const double dist = distance(batch.robot().tcp(d), l.pos[0]);
+    const float r = batch.reward()[0];
+    if (dist <= 0.06) {
+      EXPECT_EQ(r, 10.f) << "step " << t;
+      saw_success = true;
+    } else {
+      EXPECT_NEAR(r, tolerance(dist, 0, 0.06, margin), 1e-6) << "step " << t;
+      EXPECT_LE(r, 1.f);
+      max_unsuccessful = std::max(max_unsuccessful, static_cast<double>(r));
+    }
+  }
+  EXPECT_TRUE(saw_success);
+  EXPECT_GT(max_unsuccessful, 0.5) << "the shaping rises to ~1 at the success radius";
+}
+
+}  // namespace hands::envs
+
+namespace hands::envs {
+
+// What the expert test should demand of reach-hard's test split now that part of it is out of
+// reach, as in the authors' setup: the expert reaches every goal the arm can reach (the near
+// side, and the far side from x ~-0.36 on) and none of the far-left ones, so its rate is the
+// reachable share of the split, ~89 % (0.5 * 0.14 / 0.6 of test layouts lie beyond x -0.36 on the
+// far side). tests/envs/test_tasks.cpp keeps its generic >= 18/20 on 20 layouts (seed 11 passes).
+TEST(ReachHard, ExpertReachesEveryReachableTestGoalAndNoFarLeftOne) {
+  auto task = make_task("reach-hard");
+  const std::vector<Layout> layouts = fixed_layouts(*task, Split::Test, 100);
+  BatchConfig c;
+  c.task = "reach-hard";
+  c.num_envs = static_cast<int>(layouts.size());
+  c.fixed_layouts = layouts;
+  Batch batch(c);
+  std::vector<float> a(layouts.size() * 4);
+  for (int t = 0; t < batch.config().episode_steps; ++t) {
+    batch.expert_actions(a.data());
+    batch.step(a.data());
+  }
+  int successes = 0;
+  for (size_t i = 0; i < layouts.size(); ++i) {
+    const Vec3& g = layouts[i].pos[0];
+    const bool ok = batch.episode_success()[i];
+    successes += ok;
+    if (g[1] < 0.5 || g[0] >= -0.33) {
+      EXPECT_TRUE(ok) << g[0] << ", " << g[1];
+    }
+    if (g[1] > 0.5 && g[0] <= -0.39) {
+      EXPECT_FALSE(ok) << g[0] << ", " << g[1];
+    }
+  }
+  std::printf("reach-hard expert on 100 test layouts: %d succeeded\n", successes);
+  EXPECT_GE(successes, 80);
+  EXPECT_LE(successes, 96) << "the far-left goals must be out of reach";
+}
+
+}  // namespace hands::envs
