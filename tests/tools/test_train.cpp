@@ -104,7 +104,8 @@ TEST(Train, StopDuringAnEvaluationRedoesIt) {
     words.push_back("halt_in_eval=1");
     EXPECT_EQ(run(words), 143);
     const std::string partial = read_file((fs::path(dir) / "eval.csv").string());
-    EXPECT_EQ(std::count(partial.begin(), partial.end(), '\n'), halt == "240" ? 1 : 2) << partial;
+    // Header, the frame-0 evaluation, and (halted in the last one) the evaluation at 240.
+    EXPECT_EQ(std::count(partial.begin(), partial.end(), '\n'), halt == "240" ? 2 : 3) << partial;
     ASSERT_EQ(run({"resume=" + dir}), 0);
     EXPECT_EQ(read_file((fs::path(straight) / "eval.csv").string()), read_file((fs::path(dir) / "eval.csv").string()))
         << halt;
