@@ -70,7 +70,11 @@ TEST_P(TaskTest, ExpertSucceedsAndRewardIsBounded) {
   const int64_t warnings_before = mujoco_warning_count();
   for (Split split : {Split::Train, Split::Test}) {
     const ExpertResult r = run_expert(GetParam(), split, 20, 11);
-    EXPECT_GE(r.successes, split == Split::Train ? 19 : 18) << to_string(split);
+    // reach-hard's far-left test goals (x <~ -0.36, ~12 % of test layouts) are out of the arm's
+    // reach, as in the authors' setup: its test split asks for the reachable share only (its own
+    // test, ReachHard.ExpertReachesEveryReachableTestGoalAndNoFarLeftOne, checks which ones).
+    const int need = split == Split::Train ? 19 : (GetParam() == "reach-hard" ? 15 : 18);
+    EXPECT_GE(r.successes, need) << to_string(split);
     // Agent-step rewards are sums of two env-step rewards in [0, 10].
     EXPECT_GE(r.min_reward, 0.f);
     EXPECT_LE(r.max_reward, 20.f);
