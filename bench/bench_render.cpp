@@ -14,7 +14,8 @@
 // today), baseline_culled (the same with the atlas's frustum culling, to separate the two
 // effects), atlas/<target>/contexts:K/flush:F/lp:L (culling and static layer on; window_nolayer:
 // culling only; window_plain: tiling alone). At the end it prints
-// every case's median images/s over the best baseline/lp:L median.
+// every case's median images/s over the best baseline/lp:L median, on stderr (standard output
+// stays one valid JSON document under --benchmark_format=json).
 // On a shared machine use --benchmark_enable_random_interleaving=true.
 //
 //   bench_render --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
@@ -305,7 +306,8 @@ void run_pair(benchmark::State& state, const Case& base, const Case& atlas, cons
 }
 
 // After the run: every case's median images/s and its ratio to the best baseline/lp:L median
-// (printed, since a benchmark cannot run last under random interleaving).
+// (printed, since a benchmark cannot run last under random interleaving). To stderr: standard
+// output is the benchmark report, which must stay valid JSON under --benchmark_format=json.
 void print_summary() {
   double best = 0;
   std::string best_name;
@@ -315,14 +317,14 @@ void print_summary() {
       best_name = name;
     }
   }
-  std::printf("\nmedian images/s and ratio to the best one-at-a-time baseline (%s, %.0f images/s):\n",
+  std::fprintf(stderr, "\nmedian images/s and ratio to the best one-at-a-time baseline (%s, %.0f images/s):\n",
               best == 0 ? "not run" : best_name.c_str(), best);
   for (const auto& [name, v] : rates()) {
     if (name.rfind("pair_ratio ", 0) == 0) {
-      std::printf("  %-48s paired ratio x%.2f  (%zu runs)\n", name.c_str() + 11, median(v), v.size());
+      std::fprintf(stderr, "  %-48s paired ratio x%.2f  (%zu runs)\n", name.c_str() + 11, median(v), v.size());
       continue;
     }
-    std::printf("  %-48s %8.0f images/s  x%.2f  (%zu runs)\n", name.c_str(), median(v),
+    std::fprintf(stderr, "  %-48s %8.0f images/s  x%.2f  (%zu runs)\n", name.c_str(), median(v),
                 best > 0 ? median(v) / best : 0.0, v.size());
   }
 }
