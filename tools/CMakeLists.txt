@@ -1,7 +1,10 @@
 add_library(hands_tools_lib STATIC cameras.cpp common.cpp commands.cpp cmd_run.cpp cmd_render.cpp
-  cmd_tasks.cpp cmd_expert.cpp cmd_train.cpp train.cpp cmd_export.cpp cmd_plot.cpp interchange.cpp)
+  cmd_tasks.cpp cmd_expert.cpp cmd_train.cpp train.cpp cmd_export.cpp cmd_plot.cpp interchange.cpp
+  cmd_perf.cpp perf_suite.cpp perf_stats.cpp)
 target_include_directories(hands_tools_lib PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(hands_tools_lib PUBLIC hands::envs hands::render hands::learn hands::core PRIVATE hands_options)
+# `hands perf run` records the source tree's git revision.
+target_compile_definitions(hands_tools_lib PRIVATE HANDS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 add_executable(hands hands.cpp)
 target_link_libraries(hands PRIVATE hands_tools_lib hands_options)

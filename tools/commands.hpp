@@ -1,4 +1,5 @@
-// The subcommands of `hands`. Each takes validated key=value arguments.
+// The subcommands of `hands`. Each takes validated key=value arguments. A name may be two words
+// ("perf run"): `hands perf run key=value ...`.
 #pragma once
 #include <functional>
 #include <string>
@@ -24,5 +25,7 @@ Command command_tasks();
 Command command_expert();
 Command command_export();
 Command command_plot();
+Command command_perf_run();
+Command command_perf_compare();
 
 }  // namespace hands::tools

@@ -13,7 +13,7 @@ namespace {
 void print_usage() {
   std::printf("usage: hands <command> [key=value ...]\n\ncommands:\n");
   for (const auto& c : hands::tools::commands()) {
-    std::printf("  %-10s %s\n", c.name.c_str(), c.summary.c_str());
+    std::printf("  %-13s %s\n", c.name.c_str(), c.summary.c_str());
   }
   std::printf("\n`hands <command> --help` lists a command's keys and defaults.\n");
 }
@@ -26,18 +26,25 @@ int main(int argc, char** argv) {
     print_usage();
     return argc < 2 ? 2 : 0;
   }
-  const std::string name = argv[1];
+  std::string name = argv[1];
+  int first_arg = 2;
   const hands::tools::Command* command = nullptr;
   for (const auto& c : hands::tools::commands()) {
     if (c.name == name) command = &c;
+    // Two-word commands ("perf run"): the second word is part of the name.
+    if (argc >= 3 && c.name == name + " " + argv[2]) {
+      command = &c;
+      first_arg = 3;
+    }
   }
+  if (command) name = command->name;
   if (!command) {
     std::fprintf(stderr, "hands: unknown command '%s' (see hands --help)\n", name.c_str());
     return 2;
   }
   try {
     hands::Args args = command->make_args();
-    if (!args.parse(std::vector<std::string>(argv + 2, argv + argc))) {
+    if (!args.parse(std::vector<std::string>(argv + first_arg, argv + argc))) {
       std::printf("%s", args.help().c_str());
       return 0;
     }
