@@ -53,7 +53,8 @@ void check(const std::string& program, const std::string& filter, const std::str
   EXPECT_GT(found, 0) << program << ": no benchmark named like " << expect;
 }
 
-TEST(BenchJson, Render) { check(BENCH_RENDER, "^baseline/lp:0$", "baseline/lp:0"); }
+// Names carry Google Benchmark suffixes ("baseline/lp:0/iterations:6/manual_time").
+TEST(BenchJson, Render) { check(BENCH_RENDER, "^baseline/lp:0/", "baseline/lp:0"); }
 TEST(BenchJson, Physics) { check(BENCH_PHYSICS, "BM_RawMjStep", "BM_RawMjStep"); }
 TEST(BenchJson, Step) {
   check(BENCH_STEP, "BM_AgentStep/envs:32/threads:2/contexts:1", "BM_AgentStep");
