@@ -40,12 +40,16 @@ constexpr int kEnvs = 32;          // physics, rendering and agent-step batch
 constexpr int kEncoderBatch = 32;  // reduced from the paper's 256 (time per repetition)
 constexpr int kUpdateBatch = 32;
 
+int g_threads = 1;  // the thread count of the benchmark running (set by Threads)
+
 // Limits oneTBB to n threads (hands::ThreadLimit backed by a tbb::global_control, as in
 // bench/bench_kernels.cpp).
 class Threads {
  public:
   explicit Threads(int n)
-      : limit_(n), control_(tbb::global_control::max_allowed_parallelism, static_cast<size_t>(n)) {}
+      : limit_(n), control_(tbb::global_control::max_allowed_parallelism, static_cast<size_t>(n)) {
+    g_threads = n;
+  }
 
  private:
   ThreadLimit limit_;
@@ -54,16 +58,33 @@ class Threads {
 
 double cpu_now() { return static_cast<double>(std::clock()) / CLOCKS_PER_SEC; }
 
-// The planted extra work: a dependent floating-point chain until `seconds` have passed.
-void plant_work(double seconds) {
-  if (seconds <= 0) return;
-  Stopwatch w;
-  volatile double x = 1.0;
-  while (w.seconds() < seconds) {
-    double y = x;
-    for (int i = 0; i < 2000; ++i) y = y * 1.0000001 + 1e-9;
-    x = y;
-  }
+double thread_cpu_now() {
+  timespec t{};
+  ::clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
+}
+
+// The planted extra work: `cpu_seconds` of CPU spread over the benchmark's threads, each a
+// dependent floating-point chain until its thread has used its share. Measured in CPU time, not
+// wall time: on an oversubscribed machine a wall-clock spin would cost (wall / CPU share) times
+// more CPU than the body's fraction and slow the process far more than planted (measured: a
+// wall-clock "2 %" plant came out 33 % slower at load 30).
+void plant_work(double cpu_seconds) {
+  if (cpu_seconds <= 0) return;
+  const int threads = g_threads;
+  const double share = cpu_seconds / threads;
+  tbb::parallel_for(
+      0, threads,
+      [share](int) {
+        const double t0 = thread_cpu_now();
+        volatile double x = 1.0;
+        while (thread_cpu_now() - t0 < share) {
+          double y = x;
+          for (int i = 0; i < 2000; ++i) y = y * 1.0000001 + 1e-9;
+          x = y;
+        }
+      },
+      tbb::simple_partitioner());
 }
 
 // The peak microkernels of the CPU's best ISAs, independent of HANDS_KERNELS.
@@ -110,7 +131,7 @@ Result measure(int iterations, double plant, double scale, Body body, Calibrate 
     const double c0 = cpu_now();
     Stopwatch w;
     const double done = body();
-    plant_work(plant * w.seconds());
+    plant_work(plant * (cpu_now() - c0));
     const double s = w.seconds();
     r.cpu_seconds += cpu_now() - c0;
     r.seconds += s;
@@ -395,6 +416,7 @@ class StdoutToStderr {
 };
 
 bool train_frames(double plant, Result& out, std::string&) {
+  Threads t(2);
   const std::string dir = (fs::temp_directory_path() / ("hands_perf_train_" + std::to_string(::getpid()))).string();
   constexpr int kFrames = 240;
   auto body = [&] {

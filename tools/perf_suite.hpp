@@ -25,8 +25,9 @@
 // HANDS_KERNELS picks for the kernels under test, so forcing slower kernels lowers % of peak.
 //
 // HANDS_PERF_PLANT=name:fraction[,name:fraction...] (a test knob, inert unless set): the named
-// benchmark does `fraction` x its own measured time of extra CPU work inside each timed
-// iteration, i.e. it gets 1/(1+fraction) as fast, for showing what the gate detects.
+// benchmark does `fraction` x its own measured CPU time of extra CPU work (spread over its
+// threads) inside each timed iteration, i.e. it gets 1/(1+fraction) as fast, for showing what the
+// gate detects.
 #pragma once
 #include <functional>
 #include <map>
