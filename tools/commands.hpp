@@ -1,4 +1,5 @@
-// The subcommands of `hands`. Each takes validated key=value arguments.
+// The subcommands of `hands`. Each takes validated key=value arguments. A name may be two words
+// ("perf run"): `hands perf run key=value ...`.
 #pragma once
 #include <functional>
 #include <string>
@@ -28,5 +29,7 @@ Command command_report();
 Command command_sweep();
 Command command_sweep_status();
 Command command_sweep_task();
+Command command_perf_run();
+Command command_perf_compare();
 
 }  // namespace hands::tools
