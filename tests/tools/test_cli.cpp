@@ -8,29 +8,13 @@
 #include <string>
 
 #include "core/files.hpp"
+#include "tests/tools/hands_cli.hpp"
 
 namespace {
 
-struct Result {
-  int code;
-  std::string output;  // stdout and stderr
-};
+using Result = hands::test::CliResult;
 
-Result run(const std::string& args) {
-  const std::string cmd = std::string(HANDS_BINARY) + " " + args + " 2>&1";
-  FILE* pipe = popen(cmd.c_str(), "r");
-  std::string out;
-  std::array<char, 4096> buf{};
-  while (size_t n = fread(buf.data(), 1, buf.size(), pipe)) out.append(buf.data(), n);
-  const int status = pclose(pipe);
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
-}
-
-int lines(const std::string& s) {
-  int n = 0;
-  for (char c : s) n += c == '\n';
-  return n;
-}
+Result run(const std::string& args) { return hands::test::run_hands(args); }
 
 }  // namespace
 
@@ -57,7 +41,7 @@ TEST(Cli, BadArgumentsAreOneLineNamingTheKey) {
   for (const auto& [args, key] : cases) {
     const Result r = run(args);
     EXPECT_EQ(r.code, 2) << args << ": " << r.output;
-    EXPECT_EQ(lines(r.output), 1) << args << ": " << r.output;
+    EXPECT_EQ(hands::test::count_lines(r.output), 1) << args << ": " << r.output;
     EXPECT_NE(r.output.find(std::string(key) + ":"), std::string::npos) << args << ": " << r.output;
   }
   EXPECT_EQ(run("fly").code, 2);
@@ -84,7 +68,7 @@ TEST(Cli, RenderWritesAPngGrid) {
 TEST(Cli, UnwritableOutputIsAnError) {
   const Result r = run("render envs=1 size=16 out=/nonexistent-dir/grid.png");
   EXPECT_EQ(r.code, 1) << r.output;
-  EXPECT_EQ(lines(r.output), 1) << r.output;
+  EXPECT_EQ(hands::test::count_lines(r.output), 1) << r.output;
 }
 
 TEST(Cli, TasksListsEveryTask) {
@@ -123,13 +107,13 @@ TEST(Cli, PlotComparesRuns) {
   EXPECT_EQ(r.code, 0) << r.output;
   r = run("plot runs=" + (dir / "a").string() + " out=" + (dir / "cmp.jpg").string());
   EXPECT_EQ(r.code, 2) << r.output;
-  EXPECT_EQ(lines(r.output), 1) << r.output;
+  EXPECT_EQ(hands::test::count_lines(r.output), 1) << r.output;
   EXPECT_NE(r.output.find(".png or .svg"), std::string::npos) << r.output;
   // Missing run, wrong label count: one line naming the key, exit 2.
   r = run("plot runs=" + (dir / "nope").string() + " out=" + png);
   EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.output.find("runs"), std::string::npos) << r.output;
-  EXPECT_EQ(lines(r.output), 1) << r.output;
+  EXPECT_EQ(hands::test::count_lines(r.output), 1) << r.output;
   r = run("plot runs=" + (dir / "a").string() + " labels=x,y out=" + png);
   EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.output.find("labels"), std::string::npos) << r.output;

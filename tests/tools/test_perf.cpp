@@ -13,6 +13,7 @@
 #include <nlohmann/json.hpp>
 
 #include "core/files.hpp"
+#include "tests/tools/hands_cli.hpp"
 #include "tools/perf_stats.hpp"
 
 namespace {
@@ -124,19 +125,10 @@ TEST(Verdict, BothSignificanceAndSizeAreNeeded) {
   EXPECT_EQ(decide(0.01, -0.0501, 0.05, 0.05), Verdict::regression);
 }
 
-struct Proc {
-  int code;
-  std::string output;
-};
+using Proc = hands::test::CliResult;
 
 Proc run(const std::string& args, const std::string& env = "") {
-  const std::string cmd = env + " " + std::string(HANDS_BINARY) + " " + args + " 2>&1";
-  FILE* pipe = popen(cmd.c_str(), "r");
-  std::string out;
-  std::array<char, 4096> buf{};
-  while (size_t n = fread(buf.data(), 1, buf.size(), pipe)) out.append(buf.data(), n);
-  const int status = pclose(pipe);
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
+  return hands::test::run_hands(args, env);
 }
 
 fs::path temp_dir(const std::string& name) {

@@ -12,30 +12,16 @@
 #include <vector>
 
 #include "core/files.hpp"
+#include "tests/tools/hands_cli.hpp"
 
 namespace {
 
 namespace fs = std::filesystem;
 
-struct Result {
-  int code;
-  std::string output;  // stdout and stderr
-};
+using Result = hands::test::CliResult;
 
 Result run(const std::string& args, const std::string& env = "") {
-  const std::string cmd = env + " " + std::string(HANDS_BINARY) + " " + args + " 2>&1";
-  FILE* pipe = popen(cmd.c_str(), "r");
-  std::string out;
-  std::array<char, 4096> buf{};
-  while (size_t n = fread(buf.data(), 1, buf.size(), pipe)) out.append(buf.data(), n);
-  const int status = pclose(pipe);
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
-}
-
-int lines(const std::string& s) {
-  int n = 0;
-  for (char c : s) n += c == '\n';
-  return n;
+  return hands::test::run_hands(args, env);
 }
 
 bool has(const std::string& text, const std::string& what) { return text.find(what) != std::string::npos; }
@@ -229,7 +215,7 @@ TEST(Report, BadInputIsOneLineExitTwoAndWritesNothing) {
   for (const auto& [args, key] : cases) {
     const Result r = run(args + " out=" + out.string());
     EXPECT_EQ(r.code, 2) << args << ": " << r.output;
-    EXPECT_EQ(lines(r.output), 1) << args << ": " << r.output;
+    EXPECT_EQ(hands::test::count_lines(r.output), 1) << args << ": " << r.output;
     EXPECT_TRUE(has(r.output, key + ":")) << args << ": " << r.output;
   }
   // A corrupt eval.csv in a finished run: named with its line, nothing written.
@@ -238,7 +224,7 @@ TEST(Report, BadInputIsOneLineExitTwoAndWritesNothing) {
                            "1000,500,4,0.5,abc,1,1\n");
   Result r = run("report dir=" + sweep.string() + " out=" + out.string());
   EXPECT_EQ(r.code, 2) << r.output;
-  EXPECT_EQ(lines(r.output), 1) << r.output;
+  EXPECT_EQ(hands::test::count_lines(r.output), 1) << r.output;
   EXPECT_TRUE(has(r.output, "runs/5/eval.csv: line 2: 'abc' is not a number")) << r.output;
   EXPECT_FALSE(fs::exists(out)) << "nothing may be written on bad input";
   // A success rate outside [0, 1], a config without a task.
@@ -301,7 +287,7 @@ TEST(Report, MissingPlotDriverIsAClearErrorNotACrash) {
   fs::create_directories(sweep / "empty-drivers");
   const Result r = run("report dir=" + sweep.string() + " reps=100", "PLPLOT_DRV_DIR=" + (sweep / "empty-drivers").string());
   EXPECT_EQ(r.code, 1) << r.output;
-  EXPECT_EQ(lines(r.output), 1) << r.output;
+  EXPECT_EQ(hands::test::count_lines(r.output), 1) << r.output;
   EXPECT_TRUE(has(r.output, "plplot-driver-cairo")) << r.output;
   EXPECT_FALSE(fs::exists(sweep / "report" / "report.md"));
 }

@@ -17,6 +17,7 @@
 
 #include "core/error.hpp"
 #include "core/files.hpp"
+#include "tests/tools/hands_cli.hpp"
 #include "tools/sweep.hpp"
 #include "tools/train.hpp"
 
@@ -38,20 +39,9 @@ std::string write(const fs::path& path, const std::string& text) {
   return path.string();
 }
 
-struct Result {
-  int code;
-  std::string output;
-};
+using Result = hands::test::CliResult;
 
-Result hands(const std::string& args) {
-  const std::string cmd = std::string(HANDS_BINARY) + " " + args + " 2>&1";
-  FILE* pipe = popen(cmd.c_str(), "r");
-  std::string out;
-  std::array<char, 4096> buf{};
-  while (size_t n = fread(buf.data(), 1, buf.size(), pipe)) out.append(buf.data(), n);
-  const int status = pclose(pipe);
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
-}
+Result hands(const std::string& args) { return hands::test::run_hands(args); }
 
 int count_lines_starting(const fs::path& file, const std::string& prefix) {
   std::ifstream f(file);
