@@ -26,6 +26,7 @@
 #include <vector>
 
 #include "core/args.hpp"
+#include "core/redirect.hpp"
 #include "core/rng.hpp"
 #include "core/threads.hpp"
 #include "core/timer.hpp"
@@ -186,26 +187,6 @@ void BM_Act(benchmark::State& state) {
   state.counters["env_actions_per_s"] = benchmark::Counter(double(n) * double(counter), benchmark::Counter::kIsRate);
 }
 
-// Sends this process's standard output to stderr while it lives: `hands train` prints progress
-// lines, and standard output must stay one valid JSON document under --benchmark_format=json.
-class StdoutToStderr {
- public:
-  StdoutToStderr() : saved_(::dup(STDOUT_FILENO)) {
-    std::fflush(stdout);
-    ::dup2(STDERR_FILENO, STDOUT_FILENO);
-  }
-  ~StdoutToStderr() {
-    std::fflush(stdout);
-    ::dup2(saved_, STDOUT_FILENO);
-    ::close(saved_);
-  }
-  StdoutToStderr(const StdoutToStderr&) = delete;
-  StdoutToStderr& operator=(const StdoutToStderr&) = delete;
-
- private:
-  int saved_;
-};
-
 // `hands train` end to end at the paper's sizes (84 x 84, batch HANDS_BENCH_BATCH, hidden 1024)
 // for h+3+p+vib3 over 400 seed frames and 400 learning frames (100 updates).
 void BM_TrainFrames(benchmark::State& state) {
@@ -218,7 +199,7 @@ void BM_TrainFrames(benchmark::State& state) {
              "eval_every=100000", "eval_episodes=1", "envs=" + std::to_string(state.range(0)),
              "batch=" + std::to_string(bench_batch()), "replay_capacity=4000", "run_dir=" + dir});
     {
-      const StdoutToStderr quiet;
+      const hands::StdoutToStderr quiet;
       hands::tools::train(a);
     }
     frames += 800;

@@ -15,6 +15,7 @@
 #include <tbb/parallel_for.h>
 
 #include "core/error.hpp"
+#include "core/redirect.hpp"
 #include "core/rng.hpp"
 #include "core/threads.hpp"
 #include "core/timer.hpp"
@@ -395,25 +396,6 @@ bool update(const std::string& preset, kn::Precision p, double plant, Result& ou
   out.label = preset + " " + kn::table().name + " " + kn::precision_name(p) + " batch=" + std::to_string(kUpdateBatch);
   return true;
 }
-
-// Standard output to stderr while it lives (`hands train` prints progress).
-class StdoutToStderr {
- public:
-  StdoutToStderr() : saved_(::dup(STDOUT_FILENO)) {
-    std::fflush(stdout);
-    ::dup2(STDERR_FILENO, STDOUT_FILENO);
-  }
-  ~StdoutToStderr() {
-    std::fflush(stdout);
-    ::dup2(saved_, STDOUT_FILENO);
-    ::close(saved_);
-  }
-  StdoutToStderr(const StdoutToStderr&) = delete;
-  StdoutToStderr& operator=(const StdoutToStderr&) = delete;
-
- private:
-  int saved_;
-};
 
 bool train_frames(double plant, Result& out, std::string&) {
   Threads t(2);

@@ -502,14 +502,14 @@ void on_stop(int sig) { g_stop = sig; }
 
 // --- local backend -------------------------------------------------------------------------------
 
-int run_local(const Sweep& sw, const fs::path& dir, const std::vector<int>& todo, int jobs, int threads) {
+int run_local(const Sweep& sw, const fs::path& dir, const std::vector<int>& queued, int jobs, int threads) {
   const std::string exe = self_exe();
   const int per_run = std::max(1, threads / jobs);
   std::vector<int64_t> total(sw.runs.size(), 0);
   for (const auto& r : sw.runs) total[r.index] = sweep_run_args(r, "").get_int("frames");
   std::deque<int> pending;
   int done = 0, failed = 0, stopped = 0;
-  for (int i : todo) {
+  for (int i : queued) {
     if (fs::exists(dir / "runs" / std::to_string(i) / "DONE")) {
       ++done;
     } else {
@@ -517,7 +517,7 @@ int run_local(const Sweep& sw, const fs::path& dir, const std::vector<int>& todo
     }
   }
   std::printf("hands sweep %s: %zu runs, %d already done, %zu to run, %d at once, %d threads each -> %s\n",
-              sw.name.c_str(), todo.size(), done, pending.size(), jobs, per_run, dir.c_str());
+              sw.name.c_str(), queued.size(), done, pending.size(), jobs, per_run, dir.c_str());
   std::fflush(stdout);
   g_stop = 0;
   std::signal(SIGINT, on_stop);
@@ -602,7 +602,7 @@ int run_local(const Sweep& sw, const fs::path& dir, const std::vector<int>& todo
     if (now - last_poll >= 2.0) {
       last_poll = now;
       frames_done = frames_all = 0;
-      for (int i : todo) {
+      for (int i : queued) {
         frames_all += total[i];
         const fs::path rd = dir / "runs" / std::to_string(i);
         frames_done += fs::exists(rd / "DONE") ? total[i] : std::min(total[i], read_run_state(rd).frames);
@@ -614,7 +614,7 @@ int run_local(const Sweep& sw, const fs::path& dir, const std::vector<int>& todo
     if (window.size() >= 2) rate = double(window.back().frames - window.front().frames) / (window.back().t - window.front().t);
     char buf[320];
     std::snprintf(buf, sizeof(buf), "sweep %s: %d done, %zu running, %zu pending, %d failed of %zu | frames %s/%s | ETA %s",
-                  sw.name.c_str(), done, running.size(), pending.size(), failed, todo.size(),
+                  sw.name.c_str(), done, running.size(), pending.size(), failed, queued.size(),
                   format_count(double(frames_done)).c_str(), format_count(double(frames_all)).c_str(),
                   rate > 0 ? format_duration(double(frames_all - frames_done) / rate).c_str() : "?");
     progress.update(buf);
@@ -624,24 +624,24 @@ int run_local(const Sweep& sw, const fs::path& dir, const std::vector<int>& todo
   std::signal(SIGINT, SIG_DFL);
   std::signal(SIGTERM, SIG_DFL);
   std::printf("hands sweep %s: %d of %zu done, %d failed, %d stopped; hands sweep status dir=%s\n", sw.name.c_str(),
-              done, todo.size(), failed, stopped, dir.c_str());
+              done, queued.size(), failed, stopped, dir.c_str());
   if (g_stop) return 128 + int(g_stop);
   return failed > 0 || stopped > 0 ? 1 : 0;
 }
 
 // --- Slurm backend -------------------------------------------------------------------------------
 
-std::string sbatch_script(const Sweep& sw, const fs::path& dir, const std::vector<int>& todo, const Args& a,
+std::string sbatch_script(const Sweep& sw, const fs::path& dir, const std::vector<int>& queued, const Args& a,
                           const std::string& mem) {
   const int jobs = static_cast<int>(a.get_int("jobs"));
   const int cpus = static_cast<int>(a.get_int("cpus_per_task"));
   std::ostringstream s;
   s << "#!/bin/bash\n"
-    << "# hands sweep " << sw.name << ": " << todo.size() << " runs of " << sw.file << " as one Slurm job array\n"
+    << "# hands sweep " << sw.name << ": " << queued.size() << " runs of " << sw.file << " as one Slurm job array\n"
     << "# (written by `hands sweep backend=slurm`; the array task id is the run index, run I lives in\n"
     << "# " << (dir / "runs").string() << "/I whatever job id Slurm gives it).\n"
     << "#SBATCH --job-name=hands-" << sw.name << "\n"
-    << "#SBATCH --array=" << index_ranges(todo) << "%" << jobs << "\n"
+    << "#SBATCH --array=" << index_ranges(queued) << "%" << jobs << "\n"
     << "#SBATCH --requeue\n"
     << "#SBATCH --open-mode=append\n"
     << "#SBATCH --signal=B:USR1@120\n"
@@ -658,22 +658,22 @@ std::string sbatch_script(const Sweep& sw, const fs::path& dir, const std::vecto
   return s.str();
 }
 
-std::string run_table(const Sweep& sw, const std::vector<int>& todo) {
+std::string run_table(const Sweep& sw, const std::vector<int>& queued) {
   std::string out;
   const std::string csv = runs_csv(sw);
   const auto lines = split(csv, '\n');
   out += lines[0] + "\n";
-  for (int i : todo) out += lines[static_cast<size_t>(i) + 1] + "\n";
+  for (int i : queued) out += lines[static_cast<size_t>(i) + 1] + "\n";
   return out;
 }
 
 int run_slurm(const Sweep& sw, const fs::path& dir, const std::vector<int>& selection, const Args& a) {
   // Finished runs are not queued again (their task would only exit at once).
-  std::vector<int> todo;
+  std::vector<int> queued;
   for (int i : selection) {
-    if (!fs::exists(dir / "runs" / std::to_string(i) / "DONE")) todo.push_back(i);
+    if (!fs::exists(dir / "runs" / std::to_string(i) / "DONE")) queued.push_back(i);
   }
-  if (todo.empty()) {
+  if (queued.empty()) {
     std::printf("hands sweep %s: all %zu runs are done in %s; nothing to submit\n", sw.name.c_str(), selection.size(),
                 dir.c_str());
     return 0;
@@ -683,13 +683,13 @@ int run_slurm(const Sweep& sw, const fs::path& dir, const std::vector<int>& sele
     // The replay file (memory-mapped, so it counts against the job's memory as it fills) plus
     // room for the agent, the renderer and the page cache of the logs.
     uint64_t most = 0;
-    for (int i : todo) most = std::max(most, train_memory_bytes(sweep_run_args(sw.runs[i], "")));
+    for (int i : queued) most = std::max(most, train_memory_bytes(sweep_run_args(sw.runs[i], "")));
     const uint64_t mib = (most >> 20) + 3072;
     mem = std::to_string((mib + 1023) / 1024) + "G";
   }
-  const std::string script = sbatch_script(sw, dir, todo, a, mem);
+  const std::string script = sbatch_script(sw, dir, queued, a, mem);
   if (a.get_bool("dry_run")) {
-    std::printf("%s\n# run table (%zu runs)\n%s", script.c_str(), todo.size(), run_table(sw, todo).c_str());
+    std::printf("%s\n# run table (%zu runs)\n%s", script.c_str(), queued.size(), run_table(sw, queued).c_str());
     return 0;
   }
   std::string version;
@@ -708,7 +708,7 @@ int run_slurm(const Sweep& sw, const fs::path& dir, const std::vector<int>& sele
   const std::string job = out.substr(0, out.find(';'));
   append_line(dir / "slurm_jobs.txt", job);
   std::printf("submitted array job %s: %zu runs, at most %lld at once; logs in %s/logs, hands sweep status dir=%s\n",
-              job.c_str(), todo.size(), static_cast<long long>(a.get_int("jobs")), dir.c_str(), dir.c_str());
+              job.c_str(), queued.size(), static_cast<long long>(a.get_int("jobs")), dir.c_str(), dir.c_str());
   return 0;
 }
 
@@ -753,12 +753,12 @@ int sweep(const Args& given) {
     }
   }
   const fs::path dir = a.get_string("dir").empty() ? fs::path("runs") / sw.name : fs::path(a.get_string("dir"));
-  const std::vector<int> todo = selected(a.get_string("only"), sw.runs.size());
-  if (a.get_string("backend") == "slurm") return run_slurm(sw, fs::absolute(dir), todo, a);
+  const std::vector<int> queued = selected(a.get_string("only"), sw.runs.size());
+  if (a.get_string("backend") == "slurm") return run_slurm(sw, fs::absolute(dir), queued, a);
   if (a.get_bool("dry_run")) throw ArgError("dry_run", "only for backend=slurm");
   prepare_dir(sw, dir);
   const int threads = a.get_int("threads") > 0 ? static_cast<int>(a.get_int("threads")) : hardware_threads();
-  return run_local(sw, dir, todo, static_cast<int>(a.get_int("jobs")), threads);
+  return run_local(sw, dir, queued, static_cast<int>(a.get_int("jobs")), threads);
 }
 
 Args sweep_status_args() {

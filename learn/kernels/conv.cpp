@@ -170,15 +170,7 @@ void conv3x3_backward_input(float* din, const float* dout, const float* w, const
   // din is the valid correlation of dout, zero-padded by 2 (and zero-dilated by the stride),
   // with the flipped, transposed kernel wt (3, 3, Cout, Cin): the forward microkernel does it.
   float* wt = ws.wt();
-  for (int ky = 0; ky < 3; ++ky) {
-    for (int kx = 0; kx < 3; ++kx) {
-      const float* src = w + static_cast<size_t>((2 - ky) * 3 + (2 - kx)) * d.cin * d.cout;
-      float* dst = wt + static_cast<size_t>(ky * 3 + kx) * d.cout * d.cin;
-      for (int ci = 0; ci < d.cin; ++ci) {
-        for (int co = 0; co < d.cout; ++co) dst[co * d.cin + ci] = src[ci * d.cout + co];
-      }
-    }
-  }
+  detail::flip_transpose_3x3(wt, w, d);
   const Conv3x3Dims dp{d.ih + 2, d.iw + 2, d.cout, d.cin, 1, d.ih, d.iw};
   const std::vector<uint32_t> wp = bf16 ? pack_weights(wt, dp, k) : std::vector<uint32_t>();
   const int rb = bf16 ? kRowBlockBf16 : kRowBlock;

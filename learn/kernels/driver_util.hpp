@@ -29,6 +29,20 @@ void prefetch_l2(const T* p, size_t n) {
 inline size_t round16(size_t x) { return (x + 15) / 16 * 16; }
 inline size_t round32(size_t x) { return (x + 31) / 32 * 32; }
 
+// wt (3, 3, Cout, Cin) = the flipped, transposed kernel of w (3, 3, Cin, Cout): the input
+// gradient is the forward correlation of the padded dout with it (direct and Winograd drivers).
+inline void flip_transpose_3x3(float* wt, const float* w, const Conv3x3Dims& d) {
+  for (int ky = 0; ky < 3; ++ky) {
+    for (int kx = 0; kx < 3; ++kx) {
+      const float* src = w + static_cast<size_t>((2 - ky) * 3 + (2 - kx)) * d.cin * d.cout;
+      float* dst = wt + static_cast<size_t>(ky * 3 + kx) * d.cout * d.cin;
+      for (int ci = 0; ci < d.cin; ++ci) {
+        for (int co = 0; co < d.cout; ++co) dst[co * d.cin + ci] = src[ci * d.cout + co];
+      }
+    }
+  }
+}
+
 // The Winograd drivers (winograd.cpp) behind conv3x3_forward / _backward_input /
 // _backward_weight when uses_winograd(a, d, p); the caller has checked batch and dims.
 void winograd_forward(float* out, const float* in, const float* w, const float* bias,

@@ -303,17 +303,9 @@ void detail::winograd_backward_input(float* din, const float* dout, const float*
                                      const Conv3x3Dims& d, int batch, ConvWorkspace& ws,
                                      const Table& k, ConvAlgo a) {
   const int m = tile_size(a);
-  // wt (3, 3, Cout, Cin): the flipped, transposed kernel (as the direct driver builds it).
+  // wt (3, 3, Cout, Cin): the flipped, transposed kernel, as for the direct driver.
   float* wt = ws.wt();
-  for (int ky = 0; ky < 3; ++ky) {
-    for (int kx = 0; kx < 3; ++kx) {
-      const float* src = w + static_cast<size_t>((2 - ky) * 3 + (2 - kx)) * d.cin * d.cout;
-      float* dst = wt + static_cast<size_t>(ky * 3 + kx) * d.cout * d.cin;
-      for (int ci = 0; ci < d.cin; ++ci) {
-        for (int co = 0; co < d.cout; ++co) dst[co * d.cin + ci] = src[ci * d.cout + co];
-      }
-    }
-  }
+  detail::flip_transpose_3x3(wt, w, d);
   float* u = thread_scratch<11, float>(static_cast<size_t>(m + 2) * (m + 2) * d.cin * d.cout);
   transform_weights(u, wt, d.cout, d.cin, m);
   const Conv3x3Dims dp{d.oh, d.ow, d.cout, d.cin, 1, d.ih, d.iw};
