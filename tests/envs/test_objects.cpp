@@ -11,46 +11,21 @@
 
 #include "envs/reward.hpp"
 #include "envs/task.hpp"
+#include "tests/envs/task_scene.hpp"
 
 namespace hands::envs {
 
 namespace {
 
-constexpr int kFrameSkip = 5;
+constexpr int kFrameSkip = test::TaskScene::kFrameSkip;
 
 // One env of a task, reset the way Batch resets (arm settled at hand_init with the fingers open,
 // objects placed, a short hold), with direct access to its state.
-class Scene {
+class Scene : public test::TaskScene {
  public:
-  Scene(const std::string& task, const Layout& layout) : task_(make_task(task)) {
-    m_ = load_model(task_->info());
-    robot_.bind(m_);
-    task_->bind(m_);
-    d_ = mj_makeData(m_);
-    for (int j = 0; j < 9; ++j) d_->qpos[robot_.arm_qpos[j]] = m_->qpos_spring[robot_.arm_qpos[j]];
-    hold_hand(task_->info().hand_init, -1.f, 4000);
-    task_->place(m_, d_, layout);
-    hold_hand(task_->info().hand_init, -1.f, 10 * kFrameSkip);
-    task_->begin_episode(m_, d_, robot_, memo_);
-  }
-  ~Scene() {
-    mj_deleteData(d_);
-    mj_deleteModel(m_);
-  }
-  Scene(const Scene&) = delete;
-  Scene& operator=(const Scene&) = delete;
+  using TaskScene::TaskScene;
 
-  // Holds the mocap at `hand` with gripper command `grip` for `steps` physics steps.
-  void hold_hand(const Vec3& hand, float grip, int steps) {
-    for (int k = 0; k < 3; ++k) d_->mocap_pos[3 * robot_.mocap + k] = hand[k];
-    d_->mocap_quat[4 * robot_.mocap] = 1;
-    for (int k = 1; k < 4; ++k) d_->mocap_quat[4 * robot_.mocap + k] = 0;
-    d_->ctrl[robot_.finger_ctrl[0]] = grip;
-    d_->ctrl[robot_.finger_ctrl[1]] = grip;
-    for (int s = 0; s < steps; ++s) mj_step(m_, d_);
-    mj_forward(m_, d_);
-  }
-  // The same with one joint held at `value` (position and velocity reset every step), for
+  // hold_hand with one joint held at `value` (position and velocity reset every step), for
   // states the hand should not disturb.
   void hold_hand_pinned(const Vec3& hand, float grip, int steps, const char* joint_name,
                         double value) {
@@ -64,12 +39,6 @@ class Scene {
     qvel(joint_name)[0] = 0;
     mj_forward(m_, d_);
   }
-  void step(int n) {
-    for (int s = 0; s < n; ++s) mj_step(m_, d_);
-    mj_forward(m_, d_);
-  }
-  double reward() const { return task_->reward(m_, d_, robot_, memo_); }
-  bool success() const { return task_->success(m_, d_, robot_); }
   // Missing names fail the test and read as NaN (or write to a scratch slot), never out of bounds.
   Vec3 site(const char* name) const {
     const int id = mj_name2id(m_, mjOBJ_SITE, name);
@@ -112,17 +81,7 @@ class Scene {
     return j < 0 ? -1 : m_->jnt_type[j];
   }
 
-  const mjModel* m() const { return m_; }
-  mjData* d() { return d_; }
-  const Robot& robot() const { return robot_; }
-  const EpisodeMemo& memo() const { return memo_; }
-
  private:
-  std::unique_ptr<Task> task_;
-  mjModel* m_ = nullptr;
-  mjData* d_ = nullptr;
-  Robot robot_;
-  EpisodeMemo memo_;
   mjtNum scratch_[7] = {};
 
   static Vec3 missing(const char* name) {

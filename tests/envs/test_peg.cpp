@@ -10,6 +10,7 @@
 #include <string>
 
 #include "envs/task.hpp"
+#include "tests/envs/task_scene.hpp"
 #include "envs/tasks/caging.hpp"
 #include "envs/tasks/peg.hpp"
 
@@ -17,52 +18,25 @@ namespace hands::envs {
 
 namespace {
 
-constexpr int kFrameSkip = 5;
+constexpr int kFrameSkip = test::TaskScene::kFrameSkip;
 const Vec3 kPeg = {0.1, 0.6, 0.02}, kBox = {-0.3, 0.55, 0.0};
 
+Layout peg_layout(const Vec3& peg, const Vec3& box) {
+  Layout l;
+  l.pos[0] = peg;
+  l.pos[1] = box;
+  return l;
+}
+
 // One env of a peg task, reset the way Batch resets it (arm settled at hand_init with the
-// fingers open, peg and box placed, a 10 env-step hold), with direct access to its state.
-class PegScene {
+// fingers open, peg and box placed, a 10 env-step hold), and its peg task.
+class PegScene : public test::TaskScene {
  public:
   explicit PegScene(const std::string& task, const Vec3& peg = kPeg, const Vec3& box = kBox)
-      : task_(make_task(task)) {
-    peg_task_ = dynamic_cast<const PegTask*>(task_.get());
+      : TaskScene(task, peg_layout(peg, box)), peg_task_(dynamic_cast<const PegTask*>(task_.get())) {
     EXPECT_NE(peg_task_, nullptr);
-    m_ = load_model(task_->info());
-    robot_.bind(m_);
-    task_->bind(m_);
-    d_ = mj_makeData(m_);
-    for (int j = 0; j < 9; ++j) d_->qpos[robot_.arm_qpos[j]] = m_->qpos_spring[robot_.arm_qpos[j]];
-    hold_hand(task_->info().hand_init, -1.f, 4000);
-    layout_.pos[0] = peg;
-    layout_.pos[1] = box;
-    task_->place(m_, d_, layout_);
-    hold_hand(task_->info().hand_init, -1.f, 10 * kFrameSkip);
-    task_->begin_episode(m_, d_, robot_, memo_);
   }
-  ~PegScene() {
-    mj_deleteData(d_);
-    mj_deleteModel(m_);
-  }
-  PegScene(const PegScene&) = delete;
-  PegScene& operator=(const PegScene&) = delete;
 
-  // Holds the mocap at `hand` (yaw 0) with gripper command `grip` for `steps` physics steps.
-  void hold_hand(const Vec3& hand, float grip, int steps) {
-    for (int k = 0; k < 3; ++k) d_->mocap_pos[3 * robot_.mocap + k] = hand[k];
-    d_->mocap_quat[4 * robot_.mocap] = 1;
-    for (int k = 1; k < 4; ++k) d_->mocap_quat[4 * robot_.mocap + k] = 0;
-    set_grip(grip);
-    step(steps);
-  }
-  void set_grip(float grip) {
-    d_->ctrl[robot_.finger_ctrl[0]] = grip;
-    d_->ctrl[robot_.finger_ctrl[1]] = grip;
-  }
-  void step(int n) {
-    for (int s = 0; s < n; ++s) mj_step(m_, d_);
-    mj_forward(m_, d_);
-  }
   // Puts the peg's centre at c with yaw 0, at rest, and recomputes positions.
   void put_peg(const Vec3& c) {
     mjtNum* q = d_->qpos + m_->jnt_qposadr[peg_joint()];
@@ -95,23 +69,10 @@ class PegScene {
     }
     return n;
   }
-  double reward() const { return task_->reward(m_, d_, robot_, memo_); }
-  bool success() const { return task_->success(m_, d_, robot_); }
-
-  const mjModel* m() const { return m_; }
-  mjData* d() { return d_; }
-  const mjData* d_const() const { return d_; }
-  const Robot& robot() const { return robot_; }
   const PegTask& task() const { return *peg_task_; }
 
  private:
-  std::unique_ptr<Task> task_;
   const PegTask* peg_task_ = nullptr;
-  mjModel* m_ = nullptr;
-  mjData* d_ = nullptr;
-  Robot robot_;
-  Layout layout_;
-  EpisodeMemo memo_;
 };
 
 // The angle (degrees) between two orientations.
