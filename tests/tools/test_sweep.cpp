@@ -119,6 +119,17 @@ TEST(Sweep, ShippedSweepsLoad) {
   EXPECT_EQ(load_sweep(root + "rotation.toml").runs.size(), 24u);
   EXPECT_EQ(load_sweep(root + "reach-hard-small.toml").runs.size(), 4u);
   EXPECT_EQ(load_sweep(root + "tiny.toml").runs.size(), 4u);
+  EXPECT_EQ(load_sweep(root + "button-press-small.toml").runs.size(), 4u);
+  // Every shipped file, including ones added later, expands into runs `hands train` accepts.
+  int files = 0;
+  for (const auto& e : std::filesystem::directory_iterator(root)) {
+    if (e.path().extension() != ".toml") continue;
+    ++files;
+    const Sweep sw = load_sweep(e.path().string());
+    EXPECT_FALSE(sw.runs.empty()) << e.path();
+    for (const auto& run : sw.runs) EXPECT_NO_THROW(sweep_run_args(run, "")) << e.path();
+  }
+  EXPECT_GE(files, 5);
 }
 
 TEST(Sweep, RefusesNamingFileLineAndKey) {
