@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Sets everything up on a Debian 12 machine (as root) and then runs one thing:
-#   bash tools/setup.sh run [key=value ...]   the main job on its defaults (hands train ...)
+#   bash tools/setup.sh run [key=value ...]   the main job: the small study sweeps/reach-hard-small.toml
+#                                             (hands sweep, keys such as jobs= dir= go to it), then its report
 #   bash tools/setup.sh test                  the test suite (ctest)
 #   bash tools/setup.sh build                 only install + configure + build
 # "Sets up" = installs the Debian packages below if any is missing, configures and builds the
@@ -32,7 +33,13 @@ cmake --build --preset release -j "$(nproc)"
 what="${1:-run}"
 shift || true
 case "$what" in
-  run) exec ./build/release/hands train "$@" ;;
+  run)
+    # The main job is a small study that shows the paper's point (README "The main job"): a local
+    # sweep, then `hands report`, which prints the table and names the figures.
+    sweep_dir=runs/reach-hard-small
+    for a in "$@"; do case "$a" in dir=*) sweep_dir="${a#dir=}" ;; esac; done
+    ./build/release/hands sweep file=sweeps/reach-hard-small.toml "$@"
+    exec ./build/release/hands report dir="$sweep_dir" ;;
   test) exec ctest --preset release -j "$(nproc)" "$@" ;;
   build) ;;
   *) echo "usage: bash tools/setup.sh run|test|build" >&2; exit 2 ;;
