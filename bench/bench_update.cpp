@@ -1,17 +1,23 @@
 // The learner end to end: DrQ-v2 updates/s at batch 256 (84 x 84, the paper's sizes) for h+p,
 // h+3+p and h+3+p+vib3 in fp32 (bf16:0) and bf16 (bf16:1, every layer's products in bf16), next
 // to the rate the update's FLOP count allows at the peak measured in the same run (FMA peak for
-// fp32, bf16 dot-product peak for bf16); batched acting (actor forward for N envs); and training
-// frames/s end to end; and direct vs Winograd convolutions interleaved in one agent
-// (BM_UpdateConv). BM_Update follows HANDS_CONV (direct by default; the label says which).
+// fp32, bf16 dot-product peak for bf16); the same-run fp32 / bf16 ratio (BM_UpdatePrecision);
+// where an update's time goes, layer by layer (BM_UpdateBreakdown); batched acting (actor
+// forward for N envs); training frames/s end to end; and direct vs Winograd convolutions
+// interleaved in one agent (BM_UpdateConv). BM_Update follows HANDS_CONV (the label says which).
 //
 //   bench_update --benchmark_repetitions=3 --benchmark_report_aggregates_only=true
 //                --benchmark_out=update.json --benchmark_out_format=json
 // HANDS_BENCH_BATCH=<n> changes the update batch (default 256).
 //
-// Counters: updates_per_s; GFLOPS (update FLOPs x rate); peak_GFLOPS (FMA peak, or bf16 peak
-// for bf16, of the ISA in use on the same threads, measured just before); fp32_peak_GFLOPS;
-// bound_updates_per_s = peak / FLOPs per update. bf16 on a table without bf16 is skipped.
+// BM_Update counters: updates_per_s; GFLOP_per_update = the FLOPs the update executes (after
+// Winograd, Agent::update_flops_executed) and direct_GFLOP_per_update = the same update counted
+// as direct convolutions (Agent::update_flops, the count of the README's older tables); GFLOPS
+// and direct_GFLOPS (those x rate); peak_GFLOPS (FMA peak, or bf16 peak for bf16, of the ISA in
+// use on the same threads, measured just before); fp32_peak_GFLOPS; bound_updates_per_s =
+// peak / executed FLOPs; direct_bound_updates_per_s = peak / direct FLOPs (updates_per_s over
+// it is the README's "% of bound", comparable with the direct-only tables).
+// bf16 on a table without bf16 is skipped.
 #include <benchmark/benchmark.h>
 #include <tbb/parallel_for.h>
 #include <unistd.h>
@@ -32,6 +38,7 @@
 #include "core/timer.hpp"
 #include "learn/agents/drqv2.hpp"
 #include "learn/kernels/kernels.hpp"
+#include "learn/kernels/profile.hpp"
 #include "learn/replay/replay.hpp"
 #include "tools/train.hpp"
 
@@ -103,13 +110,131 @@ void BM_Update(benchmark::State& state) {
                  " " + hands::kernels::precision_name(cfg.precision) + " conv=" +
                  hands::kernels::conv_algo_name(hands::kernels::conv_algo()));
   using benchmark::Counter;
-  const double flops = agent.update_flops();
+  const double flops = agent.update_flops_executed(hands::kernels::conv_algo());
+  const double direct = agent.update_flops();
   state.counters["updates_per_s"] = Counter(double(updates), Counter::kIsRate);
   state.counters["GFLOPS"] = Counter(double(updates) * flops * 1e-9, Counter::kIsRate);
+  state.counters["direct_GFLOPS"] = Counter(double(updates) * direct * 1e-9, Counter::kIsRate);
   state.counters["peak_GFLOPS"] = peak;
   state.counters["fp32_peak_GFLOPS"] = fp32_peak;
   state.counters["GFLOP_per_update"] = flops * 1e-9;
+  state.counters["direct_GFLOP_per_update"] = direct * 1e-9;
   state.counters["bound_updates_per_s"] = peak / (flops * 1e-9);
+  state.counters["direct_bound_updates_per_s"] = peak / (direct * 1e-9);
+}
+
+AgentConfig bench_config(int preset, bool bf16) {
+  AgentConfig cfg;
+  cfg.spec = hands::learn::agent_preset(kPresets[preset], hands::learn::task_regularisers("soccer"));
+  cfg.batch = bench_batch();
+  cfg.precision = bf16 ? hands::kernels::Precision::bf16 : hands::kernels::Precision::fp32;
+  return cfg;
+}
+
+double median(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+// fp32 and bf16 agents of one preset side by side in one process, one update each per
+// iteration, alternating which goes first, so both see the same machine load. Counters:
+// fp32_updates_per_s, bf16_updates_per_s (updates / total time of each) and bf16_over_fp32
+// (median over iterations of the per-iteration speed ratio). Arg: preset index, 2 threads.
+void BM_UpdatePrecision(benchmark::State& state) {
+  if (!hands::kernels::bf16_supported(hands::kernels::table())) {
+    state.SkipWithError("the kernel table has no bf16 entries");
+    return;
+  }
+  hands::ThreadLimit limit(2);
+  const int preset = static_cast<int>(state.range(0));
+  Agent a32(bench_config(preset, false)), a16(bench_config(preset, true));
+  auto replay = random_replay(a32.config());
+  hands::Rng r32(2, 2), r16(2, 2);
+  int64_t n32 = 0, n16 = 0;
+  auto run = [&](bool bf16) {
+    hands::Stopwatch w;
+    if (bf16) {
+      a16.update(*replay, r16, 100000, n16++);
+    } else {
+      a32.update(*replay, r32, 100000, n32++);
+    }
+    return w.seconds();
+  };
+  run(false);  // warm-up: first touch of both agents' buffers
+  run(true);
+  n32 = n16 = 0;
+  double t32 = 0, t16 = 0;
+  std::vector<double> ratio;
+  bool bf16_first = false;
+  for (auto _ : state) {
+    double s32, s16;
+    if (bf16_first) {
+      s16 = run(true);
+      s32 = run(false);
+    } else {
+      s32 = run(false);
+      s16 = run(true);
+    }
+    bf16_first = !bf16_first;
+    t32 += s32;
+    t16 += s16;
+    ratio.push_back(s32 / s16);
+  }
+  state.counters["fp32_updates_per_s"] = double(n32) / t32;
+  state.counters["bf16_updates_per_s"] = double(n16) / t16;
+  state.counters["bf16_over_fp32"] = median(ratio);
+  state.SetLabel(std::string(kPresets[preset]) + " " + hands::kernels::isa_name(hands::kernels::table().isa) +
+                 " conv=" + hands::kernels::conv_algo_name(hands::kernels::conv_algo()));
+}
+
+// Where an update's time goes: kernels/profile.hpp on, one warm-up update, then the timed
+// ones. Counters "ms <section>": wall ms per update of each layer / stage (both cameras' layers
+// of one name add up), "ms other" = the update's wall time not inside a section (VIB sampling,
+// concatenations, losses, zeroing gradients, the driver), "ms total"; and "cpu% <section>" for
+// the sections timed inside the threads (bf16 conversion and packing of weights and of
+// activations): their thread-summed time over (wall time x threads), i.e. the share of the
+// machine they take. Args: preset index, bf16, 2 threads.
+void BM_UpdateBreakdown(benchmark::State& state) {
+  const bool bf16 = state.range(1) != 0;
+  if (bf16 && !hands::kernels::bf16_supported(hands::kernels::table())) {
+    state.SkipWithError("the kernel table has no bf16 entries");
+    return;
+  }
+  constexpr int kThreads = 2;
+  hands::ThreadLimit limit(kThreads);
+  namespace prof = hands::kernels::profile;
+  Agent agent(bench_config(static_cast<int>(state.range(0)), bf16));
+  auto replay = random_replay(agent.config());
+  hands::Rng rng(2, 2);
+  int64_t updates = 0;
+  agent.update(*replay, rng, 100000, updates++);  // warm-up (first touch)
+  prof::reset();
+  prof::set_enabled(true);
+  double wall = 0;
+  int64_t timed = 0;
+  for (auto _ : state) {
+    hands::Stopwatch w;
+    agent.update(*replay, rng, 100000, updates++);
+    wall += w.seconds();
+    ++timed;
+  }
+  prof::set_enabled(false);
+  const std::vector<prof::Entry> entries = prof::snapshot();
+  double inside = 0;
+  for (const prof::Entry& e : entries) {
+    if (e.cpu) {
+      state.counters["cpu% " + e.name] = 100.0 * e.seconds / (wall * kThreads);
+    } else {
+      state.counters["ms " + e.name] = 1e3 * e.seconds / double(timed);
+      inside += e.seconds;
+    }
+  }
+  state.counters["ms other"] = 1e3 * (wall - inside) / double(timed);
+  state.counters["ms total"] = 1e3 * wall / double(timed);
+  state.SetLabel(std::string(kPresets[state.range(0)]) + " " + hands::kernels::precision_name(agent.config().precision) +
+                 " conv=" + hands::kernels::conv_algo_name(hands::kernels::conv_algo()));
 }
 
 // Direct vs Winograd convolutions (conv2-4, fp32) in one agent, interleaved: each iteration
@@ -208,6 +333,8 @@ void BM_TrainFrames(benchmark::State& state) {
 }
 
 BENCHMARK(BM_Update)->ArgNames({"preset", "threads", "bf16"})->ArgsProduct({{0, 1, 2}, {2}, {0, 1}})->Unit(benchmark::kMillisecond)->MinTime(5.0)->UseRealTime();
+BENCHMARK(BM_UpdatePrecision)->ArgName("preset")->DenseRange(0, 2)->Iterations(6)->Unit(benchmark::kSecond)->UseRealTime();
+BENCHMARK(BM_UpdateBreakdown)->ArgNames({"preset", "bf16"})->ArgsProduct({{0, 1, 2}, {0, 1}})->Iterations(3)->Unit(benchmark::kSecond)->UseRealTime();
 BENCHMARK(BM_UpdateConv)->ArgName("preset")->Arg(2)->Iterations(6)->Unit(benchmark::kSecond)->UseRealTime();
 BENCHMARK(BM_Act)->ArgName("envs")->Arg(8)->Arg(32)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_TrainFrames)->ArgName("envs")->Arg(8)->Iterations(1)->Unit(benchmark::kSecond)->UseRealTime();

@@ -13,6 +13,7 @@ add_library(hands_learn
   kernels/elementwise.cpp
   kernels/optim.cpp
   kernels/augment.cpp
+  kernels/profile.cpp
   nn/params.cpp
   nn/layers.cpp
   replay/replay.cpp

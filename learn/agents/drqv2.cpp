@@ -6,6 +6,7 @@
 #include <string>
 
 #include "core/error.hpp"
+#include "learn/kernels/profile.hpp"
 
 namespace hands::learn {
 
@@ -326,6 +327,7 @@ void Agent::critic_forward(const float* x, int n, float* q1, float* q2, bool tar
 // Sample a batch, gather its stacks from the replay and augment them (random shift per sample,
 // axis and camera, independently for obs and next obs).
 void Agent::gather(const Replay& replay, Rng& rng, int64_t update_index) {
+  const kn::profile::Scope timer("gather+augment");
   Batch& b = *batch_;
   const int B = b.n, Fs = config_.frame_stack, P = config_.proprio_dim, A = config_.action_dim;
   replay.sample(rng, B, b.idx.data());
@@ -365,6 +367,7 @@ UpdateMetrics Agent::update_from_batch(int64_t step, int64_t update_index) {
   UpdateMetrics m;
   update_critic(step, update_index, m);
   update_actor(step, update_index, m);
+  const kn::profile::Scope timer("target soft update");
   target_ps_.soft_update_from(critic_ps_, config_.tau);
   return m;
 }
@@ -383,6 +386,7 @@ void Agent::update_critic(int64_t step, int64_t update_index, UpdateMetrics& m) 
   critic_target(step, update_index, m);
   critic_loss_backward(update_index, m);
   const kn::AdamConfig adam{config_.lr, 0.9, 0.999, 1e-8};
+  const kn::profile::Scope timer("adam");
   critic_ps_.adam_step(adam);
   for (auto& cam : cams_) cam->ps.adam_step(adam);
 }
@@ -477,6 +481,7 @@ double Agent::critic_loss_backward(int64_t update_index, UpdateMetrics& m) {
 
 void Agent::update_actor(int64_t step, int64_t update_index, UpdateMetrics& m) {
   actor_loss_backward(step, update_index, m);
+  const kn::profile::Scope timer("adam");
   actor_ps_.adam_step(kn::AdamConfig{config_.lr, 0.9, 0.999, 1e-8});
 }
 
@@ -552,16 +557,22 @@ void Agent::act(float* actions, const uint8_t* const* frames, const float* propr
   }
 }
 
-double Agent::update_flops() const {
-  const double B = config_.batch;
+double Agent::update_flops() const { return update_flops_executed(kn::ConvAlgo::direct); }
+
+double Agent::update_flops_executed(kn::ConvAlgo algo) const {
+  const int B = config_.batch;
+  const kn::Precision p = config_.precision;
   double f = 0;
   for (const auto& cam : cams_) {
     const auto& convs = cam->enc->convs();
     for (size_t l = 0; l < convs.size(); ++l) {
       const auto& d = convs[l].dims;
-      const double fwd = 2.0 * 9 * d.cin * d.cout * d.oh * d.ow * B;
+      // The first layer (uint8 input) always runs direct.
+      const kn::ConvAlgo a = l == 0 ? kn::ConvAlgo::direct : algo;
       // forward on obs and next obs, weight gradient, input gradient (not for the first layer)
-      f += fwd * (l == 0 ? 3 : 4);
+      f += 2 * kn::conv3x3_flops(d, B, kn::ConvOp::forward, a, p) +
+           kn::conv3x3_flops(d, B, kn::ConvOp::backward_weight, a, p);
+      if (l > 0) f += kn::conv3x3_flops(d, B, kn::ConvOp::backward_input, a, p);
     }
     f += 2.0 * cam->trunk->in_dim() * cam->trunk->width() * B * 4;  // 2 fwd, dW, dX
   }

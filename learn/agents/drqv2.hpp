@@ -90,8 +90,12 @@ class Agent {
   // checkpoints and export.
   std::vector<ParamStore*> stores();
   std::vector<std::string> store_names() const;
-  // FLOPs of one update (multiply-adds count 2), for the benchmark's peak bound.
+  // FLOPs of one update (multiply-adds count 2), for the benchmark's peak bound, with every
+  // convolution counted as a direct one (so "% of bound" compares across algorithms).
   double update_flops() const;
+  // The FLOPs one update executes with the convolution algorithm `a` (kernels::conv3x3_flops:
+  // Winograd GEMMs + transforms for the layers it runs); equals update_flops() for direct.
+  double update_flops_executed(kernels::ConvAlgo a) const;
 
   // The update's stages, public so tests and benchmarks can drive them one at a time.
   struct Batch;

@@ -15,6 +15,7 @@
 #include "core/error.hpp"
 #include "learn/kernels/driver_util.hpp"
 #include "learn/kernels/kernels.hpp"
+#include "learn/kernels/profile.hpp"
 
 namespace hands::kernels {
 namespace {
@@ -63,11 +64,16 @@ ConvWorkspace::ConvWorkspace(const Conv3x3Dims& d, int max_batch)
 
 namespace {
 
+// profile.hpp cpu sections: bf16 conversion / packing of weights and of activations.
+constexpr const char* kProfWeights = "bf16 convert weights";
+constexpr const char* kProfActs = "bf16 convert activations";
+
 // Readable elements a bf16 microkernel may touch past the input rows it is given.
 size_t bf16_slack(const Conv3x3Dims& d) { return static_cast<size_t>(16) * d.stride * d.cin + 64; }
 
 // The packed bf16 weight pairs (3, KP, COUTP) of w (3, 3, Cin, Cout) (isa_table.hpp).
 std::vector<uint32_t> pack_weights(const float* w, const Conv3x3Dims& d, const Table& k) {
+  const profile::Scope timer(kProfWeights, true);
   const int run = 3 * d.cin, pairs = (run + 1) / 2;
   const size_t kp = round16(static_cast<size_t>(pairs)), coutp = round16(static_cast<size_t>(d.cout));
   std::vector<uint32_t> wp(3 * kp * coutp, 0u);
@@ -96,8 +102,11 @@ void forward_bf16(float* out, const Pixel* in, const float* w, const float* bias
       const int iy0 = oy0 * d.stride, iy1 = (oy1 - 1) * d.stride + 3;
       const size_t n = static_cast<size_t>(iy1 - iy0) * row;
       uint16_t* buf = detail::thread_scratch<1, uint16_t>(n + slack);
-      convert(buf, in + b * isz + iy0 * row, n);
-      std::memset(buf + n, 0, sizeof(uint16_t) * slack);
+      {
+        const profile::Scope timer(kProfActs, true);
+        convert(buf, in + b * isz + iy0 * row, n);
+        std::memset(buf + n, 0, sizeof(uint16_t) * slack);
+      }
       k.conv3x3_fwd_bf16(out + b * osz + static_cast<size_t>(oy0) * d.ow * d.cout, buf, wp.data(),
                          bias, d, oy1 - oy0, relu);
     }
@@ -187,29 +196,32 @@ void conv3x3_backward_input(float* din, const float* dout, const float* w, const
       float* dst_din = din + b * isz + static_cast<size_t>(r0) * d.iw * d.cin;
       if (bf16) {
         uint16_t* strip = detail::thread_scratch<1, uint16_t>(np * prow + slack);
-        // Stride 1 writes every row's interior: zero only the 2-pixel borders, the rows outside
-        // dout and the slack. Stride 2 (zero dilation between pixels) zeroes everything.
-        const bool dense = d.stride == 1;
-        if (!dense) std::memset(strip, 0, sizeof(uint16_t) * np * prow);
-        std::memset(strip + np * prow, 0, sizeof(uint16_t) * slack);
-        const size_t border = static_cast<size_t>(2) * d.cout, interior = static_cast<size_t>(d.ow) * d.cout;
-        for (int j = 0; j < np; ++j) {
-          const int q = r0 + j - 2;
-          uint16_t* row_j = strip + j * prow;
-          if (q < 0 || q % d.stride != 0 || q / d.stride >= d.oh) {
-            if (dense) std::memset(row_j, 0, sizeof(uint16_t) * prow);
-            continue;
-          }
-          const float* src = g + static_cast<size_t>(q / d.stride) * d.ow * d.cout;
-          uint16_t* dst = row_j + border;
-          if (dense) {
-            std::memset(row_j, 0, sizeof(uint16_t) * border);
-            std::memset(dst + interior, 0, sizeof(uint16_t) * (prow - border - interior));
-            k.to_bf16(dst, src, interior);
-          } else {
-            for (int ox = 0; ox < d.ow; ++ox) {
-              k.to_bf16(dst + static_cast<size_t>(ox) * d.stride * d.cout, src + ox * d.cout,
-                        static_cast<size_t>(d.cout));
+        {
+          const profile::Scope timer(kProfActs, true);
+          // Stride 1 writes every row's interior: zero only the 2-pixel borders, the rows outside
+          // dout and the slack. Stride 2 (zero dilation between pixels) zeroes everything.
+          const bool dense = d.stride == 1;
+          if (!dense) std::memset(strip, 0, sizeof(uint16_t) * np * prow);
+          std::memset(strip + np * prow, 0, sizeof(uint16_t) * slack);
+          const size_t border = static_cast<size_t>(2) * d.cout, interior = static_cast<size_t>(d.ow) * d.cout;
+          for (int j = 0; j < np; ++j) {
+            const int q = r0 + j - 2;
+            uint16_t* row_j = strip + j * prow;
+            if (q < 0 || q % d.stride != 0 || q / d.stride >= d.oh) {
+              if (dense) std::memset(row_j, 0, sizeof(uint16_t) * prow);
+              continue;
+            }
+            const float* src = g + static_cast<size_t>(q / d.stride) * d.ow * d.cout;
+            uint16_t* dst = row_j + border;
+            if (dense) {
+              std::memset(row_j, 0, sizeof(uint16_t) * border);
+              std::memset(dst + interior, 0, sizeof(uint16_t) * (prow - border - interior));
+              k.to_bf16(dst, src, interior);
+            } else {
+              for (int ox = 0; ox < d.ow; ++ox) {
+                k.to_bf16(dst + static_cast<size_t>(ox) * d.stride * d.cout, src + ox * d.cout,
+                          static_cast<size_t>(d.cout));
+              }
             }
           }
         }
@@ -326,11 +338,14 @@ void wgrad_driver_bf16(float* dw, float* db, const Pixel* in, const float* dout,
             detail::prefetch_l2(g0 + s * osz + static_cast<size_t>(oy1) * orow, static_cast<size_t>(ny1 - oy1) * orow);
           }
         }
-        const size_t n_in = static_cast<size_t>(iy1 - iy0) * row;
-        pack(xin, in0 + iy0 * row, in1 ? in1 + iy0 * row : nullptr, n_in);
-        std::memset(xin + n_in, 0, sizeof(uint32_t) * slack);
-        k.pack_pairs(gout, g0 + oy0 * orow, g1 ? g1 + oy0 * orow : nullptr,
-                     static_cast<size_t>(oy1 - oy0) * orow);
+        {
+          const profile::Scope timer(kProfActs, true);
+          const size_t n_in = static_cast<size_t>(iy1 - iy0) * row;
+          pack(xin, in0 + iy0 * row, in1 ? in1 + iy0 * row : nullptr, n_in);
+          std::memset(xin + n_in, 0, sizeof(uint32_t) * slack);
+          k.pack_pairs(gout, g0 + oy0 * orow, g1 ? g1 + oy0 * orow : nullptr,
+                       static_cast<size_t>(oy1 - oy0) * orow);
+        }
         Conv3x3Dims db_ = d;
         db_.ih = iy1 - iy0;
         db_.oh = oy1 - oy0;

@@ -81,6 +81,15 @@ void set_conv_algo(ConvAlgo a);
 // Whether `a` changes how the convolution (d, p) is computed (Winograd: fp32, stride 1).
 bool uses_winograd(ConvAlgo a, const Conv3x3Dims& d, Precision p);
 
+// Which product of a convolution a FLOP count is for.
+enum class ConvOp { forward, backward_input, backward_weight };
+// FLOPs one call executes (a multiply-add counts 2). Direct: 2 * 9 * Cin * Cout * OH * OW per
+// image for every op (the count "% of the FMA bound" has always used). Winograd (where
+// uses_winograd(a, d, p)): the alpha^2 GEMMs over the (ragged) tiles plus the input / output
+// (forward, input gradient) or input / dout (weight gradient) transforms, each counted as 2 per
+// nonzero of the transform matrices; the once-per-call weight transforms are left out.
+double conv3x3_flops(const Conv3x3Dims& d, int batch, ConvOp op, ConvAlgo a, Precision p);
+
 // Scratch a convolution's backward needs, sized once for a maximum batch.
 class ConvWorkspace {
  public:

@@ -12,12 +12,17 @@
 #include "core/error.hpp"
 #include "learn/kernels/driver_util.hpp"
 #include "learn/kernels/kernels.hpp"
+#include "learn/kernels/profile.hpp"
 
 namespace hands::kernels {
 namespace {
 
 constexpr int kRowChunk = 32;   // rows of x per task
 constexpr int kColChunk = 512;  // columns of dw per task
+
+// profile.hpp cpu sections: bf16 conversion / packing of weights and of activations.
+constexpr const char* kProfWeights = "bf16 convert weights";
+constexpr const char* kProfActs = "bf16 convert activations";
 
 constexpr int kBlockK = 2048;    // bf16 forward: k block of x converted at once (a multiple of 32)
 
@@ -43,6 +48,7 @@ void linear_forward_bf16(float* y, const float* x, const float* w, const float* 
   const size_t ldw = round32(static_cast<size_t>(k)), wrows = round16(static_cast<size_t>(n));
   uint16_t* const wb = call_buffer<10, uint16_t>(wrows * ldw);
   tbb::parallel_for(0, static_cast<int>(wrows), [&](int j) {
+    const profile::Scope timer(kProfWeights, true);
     uint16_t* dst = wb + j * ldw;
     if (j < n) {
       kt.to_bf16(dst, w + static_cast<size_t>(j) * k, static_cast<size_t>(k));
@@ -64,10 +70,13 @@ void linear_forward_bf16(float* y, const float* x, const float* w, const float* 
                 sizeof(uint16_t) * (kRowChunk - rows) * kBlockK);
     for (int k0 = 0; k0 < k; k0 += kBlockK) {
       const int kk = std::min(kBlockK, k - k0), kkp = static_cast<int>(round32(static_cast<size_t>(kk)));
-      for (int r = 0; r < rows; ++r) {
-        uint16_t* dst = xb + static_cast<size_t>(r) * kBlockK;
-        kt.to_bf16(dst, x + static_cast<size_t>(r0 + r) * k + k0, static_cast<size_t>(kk));
-        std::fill(dst + kk, dst + kkp, uint16_t{0});
+      {
+        const profile::Scope timer(kProfActs, true);
+        for (int r = 0; r < rows; ++r) {
+          uint16_t* dst = xb + static_cast<size_t>(r) * kBlockK;
+          kt.to_bf16(dst, x + static_cast<size_t>(r0 + r) * k + k0, static_cast<size_t>(kk));
+          std::fill(dst + kk, dst + kkp, uint16_t{0});
+        }
       }
       kt.linear_fwd_bf16(yc, xb, kBlockK, wb + k0, static_cast<int>(ldw), rows, kkp, n);
     }
@@ -81,6 +90,7 @@ void linear_backward_bf16(float* dx, float* dw, const float* dy, const float* x,
     const size_t np = round32(static_cast<size_t>(n)), ldw = round16(static_cast<size_t>(k));
     uint32_t* const wp = call_buffer<11, uint32_t>(np / 2 * ldw);
     tbb::parallel_for(0, static_cast<int>(np / 2), [&](int t) {
+      const profile::Scope timer(kProfWeights, true);
       uint32_t* dst = wp + t * ldw;
       if (2 * t < n) {
         const float* lo = w + static_cast<size_t>(2 * t) * k;
@@ -95,9 +105,12 @@ void linear_backward_bf16(float* dx, float* dw, const float* dy, const float* x,
       const int r0 = c * kRowChunk, rows = std::min(kRowChunk, batch - r0);
       // dy rows (kRowChunk, R32(n)) bf16, zero-padded.
       uint16_t* dyb = detail::thread_scratch<0, uint16_t>(kRowChunk * np);
-      std::memset(dyb, 0, sizeof(uint16_t) * kRowChunk * np);
-      for (int r = 0; r < rows; ++r) {
-        kt.to_bf16(dyb + r * np, dy + static_cast<size_t>(r0 + r) * n, static_cast<size_t>(n));
+      {
+        const profile::Scope timer(kProfActs, true);
+        std::memset(dyb, 0, sizeof(uint16_t) * kRowChunk * np);
+        for (int r = 0; r < rows; ++r) {
+          kt.to_bf16(dyb + r * np, dy + static_cast<size_t>(r0 + r) * n, static_cast<size_t>(n));
+        }
       }
       kt.linear_bwd_input_bf16(dx + static_cast<size_t>(r0) * k, dyb, static_cast<int>(np),
                                wp, static_cast<int>(ldw), rows, k, static_cast<int>(np));
@@ -107,6 +120,7 @@ void linear_backward_bf16(float* dx, float* dw, const float* dy, const float* x,
   const size_t ldt = round32(static_cast<size_t>(batch)), trows = round16(static_cast<size_t>(n));
   uint16_t* const dyt = call_buffer<12, uint16_t>(trows * ldt);
   tbb::parallel_for(0, static_cast<int>(trows), [&](int j) {
+    const profile::Scope timer(kProfActs, true);
     float* col = detail::thread_scratch<0, float>(ldt);
     for (size_t r = 0; r < ldt; ++r) {
       col[r] = j < n && r < static_cast<size_t>(batch) ? dy[r * n + j] : 0.0f;
@@ -118,15 +132,18 @@ void linear_backward_bf16(float* dx, float* dw, const float* dy, const float* x,
   tbb::parallel_for(0, col_chunks, [&](int c) {
     const int c0 = c * kColChunk, cols = std::min(kColChunk, k - c0);
     uint32_t* xp = detail::thread_scratch<1, uint32_t>(ldt / 2 * kColChunk);
-    for (size_t t = 0; t < ldt / 2; ++t) {
-      uint32_t* dst = xp + t * kColChunk;
-      if (2 * t < static_cast<size_t>(batch)) {
-        const float* lo = x + 2 * t * k + c0;
-        kt.pack_pairs(dst, lo, 2 * t + 1 < static_cast<size_t>(batch) ? lo + k : nullptr,
-                      static_cast<size_t>(cols));
-        std::fill(dst + cols, dst + kColChunk, 0u);
-      } else {
-        std::fill(dst, dst + kColChunk, 0u);
+    {
+      const profile::Scope timer(kProfActs, true);
+      for (size_t t = 0; t < ldt / 2; ++t) {
+        uint32_t* dst = xp + t * kColChunk;
+        if (2 * t < static_cast<size_t>(batch)) {
+          const float* lo = x + 2 * t * k + c0;
+          kt.pack_pairs(dst, lo, 2 * t + 1 < static_cast<size_t>(batch) ? lo + k : nullptr,
+                        static_cast<size_t>(cols));
+          std::fill(dst + cols, dst + kColChunk, 0u);
+        } else {
+          std::fill(dst, dst + kColChunk, 0u);
+        }
       }
     }
     kt.linear_bwd_weight_bf16(dw + c0, k, dyt, static_cast<int>(ldt), xp, kColChunk,

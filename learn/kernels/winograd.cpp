@@ -70,6 +70,47 @@ bool uses_winograd(ConvAlgo a, const Conv3x3Dims& d, Precision p) {
   return a != ConvAlgo::direct && d.stride == 1 && p == Precision::fp32;
 }
 
+// ---- FLOP counts --------------------------------------------------------------------------------
+
+namespace {
+
+template <class M, int R, int C>
+constexpr int nonzeros(const M (&m)[R][C]) {
+  int n = 0;
+  for (int i = 0; i < R; ++i) {
+    for (int j = 0; j < C; ++j) n += m[i][j] != 0;
+  }
+  return n;
+}
+
+// Per image: F(m x m) on an (oh, ow) output from (cin, cout) channels.
+template <class F>
+double wino_flops(int oh, int ow, int cin, int cout) {
+  constexpr int m = F::m, a = F::a;
+  const double tiles = static_cast<double>((oh + m - 1) / m) * ((ow + m - 1) / m);
+  // B^T d B: two passes of a columns (rows) through B^T's nonzeros.
+  const double input_t = 2.0 * 2 * nonzeros(F::BT) * a;
+  // A^T M A (forward, input gradient) and A dY A^T (weight gradient): a then m columns (rows)
+  // through A^T's nonzeros.
+  const double output_t = 2.0 * nonzeros(F::AT) * (a + m);
+  const double gemm = 2.0 * a * a * cin * cout;
+  return tiles * (gemm + input_t * cin + output_t * cout);
+}
+
+}  // namespace
+
+double conv3x3_flops(const Conv3x3Dims& d, int batch, ConvOp op, ConvAlgo a, Precision p) {
+  if (!uses_winograd(a, d, p)) return 2.0 * 9 * d.cin * d.cout * d.oh * d.ow * batch;
+  // The input gradient runs the forward kernel on dout padded by 2: an (ih, iw) output from
+  // cout channels to cin.
+  const bool din = op == ConvOp::backward_input;
+  const int oh = din ? d.ih : d.oh, ow = din ? d.iw : d.ow;
+  const int ci = din ? d.cout : d.cin, co = din ? d.cin : d.cout;
+  const double per = a == ConvAlgo::winograd2 ? wino_flops<wino::F2>(oh, ow, ci, co)
+                                              : wino_flops<wino::F4>(oh, ow, ci, co);
+  return per * batch;
+}
+
 // ---- scalar reference twins ---------------------------------------------------------------------
 
 namespace {

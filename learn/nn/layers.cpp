@@ -5,10 +5,12 @@
 #include <string>
 
 #include "core/error.hpp"
+#include "learn/kernels/profile.hpp"
 
 namespace hands::learn {
 
 namespace kn = hands::kernels;
+namespace prof = hands::kernels::profile;
 
 namespace {
 
@@ -64,11 +66,13 @@ void Linear::init(ParamStore& ps, float gain, uint64_t seed, uint64_t stream) co
 
 void Linear::forward(const ParamStore& ps, float* y, const float* x, int batch,
                      const kn::Table& k) const {
+  const prof::Scope timer(profile_name, -1, " fwd");
   kn::linear_forward(y, x, ps.param(w), ps.param(b), batch, in, out, k, precision);
 }
 
 void Linear::backward(ParamStore& ps, float* dx, const float* dy, const float* x, int batch,
                       const kn::Table& k) const {
+  const prof::Scope timer(profile_name, -1, " bwd");
   kn::linear_backward(dx, ps.grad(w), ps.grad(b), dy, x, ps.param(w), batch, in, out, k,
                       precision);
 }
@@ -117,6 +121,7 @@ const float* Encoder::forward(const ParamStore& ps, Acts& acts, const uint8_t* o
   const kn::Precision p = cfg_.precision;
   for (size_t i = 0; i < convs_.size(); ++i) {
     const ConvRelu& c = convs_[i];
+    const prof::Scope timer("conv", static_cast<int>(i) + 1, " fwd");
     if (i == 0) {
       kn::conv3x3_forward_u8(acts.a[0].data(), obs, ps.param(c.w), ps.param(c.b), c.dims, batch,
                              true, k, p);
@@ -135,19 +140,32 @@ void Encoder::backward(ParamStore& ps, Acts& acts, const float* d_out, const kn:
   const size_t last = convs_.size() - 1;
   // Layer i's pre-activation gradient lives in g[i % 2]; its input gradient goes to the other.
   auto grad = [&](size_t i) { return acts.g[i % 2].data(); };
-  kn::relu_backward(grad(last), d_out, acts.a[last].data(), image_size(convs_[last].dims) * batch);
+  {
+    const prof::Scope timer("relu bwd");
+    kn::relu_backward(grad(last), d_out, acts.a[last].data(),
+                      image_size(convs_[last].dims) * batch);
+  }
   for (size_t i = last + 1; i-- > 0;) {
     const ConvRelu& c = convs_[i];
+    const int layer = static_cast<int>(i) + 1;
     if (i == 0) {
+      const prof::Scope timer("conv", layer, " wgrad");
       kn::conv3x3_backward_weight_u8(ps.grad(c.w), ps.grad(c.b), acts.obs, grad(0), c.dims, batch,
                                      acts.ws[0], k, p);
     } else {
       // HANDS_CONV / set_conv_algo pick direct or Winograd (fp32 stride-1 layers only).
       const kn::ConvAlgo algo = kn::conv_algo();
-      kn::conv3x3_backward_weight(ps.grad(c.w), ps.grad(c.b), acts.a[i - 1].data(), grad(i),
-                                  c.dims, batch, acts.ws[i], k, p, algo);
-      kn::conv3x3_backward_input(grad(i - 1), grad(i), ps.param(c.w), c.dims, batch, acts.ws[i],
-                                 k, p, algo);
+      {
+        const prof::Scope timer("conv", layer, " wgrad");
+        kn::conv3x3_backward_weight(ps.grad(c.w), ps.grad(c.b), acts.a[i - 1].data(), grad(i),
+                                    c.dims, batch, acts.ws[i], k, p, algo);
+      }
+      {
+        const prof::Scope timer("conv", layer, " dgrad");
+        kn::conv3x3_backward_input(grad(i - 1), grad(i), ps.param(c.w), c.dims, batch,
+                                   acts.ws[i], k, p, algo);
+      }
+      const prof::Scope timer("relu bwd");
       kn::relu_backward(grad(i - 1), grad(i - 1), acts.a[i - 1].data(),
                         image_size(convs_[i - 1].dims) * batch);
     }
@@ -159,7 +177,9 @@ void Encoder::backward(ParamStore& ps, Acts& acts, const float* d_out, const kn:
 Trunk::Trunk(ParamStore& ps, int in_dim, int width, kn::Precision p)
     : fc_(ps, in_dim, width, p),
       gamma_(ps.reserve(static_cast<size_t>(width))),
-      beta_(ps.reserve(static_cast<size_t>(width))) {}
+      beta_(ps.reserve(static_cast<size_t>(width))) {
+  fc_.profile_name = "trunk linear";
+}
 
 void Trunk::init(ParamStore& ps, uint64_t seed, uint64_t stream) const {
   fc_.init(ps, 1.0f, seed, stream);
@@ -182,6 +202,7 @@ const float* Trunk::forward(const ParamStore& ps, Acts& acts, const float* x, in
   acts.x = x;
   acts.batch = batch;
   fc_.forward(ps, acts.h.data(), x, batch, k);
+  const prof::Scope timer("trunk ln+tanh");
   kn::layernorm_forward(acts.z.data(), acts.mean.data(), acts.rstd.data(), acts.h.data(),
                         ps.param(gamma_), ps.param(beta_), batch, width());
   kn::tanh_forward(acts.z.data(), acts.z.data(), static_cast<size_t>(batch) * width());
@@ -191,17 +212,22 @@ const float* Trunk::forward(const ParamStore& ps, Acts& acts, const float* x, in
 void Trunk::backward(ParamStore& ps, Acts& acts, const float* dz, float* dx,
                      const kn::Table& k) const {
   const int batch = acts.batch;
-  kn::tanh_backward(acts.dn.data(), dz, acts.z.data(), static_cast<size_t>(batch) * width());
-  kn::layernorm_backward(acts.dh.data(), ps.grad(gamma_), ps.grad(beta_), acts.dn.data(),
-                         acts.h.data(), acts.mean.data(), acts.rstd.data(), ps.param(gamma_),
-                         batch, width());
+  {
+    const prof::Scope timer("trunk ln+tanh");
+    kn::tanh_backward(acts.dn.data(), dz, acts.z.data(), static_cast<size_t>(batch) * width());
+    kn::layernorm_backward(acts.dh.data(), ps.grad(gamma_), ps.grad(beta_), acts.dn.data(),
+                           acts.h.data(), acts.mean.data(), acts.rstd.data(), ps.param(gamma_),
+                           batch, width());
+  }
   fc_.backward(ps, dx, acts.dh.data(), acts.x, batch, k);
 }
 
 // ---- Mlp --------------------------------------------------------------------------------------
 
 Mlp::Mlp(ParamStore& ps, int in_dim, int hidden, int out_dim, kn::Precision p)
-    : l1_(ps, in_dim, hidden, p), l2_(ps, hidden, hidden, p), l3_(ps, hidden, out_dim, p) {}
+    : l1_(ps, in_dim, hidden, p), l2_(ps, hidden, hidden, p), l3_(ps, hidden, out_dim, p) {
+  l1_.profile_name = l2_.profile_name = l3_.profile_name = "mlp linear";
+}
 
 void Mlp::init(ParamStore& ps, uint64_t seed, uint64_t stream) const {
   l1_.init(ps, 1.0f, seed, stream);

@@ -36,6 +36,7 @@ struct Linear {
   int in = 0, out = 0;
   size_t w = 0, b = 0;
   kernels::Precision precision = kernels::Precision::fp32;  // of both products
+  const char* profile_name = "linear";  // its section in kernels/profile.hpp's breakdown
   Linear() = default;
   Linear(ParamStore& ps, int in_dim, int out_dim,
          kernels::Precision p = kernels::Precision::fp32);

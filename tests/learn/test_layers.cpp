@@ -11,6 +11,7 @@
 
 #include "core/error.hpp"
 #include "core/threads.hpp"
+#include "learn/kernels/profile.hpp"
 #include "learn/nn/layers.hpp"
 #include "tests/learn/test_util.hpp"
 
@@ -67,6 +68,38 @@ TEST(Encoder, DrQv2ShapesSimdMatchesReference) {
     for (float g : ref.second) gmax = std::max(gmax, static_cast<double>(std::fabs(g)));
     EXPECT_LE(max_err(got.second, ref.second, 1e-4 * gmax, 1e-3), 1.0);
   }
+}
+
+// The breakdown bench_update reports: with profiling on, every layer's forward / gradients land
+// in their own section (names as bench_update prints them) with one call each; off, nothing.
+TEST(Encoder, ProfileSectionsPerLayer) {
+  namespace prof = hands::kernels::profile;
+  Net net({32, 32, 9, 32, 4}, 50);
+  const int batch = 3;
+  const auto obs = random_u8(static_cast<size_t>(batch) * 32 * 32 * 9, 7);
+  prof::reset();
+  run(net, obs, batch, kn::table());
+  EXPECT_TRUE(prof::snapshot().empty());
+  prof::set_enabled(true);
+  run(net, obs, batch, kn::table());
+  prof::set_enabled(false);
+  std::set<std::string> names;
+  for (const prof::Entry& e : prof::snapshot()) {
+    names.insert(e.name);
+    EXPECT_FALSE(e.cpu) << e.name;  // fp32: no conversion sections
+    EXPECT_GT(e.seconds, 0.0) << e.name;
+    if (e.name.rfind("conv", 0) == 0) {
+      EXPECT_EQ(e.calls, 1) << e.name;
+    }
+  }
+  for (const char* want : {"conv1 fwd", "conv2 fwd", "conv3 fwd", "conv4 fwd", "conv1 wgrad",
+                           "conv2 wgrad", "conv4 wgrad", "conv2 dgrad", "conv4 dgrad", "relu bwd",
+                           "trunk linear fwd", "trunk linear bwd", "trunk ln+tanh"}) {
+    EXPECT_EQ(names.count(want), 1u) << want;
+  }
+  EXPECT_EQ(names.count("conv1 dgrad"), 0u);  // the first layer needs no input gradient
+  prof::reset();
+  EXPECT_TRUE(prof::snapshot().empty());
 }
 
 TEST(Encoder, BitIdenticalFor1And2Threads) {

@@ -566,3 +566,36 @@ TEST(Winograd, EncoderFollowsTheSwitch) {
 
 }  // namespace
 }  // namespace hands::kernels
+
+// The FLOP counts bench_update reports (executed vs direct): hand-counted for the DrQ-v2
+// conv4 shape (37 -> 35, 32 -> 32). F(4x4): 9 x 9 tiles; per tile the 36 GEMMs 2 * 36 * 32 * 32,
+// the input transform 2 passes x 6 columns x 22 nonzeros of B^T x 2 per channel, the output
+// transform (6 + 4) columns x 18 nonzeros of A^T x 2 per channel.
+TEST(Winograd, FlopCounts) {
+  namespace kn = hands::kernels;
+  const kn::Conv3x3Dims d = kn::make_conv3x3_dims(37, 37, 32, 32, 1);
+  const double direct = 2.0 * 9 * 32 * 32 * 35 * 35 * 3;
+  for (kn::ConvOp op : {kn::ConvOp::forward, kn::ConvOp::backward_weight, kn::ConvOp::backward_input}) {
+    EXPECT_EQ(kn::conv3x3_flops(d, 3, op, kn::ConvAlgo::direct, kn::Precision::fp32), direct);
+    // bf16 and stride 2 run direct whatever the algorithm.
+    EXPECT_EQ(kn::conv3x3_flops(d, 3, op, kn::ConvAlgo::winograd4, kn::Precision::bf16), direct);
+  }
+  const double per_tile4 = 2.0 * 36 * 32 * 32 + (2.0 * 2 * 6 * 22) * 32 + (2.0 * 10 * 18) * 32;
+  EXPECT_EQ(kn::conv3x3_flops(d, 3, kn::ConvOp::forward, kn::ConvAlgo::winograd4, kn::Precision::fp32),
+            81 * per_tile4 * 3);
+  EXPECT_EQ(kn::conv3x3_flops(d, 3, kn::ConvOp::backward_weight, kn::ConvAlgo::winograd4,
+                              kn::Precision::fp32),
+            81 * per_tile4 * 3);
+  // The input gradient's output is the 37 x 37 input: 10 x 10 (ragged) tiles.
+  EXPECT_EQ(kn::conv3x3_flops(d, 3, kn::ConvOp::backward_input, kn::ConvAlgo::winograd4,
+                              kn::Precision::fp32),
+            100 * per_tile4 * 3);
+  // F(2x2): 18 x 18 tiles, 16 GEMMs, B^T 8 nonzeros, A^T 6.
+  const double per_tile2 = 2.0 * 16 * 32 * 32 + (2.0 * 2 * 4 * 8) * 32 + (2.0 * 6 * 6) * 32;
+  EXPECT_EQ(kn::conv3x3_flops(d, 3, kn::ConvOp::forward, kn::ConvAlgo::winograd2, kn::Precision::fp32),
+            324 * per_tile2 * 3);
+  EXPECT_LT(81 * per_tile4 * 3, 0.4 * direct);
+  const kn::Conv3x3Dims s2 = kn::make_conv3x3_dims(84, 84, 9, 32, 2);
+  EXPECT_EQ(kn::conv3x3_flops(s2, 2, kn::ConvOp::forward, kn::ConvAlgo::winograd4, kn::Precision::fp32),
+            2.0 * 9 * 9 * 32 * 41 * 41 * 2);
+}
