@@ -4,7 +4,8 @@
 // fp32, bf16 dot-product peak for bf16); the same-run fp32 / bf16 ratio (BM_UpdatePrecision);
 // where an update's time goes, layer by layer (BM_UpdateBreakdown); batched acting (actor
 // forward for N envs); training frames/s end to end; and direct vs Winograd convolutions
-// interleaved in one agent (BM_UpdateConv). BM_Update follows HANDS_CONV (the label says which).
+// interleaved in one agent (BM_UpdateConv), and the bf16 pipeline against bf16 per call
+// (BM_UpdateBf16Pipeline). BM_Update follows HANDS_CONV (the label says which).
 //
 //   bench_update --benchmark_repetitions=3 --benchmark_report_aggregates_only=true
 //                --benchmark_out=update.json --benchmark_out_format=json
@@ -27,6 +28,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -237,58 +239,79 @@ void BM_UpdateBreakdown(benchmark::State& state) {
                  " conv=" + hands::kernels::conv_algo_name(hands::kernels::conv_algo()));
 }
 
-// Direct vs Winograd convolutions (conv2-4, fp32) in one agent, interleaved: each iteration
-// runs 2 updates with set_conv_algo(direct) and 2 with winograd (F(4x4)), alternating which
-// goes first, so both see the same machine load. Counters: direct_updates_per_s,
-// winograd_updates_per_s (total updates / total time of each), speedup (median over iterations
-// of the per-iteration ratio). Arg: preset index (kPresets), 2 threads, fp32.
-void BM_UpdateConv(benchmark::State& state) {
+// Old path (A) against new path (B) in one agent, interleaved: each iteration runs 2 updates
+// with A's switches and 2 with B's, alternating which goes first, so both see the same machine
+// load. Counters: A_updates_per_s, B_updates_per_s (total updates / total time of each) and
+// speedup = B over A (median over iterations of the per-iteration ratio).
+void ab_updates(benchmark::State& state, const AgentConfig& cfg, const std::function<void()>& set_a,
+                const std::function<void()>& set_b, const std::function<void()>& restore,
+                const std::string& label) {
   hands::ThreadLimit limit(2);
-  AgentConfig cfg;
-  cfg.spec = hands::learn::agent_preset(kPresets[state.range(0)], hands::learn::task_regularisers("soccer"));
-  cfg.batch = bench_batch();
   Agent agent(cfg);
   auto replay = random_replay(cfg);
   hands::Rng rng(2, 2);
-  namespace kn = hands::kernels;
-  const kn::ConvAlgo before = kn::conv_algo();
   int64_t updates = 0;
-  double t_direct = 0.0, t_wino = 0.0;
-  int64_t n_direct = 0, n_wino = 0;
+  double t_a = 0.0, t_b = 0.0;
+  int64_t n_a = 0, n_b = 0;
   std::vector<double> ratio;
   constexpr int kPer = 2;
-  auto run = [&](kn::ConvAlgo a) {
-    kn::set_conv_algo(a);
+  auto run = [&](const std::function<void()>& set) {
+    set();
     hands::Stopwatch w;
     for (int i = 0; i < kPer; ++i) agent.update(*replay, rng, 100000, updates++);
     return w.seconds();
   };
-  run(kn::ConvAlgo::winograd4);  // warm-up: first-touch of both paths' scratch
-  run(kn::ConvAlgo::direct);
-  bool wino_first = false;
+  run(set_b);  // warm-up: first touch of both paths' scratch
+  run(set_a);
+  bool b_first = false;
   for (auto _ : state) {
-    double td, tw;
-    if (wino_first) {
-      tw = run(kn::ConvAlgo::winograd4);
-      td = run(kn::ConvAlgo::direct);
+    double ta, tb;
+    if (b_first) {
+      tb = run(set_b);
+      ta = run(set_a);
     } else {
-      td = run(kn::ConvAlgo::direct);
-      tw = run(kn::ConvAlgo::winograd4);
+      ta = run(set_a);
+      tb = run(set_b);
     }
-    wino_first = !wino_first;
-    t_direct += td;
-    t_wino += tw;
-    n_direct += kPer;
-    n_wino += kPer;
-    ratio.push_back(td / tw);
+    b_first = !b_first;
+    t_a += ta;
+    t_b += tb;
+    n_a += kPer;
+    n_b += kPer;
+    ratio.push_back(ta / tb);
   }
-  kn::set_conv_algo(before);
-  std::sort(ratio.begin(), ratio.end());
-  state.counters["direct_updates_per_s"] = double(n_direct) / t_direct;
-  state.counters["winograd_updates_per_s"] = double(n_wino) / t_wino;
-  state.counters["speedup"] = ratio.empty() ? 0.0 : ratio[ratio.size() / 2];
-  state.SetLabel(std::string(kPresets[state.range(0)]) + " " + kn::isa_name(kn::table().isa) +
-                 " fp32 batch=" + std::to_string(cfg.batch));
+  restore();
+  state.counters["A_updates_per_s"] = double(n_a) / t_a;
+  state.counters["B_updates_per_s"] = double(n_b) / t_b;
+  state.counters["speedup"] = median(ratio);
+  state.SetLabel(label + " " + hands::kernels::isa_name(hands::kernels::table().isa) +
+                 " batch=" + std::to_string(cfg.batch));
+}
+
+// A = direct, B = Winograd F(4x4) for conv2-4 (fp32). Arg: preset index.
+void BM_UpdateConv(benchmark::State& state) {
+  namespace kn = hands::kernels;
+  const kn::ConvAlgo before = kn::conv_algo();
+  ab_updates(state, bench_config(static_cast<int>(state.range(0)), false),
+             [] { kn::set_conv_algo(kn::ConvAlgo::direct); },
+             [] { kn::set_conv_algo(kn::ConvAlgo::winograd4); },
+             [before] { kn::set_conv_algo(before); },
+             std::string(kPresets[state.range(0)]) + " fp32 A=direct B=winograd4");
+}
+
+// A = bf16 per call (every layer converts its fp32 input), B = the bf16 pipeline (activations
+// stay bf16 between the encoder's layers). Arg: preset index.
+void BM_UpdateBf16Pipeline(benchmark::State& state) {
+  namespace kn = hands::kernels;
+  if (!kn::bf16_supported(kn::table())) {
+    state.SkipWithError("the kernel table has no bf16 entries");
+    return;
+  }
+  const bool before = kn::bf16_pipeline();
+  ab_updates(state, bench_config(static_cast<int>(state.range(0)), true),
+             [] { kn::set_bf16_pipeline(false); }, [] { kn::set_bf16_pipeline(true); },
+             [before] { kn::set_bf16_pipeline(before); },
+             std::string(kPresets[state.range(0)]) + " bf16 A=per-call B=pipeline");
 }
 
 // Batched acting: one actor forward (encoders + trunk + policy) for N envs on their stacks.
@@ -336,6 +359,7 @@ BENCHMARK(BM_Update)->ArgNames({"preset", "threads", "bf16"})->ArgsProduct({{0, 
 BENCHMARK(BM_UpdatePrecision)->ArgName("preset")->DenseRange(0, 2)->Iterations(6)->Unit(benchmark::kSecond)->UseRealTime();
 BENCHMARK(BM_UpdateBreakdown)->ArgNames({"preset", "bf16"})->ArgsProduct({{0, 1, 2}, {0, 1}})->Iterations(3)->Unit(benchmark::kSecond)->UseRealTime();
 BENCHMARK(BM_UpdateConv)->ArgName("preset")->Arg(2)->Iterations(6)->Unit(benchmark::kSecond)->UseRealTime();
+BENCHMARK(BM_UpdateBf16Pipeline)->ArgName("preset")->Arg(2)->Iterations(6)->Unit(benchmark::kSecond)->UseRealTime();
 BENCHMARK(BM_Act)->ArgName("envs")->Arg(8)->Arg(32)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_TrainFrames)->ArgName("envs")->Arg(8)->Iterations(1)->Unit(benchmark::kSecond)->UseRealTime();
 

@@ -283,6 +283,9 @@ void fill_amx_table(Table& t) {
   t.isa = Isa::amx;
   t.name = "amx";
   t.conv3x3_fwd_bf16 = conv3x3_fwd_bf16_amx;
+  // No AMX bf16-output variant: the drivers run conv3x3_fwd_bf16 and round its result, so the
+  // bf16 pipeline's bits stay the AMX forward's.
+  t.conv3x3_fwd_bf16_out = nullptr;
   t.conv3x3_wgrad_bf16 = conv3x3_wgrad_bf16_amx;
   t.linear_fwd_bf16 = linear_fwd_bf16_amx;
   t.linear_bwd_input_bf16 = linear_bwd_input_bf16_amx;

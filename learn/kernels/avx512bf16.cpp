@@ -89,9 +89,10 @@ inline __m512 dp(__m512 acc, __m512bh a, __m512bh b) { return _mm512_dpbf16_ps(a
 
 // ---- conv3x3 forward: P output pixels x 32 output channels ------------------------------------
 
-// x: bf16 input at (row oy * S, pixel ox0 * S); CIN / S compile-time when non-zero.
-template <int P, int CIN, int S>
-inline void conv_fwd_tile(float* out, const uint16_t* x, const uint32_t* wp, const float* bias,
+// x: bf16 input at (row oy * S, pixel ox0 * S); CIN / S compile-time when non-zero. Out: float,
+// or uint16_t (the fp32 result rounded to bf16 in the epilogue, as to_bf16 rounds it).
+template <int P, int CIN, int S, class Out>
+inline void conv_fwd_tile(Out* out, const uint16_t* x, const uint32_t* wp, const float* bias,
                           const Conv3x3Dims& d, int kp, int coutp, int oc0, M16 m0, M16 m1,
                           bool relu) {
   const int cin = CIN ? CIN : d.cin;
@@ -129,36 +130,41 @@ inline void conv_fwd_tile(float* out, const uint16_t* x, const uint32_t* wp, con
       r0 = Avx512::max(r0, _mm512_setzero_ps());
       r1 = Avx512::max(r1, _mm512_setzero_ps());
     }
-    _mm512_mask_storeu_ps(out + p * cout + oc0, m0, r0);
-    _mm512_mask_storeu_ps(out + p * cout + oc0 + 16, m1, r1);
+    if constexpr (sizeof(Out) == 2) {
+      _mm256_mask_storeu_epi16(out + p * cout + oc0, m0, cvt16(r0));
+      _mm256_mask_storeu_epi16(out + p * cout + oc0 + 16, m1, cvt16(r1));
+    } else {
+      _mm512_mask_storeu_ps(out + p * cout + oc0, m0, r0);
+      _mm512_mask_storeu_ps(out + p * cout + oc0 + 16, m1, r1);
+    }
   }
 }
 
-template <int P, int CIN, int S>
-inline void conv_fwd_pick(int p, float* out, const uint16_t* x, const uint32_t* wp,
+template <int P, int CIN, int S, class Out>
+inline void conv_fwd_pick(int p, Out* out, const uint16_t* x, const uint32_t* wp,
                           const float* bias, const Conv3x3Dims& d, int kp, int coutp, int oc0,
                           M16 m0, M16 m1, bool relu) {
   if (p == P) {
-    conv_fwd_tile<P, CIN, S>(out, x, wp, bias, d, kp, coutp, oc0, m0, m1, relu);
+    conv_fwd_tile<P, CIN, S, Out>(out, x, wp, bias, d, kp, coutp, oc0, m0, m1, relu);
   } else if constexpr (P > 1) {
-    conv_fwd_pick<P - 1, CIN, S>(p, out, x, wp, bias, d, kp, coutp, oc0, m0, m1, relu);
+    conv_fwd_pick<P - 1, CIN, S, Out>(p, out, x, wp, bias, d, kp, coutp, oc0, m0, m1, relu);
   }
 }
 
-template <int CIN, int S>
-void conv_fwd_rows(float* out, const uint16_t* in, const uint32_t* wp, const float* bias,
+template <int CIN, int S, class Out>
+void conv_fwd_rows(Out* out, const uint16_t* in, const uint32_t* wp, const float* bias,
                    const Conv3x3Dims& d, int rows, bool relu) {
   constexpr int PMAX = Avx512::kConvP;  // 12 pixels x 2 vectors = 24 accumulators
   const int kp = ((3 * d.cin + 1) / 2 + 15) / 16 * 16, coutp = (d.cout + 15) / 16 * 16;
   const size_t row = static_cast<size_t>(d.iw) * d.cin;
   const int nb = (d.ow + PMAX - 1) / PMAX;  // balanced pixel blocks along W
   for (int oy = 0; oy < rows; ++oy) {
-    float* orow = out + static_cast<size_t>(oy) * d.ow * d.cout;
+    Out* orow = out + static_cast<size_t>(oy) * d.ow * d.cout;
     const uint16_t* xrow = in + static_cast<size_t>(oy) * d.stride * row;
     for (int blk = 0; blk < nb; ++blk) {
       const int ox0 = blk * d.ow / nb, ox1 = (blk + 1) * d.ow / nb;
       for (int oc0 = 0; oc0 < d.cout; oc0 += 32) {
-        conv_fwd_pick<PMAX, CIN, S>(ox1 - ox0, orow + static_cast<size_t>(ox0) * d.cout,
+        conv_fwd_pick<PMAX, CIN, S, Out>(ox1 - ox0, orow + static_cast<size_t>(ox0) * d.cout,
                                     xrow + static_cast<size_t>(ox0) * d.stride * d.cin, wp, bias,
                                     d, kp, coutp, oc0, mask16(d.cout - oc0),
                                     mask16(d.cout - oc0 - 16), relu);
@@ -167,8 +173,9 @@ void conv_fwd_rows(float* out, const uint16_t* in, const uint32_t* wp, const flo
   }
 }
 
-void conv3x3_fwd_bf16_avx512bf16(float* out, const uint16_t* in, const uint32_t* wp,
-                                 const float* bias, const Conv3x3Dims& d, int rows, bool relu) {
+template <class Out>
+void conv_fwd_any(Out* out, const uint16_t* in, const uint32_t* wp, const float* bias,
+                  const Conv3x3Dims& d, int rows, bool relu) {
   if (d.cin == 32 && d.stride == 1) {
     conv_fwd_rows<32, 1>(out, in, wp, bias, d, rows, relu);
   } else if (d.cin == 9 && d.stride == 2) {
@@ -176,6 +183,17 @@ void conv3x3_fwd_bf16_avx512bf16(float* out, const uint16_t* in, const uint32_t*
   } else {
     conv_fwd_rows<0, 0>(out, in, wp, bias, d, rows, relu);
   }
+}
+
+void conv3x3_fwd_bf16_avx512bf16(float* out, const uint16_t* in, const uint32_t* wp,
+                                 const float* bias, const Conv3x3Dims& d, int rows, bool relu) {
+  conv_fwd_any(out, in, wp, bias, d, rows, relu);
+}
+
+void conv3x3_fwd_bf16_out_avx512bf16(uint16_t* out, const uint16_t* in, const uint32_t* wp,
+                                     const float* bias, const Conv3x3Dims& d, int rows,
+                                     bool relu) {
+  conv_fwd_any(out, in, wp, bias, d, rows, relu);
 }
 
 // ---- conv3x3 weight gradient over a sample pair: C input positions x 32 output channels ---------
@@ -432,6 +450,7 @@ void fill_avx512bf16_table(Table& t) {
   t.pack_pairs = pack_pairs_avx512bf16;
   t.pack_pairs_u8 = pack_pairs_u8_avx512bf16;
   t.conv3x3_fwd_bf16 = conv3x3_fwd_bf16_avx512bf16;
+  t.conv3x3_fwd_bf16_out = conv3x3_fwd_bf16_out_avx512bf16;
   t.conv3x3_wgrad_bf16 = conv3x3_wgrad_bf16_avx512bf16;
   t.linear_fwd_bf16 = linear_fwd_bf16_avx512bf16;
   t.linear_bwd_input_bf16 = linear_bwd_input_bf16_avx512bf16;

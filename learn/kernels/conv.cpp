@@ -7,9 +7,12 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cassert>
+#include <cstdlib>
 #include <cstring>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include "core/error.hpp"
@@ -87,9 +90,29 @@ std::vector<uint32_t> pack_weights(const float* w, const Conv3x3Dims& d, const T
   return wp;
 }
 
-// The bf16 forward: `convert(dst, src, n)` turns n input values (float or uint8) into bf16.
-template <class Pixel, class Convert>
-void forward_bf16(float* out, const Pixel* in, const float* w, const float* bias,
+// One bf16 forward row block into out (fp32, or bf16: the bf16-output entry, else the fp32 one
+// into scratch rounded with to_bf16, the same bits).
+inline void fwd_bf16_block(float* out, const uint16_t* in, const uint32_t* wp, const float* bias,
+                           const Conv3x3Dims& d, int rows, bool relu, const Table& k) {
+  k.conv3x3_fwd_bf16(out, in, wp, bias, d, rows, relu);
+}
+inline void fwd_bf16_block(uint16_t* out, const uint16_t* in, const uint32_t* wp,
+                           const float* bias, const Conv3x3Dims& d, int rows, bool relu,
+                           const Table& k) {
+  if (k.conv3x3_fwd_bf16_out) {
+    k.conv3x3_fwd_bf16_out(out, in, wp, bias, d, rows, relu);
+    return;
+  }
+  const size_t n = static_cast<size_t>(rows) * d.ow * d.cout;
+  float* tmp = detail::thread_scratch<5, float>(n);
+  k.conv3x3_fwd_bf16(tmp, in, wp, bias, d, rows, relu);
+  k.to_bf16(out, tmp, n);
+}
+
+// The bf16 forward: `convert(dst, src, n)` turns n input values (float or uint8) into bf16; a
+// bf16 input (Pixel = uint16_t) is read in place (its buffer carries the slack).
+template <class Out, class Pixel, class Convert>
+void forward_bf16(Out* out, const Pixel* in, const float* w, const float* bias,
                   const Conv3x3Dims& d, int batch, bool relu, const Table& k, Convert convert) {
   const std::vector<uint32_t> wp = pack_weights(w, d, k);
   const int blocks = (d.oh + kRowBlockBf16 - 1) / kRowBlockBf16;
@@ -100,15 +123,23 @@ void forward_bf16(float* out, const Pixel* in, const float* w, const float* bias
       const int b = t / blocks, oy0 = (t % blocks) * kRowBlockBf16;
       const int oy1 = std::min(oy0 + kRowBlockBf16, d.oh);
       const int iy0 = oy0 * d.stride, iy1 = (oy1 - 1) * d.stride + 3;
-      const size_t n = static_cast<size_t>(iy1 - iy0) * row;
-      uint16_t* buf = detail::thread_scratch<1, uint16_t>(n + slack);
-      {
-        const profile::Scope timer(kProfActs, true);
-        convert(buf, in + b * isz + iy0 * row, n);
-        std::memset(buf + n, 0, sizeof(uint16_t) * slack);
+      const uint16_t* src;
+      if constexpr (std::is_same_v<Pixel, uint16_t>) {
+        (void)convert;
+        (void)slack;
+        src = in + b * isz + iy0 * row;
+      } else {
+        const size_t n = static_cast<size_t>(iy1 - iy0) * row;
+        uint16_t* buf = detail::thread_scratch<1, uint16_t>(n + slack);
+        {
+          const profile::Scope timer(kProfActs, true);
+          convert(buf, in + b * isz + iy0 * row, n);
+          std::memset(buf + n, 0, sizeof(uint16_t) * slack);
+        }
+        src = buf;
       }
-      k.conv3x3_fwd_bf16(out + b * osz + static_cast<size_t>(oy0) * d.ow * d.cout, buf, wp.data(),
-                         bias, d, oy1 - oy0, relu);
+      fwd_bf16_block(out + b * osz + static_cast<size_t>(oy0) * d.ow * d.cout, src, wp.data(),
+                     bias, d, oy1 - oy0, relu, k);
     }
   });
 }
@@ -393,6 +424,69 @@ void conv3x3_backward_weight_u8(float* dw, float* db, const uint8_t* in, const f
     k.u8_to_centered(buf, x, n);
     return static_cast<const float*>(buf);
   });
+}
+
+// ---- the bf16 pipeline ----------------------------------------------------------------------
+
+namespace {
+
+std::atomic<int>& pipeline_state() {
+  static std::atomic<int> state{[] {
+    const char* env = std::getenv("HANDS_BF16_PIPELINE");
+    if (!env || !*env) return 1;
+    const std::string v = env;
+    if (v != "0" && v != "1") {
+      throw Error("HANDS_BF16_PIPELINE: expected 0 or 1, got '" + v + "'");
+    }
+    return v == "1" ? 1 : 0;
+  }()};
+  return state;
+}
+
+}  // namespace
+
+bool bf16_pipeline() { return pipeline_state().load(std::memory_order_relaxed) != 0; }
+void set_bf16_pipeline(bool on) { pipeline_state().store(on ? 1 : 0, std::memory_order_relaxed); }
+
+size_t conv3x3_bf16_slack(const Conv3x3Dims& d) { return bf16_slack(d); }
+
+void conv3x3_forward_u8_to_bf16(uint16_t* out, const uint8_t* in, const float* w,
+                                const float* bias, const Conv3x3Dims& d, int batch, bool relu,
+                                const Table& k) {
+  check_batch(batch, "conv3x3_forward_u8_to_bf16", d);
+  detail::require_bf16(k, "conv3x3_forward_u8_to_bf16");
+  forward_bf16(out, in, w, bias, d, batch, relu, k,
+               [&k](uint16_t* dst, const uint8_t* src, size_t n) { k.u8_to_bf16(dst, src, n); });
+}
+
+void conv3x3_forward_bf16_to_bf16(uint16_t* out, const uint16_t* in, const float* w,
+                                  const float* bias, const Conv3x3Dims& d, int batch, bool relu,
+                                  const Table& k) {
+  check_batch(batch, "conv3x3_forward_bf16_to_bf16", d);
+  detail::require_bf16(k, "conv3x3_forward_bf16_to_bf16");
+  forward_bf16(out, in, w, bias, d, batch, relu, k, nullptr);
+}
+
+void conv3x3_forward_from_bf16(float* out, const uint16_t* in, const float* w, const float* bias,
+                               const Conv3x3Dims& d, int batch, bool relu, const Table& k) {
+  check_batch(batch, "conv3x3_forward_from_bf16", d);
+  detail::require_bf16(k, "conv3x3_forward_from_bf16");
+  forward_bf16(out, in, w, bias, d, batch, relu, k, nullptr);
+}
+
+void conv3x3_backward_weight_from_bf16(float* dw, float* db, const uint16_t* in,
+                                       const float* dout, const Conv3x3Dims& d, int batch,
+                                       ConvWorkspace& ws, const Table& k) {
+  // Pairs of bf16 values are a 16-bit interleave (no rounding): the same pairs pack_pairs makes
+  // from the fp32 values these bf16 came from.
+  wgrad_driver_bf16(dw, db, in, dout, d, batch, ws, k,
+                    [](uint32_t* dst, const uint16_t* lo, const uint16_t* hi, size_t n) {
+                      if (hi) {
+                        for (size_t i = 0; i < n; ++i) dst[i] = uint32_t{lo[i]} | uint32_t{hi[i]} << 16;
+                      } else {
+                        for (size_t i = 0; i < n; ++i) dst[i] = lo[i];
+                      }
+                    });
 }
 
 }  // namespace hands::kernels

@@ -58,6 +58,25 @@ void relu_backward(float* dx, const float* dy, const float* y, size_t n) {
   });
 }
 
+// The bf16 y widened exactly to fp32 (its bits in the high half), then relu_backward's mask.
+void relu_backward_bf16(float* dx, const float* dy, const uint16_t* y, size_t n) {
+  for_chunks(n, [&](size_t b, size_t e) {
+    const __m128 zero = _mm_setzero_ps();
+    size_t i = b;
+    for (; i + 4 <= e; i += 4) {
+      const __m128i v = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(y + i));
+      const __m128 yf = _mm_castsi128_ps(_mm_unpacklo_epi16(_mm_setzero_si128(), v));
+      _mm_storeu_ps(dx + i, _mm_and_ps(_mm_cmpgt_ps(yf, zero), _mm_loadu_ps(dy + i)));
+    }
+    for (; i < e; ++i) {
+      uint32_t bits = uint32_t{y[i]} << 16;
+      float yf;
+      std::memcpy(&yf, &bits, 4);
+      dx[i] = yf > 0.0f ? dy[i] : 0.0f;
+    }
+  });
+}
+
 void tanh_forward(float* y, const float* x, size_t n) {
   for (size_t i = 0; i < n; ++i) y[i] = std::tanh(x[i]);
 }

@@ -129,6 +129,11 @@ struct Table {
   void (*sum_rows)(float* acc, const float* x, size_t rows, int cols);
   // Independent bf16 dot-product chains (VDPBF16PS / TDPBF16PS); returns the flops executed.
   double (*bf16_peak)(int64_t iters);
+  // conv3x3_fwd_bf16 with its result rounded to bf16 in the epilogue (the bf16 pipeline: the
+  // next layer's operand is written directly), bit for bit to_bf16 of conv3x3_fwd_bf16's out.
+  // Optional (null: the drivers round conv3x3_fwd_bf16's fp32 result with to_bf16).
+  void (*conv3x3_fwd_bf16_out)(uint16_t* out, const uint16_t* in, const uint32_t* wp,
+                               const float* bias, const Conv3x3Dims& d, int rows, bool relu);
 };
 
 // Tile rows of one weight-gradient band (the transformed tiles of a band stay in L2).

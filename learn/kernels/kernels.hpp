@@ -132,6 +132,42 @@ void conv3x3_backward_weight_u8(float* dw, float* db, const uint8_t* in, const f
                                 const Conv3x3Dims& d, int batch, ConvWorkspace& ws,
                                 const Table& k = table(), Precision p = Precision::fp32);
 
+// ---- the bf16 pipeline: activations stay bf16 between convolutions -------------------------
+//
+// In bf16 every product rounds its operands to bf16 anyway, so a layer whose output only feeds
+// bf16 products can write that output as bf16 directly (the epilogue rounds the fp32 result, as
+// to_bf16 would) and the next layer reads it without a conversion pass. Results are bit for bit
+// those of the fp32-in / fp32-out bf16 entry points above on the same values.
+//
+// Whether the encoder runs its bf16 convolutions this way: set_bf16_pipeline's last value, else
+// HANDS_BF16_PIPELINE (0 | 1, read once; another value throws hands::Error), else on. (The
+// switch exists so bench_update can measure the old path against the new in one process.)
+bool bf16_pipeline();
+void set_bf16_pipeline(bool on);
+// bf16 elements a bf16-input convolution may read past the end of its input rows: a buffer
+// handed to the *_from_bf16 functions has at least this many readable (finite) bf16 after its
+// last image.
+size_t conv3x3_bf16_slack(const Conv3x3Dims& d);
+// out (B, OH, OW, Cout) bf16 = bf16([relu](conv + bias)) from uint8 pixels (as
+// conv3x3_forward_u8 in bf16).
+void conv3x3_forward_u8_to_bf16(uint16_t* out, const uint8_t* in, const float* w,
+                                const float* bias, const Conv3x3Dims& d, int batch, bool relu,
+                                const Table& k = table());
+// The same from a bf16 input (B, IH, IW, Cin) (+ slack): to bf16 (out16) or to fp32 (out).
+void conv3x3_forward_bf16_to_bf16(uint16_t* out, const uint16_t* in, const float* w,
+                                  const float* bias, const Conv3x3Dims& d, int batch, bool relu,
+                                  const Table& k = table());
+void conv3x3_forward_from_bf16(float* out, const uint16_t* in, const float* w, const float* bias,
+                               const Conv3x3Dims& d, int batch, bool relu,
+                               const Table& k = table());
+// conv3x3_backward_weight in bf16 with the input already bf16 (B, IH, IW, Cin) (+ slack).
+void conv3x3_backward_weight_from_bf16(float* dw, float* db, const uint16_t* in,
+                                       const float* dout, const Conv3x3Dims& d, int batch,
+                                       ConvWorkspace& ws, const Table& k = table());
+// dx (n) = dy * (y > 0) for a bf16 ReLU output y (the bf16 pipeline's saved activation). dx may
+// alias dy.
+void relu_backward_bf16(float* dx, const float* dy, const uint16_t* y, size_t n);
+
 // ---- linear (rows = batch) ------------------------------------------------------------------
 
 // y (B, N) = x (B, K) . w (N, K)^T + b (N)   (b may be null).

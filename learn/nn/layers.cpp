@@ -119,15 +119,37 @@ const float* Encoder::forward(const ParamStore& ps, Acts& acts, const uint8_t* o
   acts.obs = obs;
   acts.batch = batch;
   const kn::Precision p = cfg_.precision;
+  const size_t last = convs_.size() - 1;
+  acts.piped = p == kn::Precision::bf16 && kn::bf16_pipeline() && last > 0;
+  if (acts.piped && acts.a16.size() != last) {
+    acts.a16.resize(last);
+    for (size_t i = 0; i < last; ++i) {
+      acts.a16[i].assign(image_size(convs_[i].dims) * acts.max_batch +
+                             kn::conv3x3_bf16_slack(convs_[i + 1].dims),
+                         uint16_t{0});
+    }
+  }
   for (size_t i = 0; i < convs_.size(); ++i) {
     const ConvRelu& c = convs_[i];
     const prof::Scope timer("conv", static_cast<int>(i) + 1, " fwd");
-    if (i == 0) {
-      kn::conv3x3_forward_u8(acts.a[0].data(), obs, ps.param(c.w), ps.param(c.b), c.dims, batch,
-                             true, k, p);
+    const float* w = ps.param(c.w);
+    const float* b = ps.param(c.b);
+    if (acts.piped) {
+      // bf16 between layers: each layer's epilogue writes the next one's operand.
+      if (i == 0) {
+        kn::conv3x3_forward_u8_to_bf16(acts.a16[0].data(), obs, w, b, c.dims, batch, true, k);
+      } else if (i < last) {
+        kn::conv3x3_forward_bf16_to_bf16(acts.a16[i].data(), acts.a16[i - 1].data(), w, b,
+                                         c.dims, batch, true, k);
+      } else {
+        kn::conv3x3_forward_from_bf16(acts.a[i].data(), acts.a16[i - 1].data(), w, b, c.dims,
+                                      batch, true, k);
+      }
+    } else if (i == 0) {
+      kn::conv3x3_forward_u8(acts.a[0].data(), obs, w, b, c.dims, batch, true, k, p);
     } else {
-      kn::conv3x3_forward(acts.a[i].data(), acts.a[i - 1].data(), ps.param(c.w), ps.param(c.b),
-                          c.dims, batch, true, k, p, kn::conv_algo());
+      kn::conv3x3_forward(acts.a[i].data(), acts.a[i - 1].data(), w, b, c.dims, batch, true, k,
+                          p, kn::conv_algo());
     }
   }
   return acts.a.back().data();
@@ -157,8 +179,14 @@ void Encoder::backward(ParamStore& ps, Acts& acts, const float* d_out, const kn:
       const kn::ConvAlgo algo = kn::conv_algo();
       {
         const prof::Scope timer("conv", layer, " wgrad");
-        kn::conv3x3_backward_weight(ps.grad(c.w), ps.grad(c.b), acts.a[i - 1].data(), grad(i),
-                                    c.dims, batch, acts.ws[i], k, p, algo);
+        if (acts.piped) {
+          kn::conv3x3_backward_weight_from_bf16(ps.grad(c.w), ps.grad(c.b),
+                                                acts.a16[i - 1].data(), grad(i), c.dims, batch,
+                                                acts.ws[i], k);
+        } else {
+          kn::conv3x3_backward_weight(ps.grad(c.w), ps.grad(c.b), acts.a[i - 1].data(),
+                                      grad(i), c.dims, batch, acts.ws[i], k, p, algo);
+        }
       }
       {
         const prof::Scope timer("conv", layer, " dgrad");
@@ -166,8 +194,12 @@ void Encoder::backward(ParamStore& ps, Acts& acts, const float* d_out, const kn:
                                    acts.ws[i], k, p, algo);
       }
       const prof::Scope timer("relu bwd");
-      kn::relu_backward(grad(i - 1), grad(i - 1), acts.a[i - 1].data(),
-                        image_size(convs_[i - 1].dims) * batch);
+      const size_t n = image_size(convs_[i - 1].dims) * batch;
+      if (acts.piped) {
+        kn::relu_backward_bf16(grad(i - 1), grad(i - 1), acts.a16[i - 1].data(), n);
+      } else {
+        kn::relu_backward(grad(i - 1), grad(i - 1), acts.a[i - 1].data(), n);
+      }
     }
   }
 }

@@ -68,6 +68,11 @@ class Encoder {
     bool with_grad;
     const uint8_t* obs = nullptr;            // (B, H, W, C), the last forward's input
     std::vector<std::vector<float>> a;       // per layer: output (B, OH, OW, F)
+    // The bf16 pipeline (precision bf16 and kernels::bf16_pipeline()): layer i < last writes its
+    // output here as bf16 (+ the next layer's read slack), and a[i] is then not written; the
+    // last layer still writes a.back() in fp32 (the trunk's input). Sized on first use.
+    std::vector<std::vector<uint16_t>> a16;
+    bool piped = false;                      // whether the last forward used a16
     std::vector<std::vector<float>> g;       // 2 ping-pong gradient buffers (largest layer)
     std::vector<kernels::ConvWorkspace> ws;  // per layer (with_grad only)
   };

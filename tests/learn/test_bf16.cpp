@@ -589,6 +589,134 @@ TEST(Bf16Layers, GradientsMatchFp32Layers) {
   }
 }
 
+// ---- the bf16 pipeline ----------------------------------------------------------------------
+
+std::vector<float> widen(const std::vector<uint16_t>& v) {
+  std::vector<float> out(v.size());
+  for (size_t i = 0; i < v.size(); ++i) {
+    const uint32_t bits = uint32_t{v[i]} << 16;
+    std::memcpy(&out[i], &bits, 4);
+  }
+  return out;
+}
+
+std::vector<uint16_t> rounded(const std::vector<float>& v, const kn::Table& k) {
+  using namespace hands::kernels;
+  std::vector<uint16_t> out(v.size());
+  k.to_bf16(out.data(), v.data(), v.size());
+  return out;
+}
+
+// Every bf16-pipeline entry point against the fp32-in / fp32-out bf16 path on the same values,
+// bit for bit (the same operands reach the same microkernels; the epilogue rounds as to_bf16):
+// the DrQ-v2 shapes (conv1 84 -> 41 stride 2 uint8, conv2 41 -> 39) and ragged ones.
+TEST(Bf16Pipeline, EntryPointsEqualTheFp32InterfaceBitForBit) {
+  using namespace hands::kernels;
+  SKIP_WITHOUT_BF16();
+  struct Case {
+    int ih, iw, cin, cout, stride, batch;
+  };
+  for (Isa isa : bf16_isas()) {
+    const Table& k = table_for(isa);
+    for (const Case& c : {Case{41, 41, 32, 32, 1, 2}, Case{84, 84, 9, 32, 2, 2},
+                          Case{7, 11, 17, 33, 1, 3}, Case{9, 6, 8, 9, 1, 5},
+                          Case{10, 13, 5, 20, 2, 3}}) {
+      const Conv3x3Dims d = make_conv3x3_dims(c.ih, c.iw, c.cin, c.cout, c.stride);
+      SCOPED_TRACE(std::string(isa_name(isa)) + " " + std::to_string(c.ih) + "x" +
+                   std::to_string(c.iw) + " " + std::to_string(c.cin) + "->" +
+                   std::to_string(c.cout) + " s" + std::to_string(c.stride));
+      const size_t ni = static_cast<size_t>(c.batch) * c.ih * c.iw * c.cin;
+      const size_t no = static_cast<size_t>(c.batch) * d.oh * d.ow * d.cout;
+      const auto w = random_vec(static_cast<size_t>(9) * c.cin * c.cout, 41, 0.3f);
+      const auto bias = random_vec(static_cast<size_t>(c.cout), 42, 0.1f);
+      const auto dout = random_vec(no, 43);
+      // A bf16 input with its read slack; x the same values in fp32.
+      std::vector<uint16_t> in16 = rounded(random_vec(ni, 44), k);
+      const std::vector<float> x = widen(in16);
+      in16.resize(ni + conv3x3_bf16_slack(d), uint16_t{0x3f80});  // slack: finite (1.0)
+      const auto u8 = random_u8(ni, 45);
+      for (bool relu : {true, false}) {
+        std::vector<float> want(no), got(no);
+        conv3x3_forward(want.data(), x.data(), w.data(), bias.data(), d, c.batch, relu, k,
+                        Precision::bf16);
+        conv3x3_forward_from_bf16(got.data(), in16.data(), w.data(), bias.data(), d, c.batch,
+                                  relu, k);
+        EXPECT_EQ(got, want) << "from_bf16 relu " << relu;
+        std::vector<uint16_t> got16(no);
+        conv3x3_forward_bf16_to_bf16(got16.data(), in16.data(), w.data(), bias.data(), d,
+                                     c.batch, relu, k);
+        EXPECT_EQ(got16, rounded(want, k)) << "bf16_to_bf16 relu " << relu;
+        conv3x3_forward_u8(want.data(), u8.data(), w.data(), bias.data(), d, c.batch, relu, k,
+                           Precision::bf16);
+        conv3x3_forward_u8_to_bf16(got16.data(), u8.data(), w.data(), bias.data(), d, c.batch,
+                                   relu, k);
+        EXPECT_EQ(got16, rounded(want, k)) << "u8_to_bf16 relu " << relu;
+      }
+      ConvWorkspace ws(d, c.batch);
+      std::vector<float> want(w.size() + bias.size(), 0.5f), got = want;
+      conv3x3_backward_weight(want.data(), want.data() + w.size(), x.data(), dout.data(), d,
+                              c.batch, ws, k, Precision::bf16);
+      conv3x3_backward_weight_from_bf16(got.data(), got.data() + w.size(), in16.data(),
+                                        dout.data(), d, c.batch, ws, k);
+      EXPECT_EQ(got, want) << "wgrad from bf16";
+    }
+  }
+}
+
+// relu_backward_bf16's mask is relu_backward's on the widened values: +0, -0, negatives,
+// values below 2^-126 (bf16 subnormals), the largest finite and ragged tails.
+TEST(Bf16Pipeline, ReluBackwardMaskEqualsFp32) {
+  std::vector<uint16_t> y = {0x0000, 0x8000, 0x0001, 0x8001, 0x3f80, 0xbf80, 0x7f7f, 0xff7f,
+                             0x0080, 0x4000, 0xc000, 0x007f, 0x3c00};
+  for (int i = 0; i < 200; ++i) y.push_back(static_cast<uint16_t>((i * 2654435761u) >> 16));
+  // Drop NaN / inf patterns (a ReLU output is finite).
+  y.erase(std::remove_if(y.begin(), y.end(), [](uint16_t v) { return (v & 0x7f80) == 0x7f80; }), y.end());
+  const std::vector<float> yf = widen(y);
+  const auto dy = random_vec(y.size(), 46);
+  for (size_t n : {y.size(), size_t{1}, size_t{3}, size_t{4}, size_t{5}}) {
+    std::vector<float> want(n), got(n);
+    kn::relu_backward(want.data(), dy.data(), yf.data(), n);
+    kn::relu_backward_bf16(got.data(), dy.data(), y.data(), n);
+    EXPECT_EQ(got, want) << n;
+  }
+  std::vector<float> inplace(dy.begin(), dy.end());
+  kn::relu_backward_bf16(inplace.data(), inplace.data(), y.data(), y.size());
+  std::vector<float> want(y.size());
+  kn::relu_backward(want.data(), dy.data(), yf.data(), y.size());
+  EXPECT_EQ(inplace, want);
+}
+
+// The encoder with the pipeline on (bf16 activations between its layers) gives the bits of the
+// per-call path (every layer converting its fp32 input), forward and every gradient, on the
+// DrQ-v2 sizes; and the pipeline is really taken (a16 used, the inner fp32 a[i] not written).
+TEST(Bf16Pipeline, EncoderChainIsBitIdenticalToThePerCallPath) {
+  if (!kn::bf16_supported(kn::table())) {
+    GTEST_SKIP() << "the process kernel table '" << kn::table().name << "' has no bf16 kernels";
+  }
+  Chain c({84, 84, 9, 32, 4});
+  c.set(kn::Precision::bf16);
+  const int batch = 3;
+  const auto obs = random_u8(static_cast<size_t>(batch) * 84 * 84 * 9, 47);
+  const bool before = kn::bf16_pipeline();
+  kn::set_bf16_pipeline(false);
+  const auto old_path = c.run(obs, batch);
+  kn::set_bf16_pipeline(true);
+  const auto piped = c.run(obs, batch);
+  kn::set_bf16_pipeline(before);
+  EXPECT_EQ(piped.first, old_path.first);
+  EXPECT_EQ(piped.second, old_path.second);
+  {
+    kn::set_bf16_pipeline(true);
+    Encoder::Acts ea(c.enc, batch);
+    std::fill(ea.a[1].begin(), ea.a[1].end(), 7.0f);
+    c.enc.forward(c.ps, ea, obs.data(), batch);
+    kn::set_bf16_pipeline(before);
+    EXPECT_TRUE(ea.piped);
+    ASSERT_EQ(ea.a16.size(), 3u);
+    EXPECT_EQ(ea.a[1][0], 7.0f);  // the inner fp32 activation is not written
+  }
+}
+
 AgentConfig tiny(const std::string& preset, kn::Precision p) {
   AgentConfig c;
   c.spec = agent_preset(preset, task_regularisers("button-press"));
