@@ -5,7 +5,8 @@
 // where an update's time goes, layer by layer (BM_UpdateBreakdown); batched acting (actor
 // forward for N envs); training frames/s end to end; and direct vs Winograd convolutions
 // interleaved in one agent (BM_UpdateConv), and the bf16 pipeline against bf16 per call
-// (BM_UpdateBf16Pipeline). BM_Update follows HANDS_CONV (the label says which).
+// (BM_UpdateBf16Pipeline), and the ReLU backward fused into the input gradient against a separate
+// pass (BM_UpdateFusedRelu). BM_Update follows HANDS_CONV (the label says which).
 //
 //   bench_update --benchmark_repetitions=3 --benchmark_report_aggregates_only=true
 //                --benchmark_out=update.json --benchmark_out_format=json
@@ -314,6 +315,23 @@ void BM_UpdateBf16Pipeline(benchmark::State& state) {
              std::string(kPresets[state.range(0)]) + " bf16 A=per-call B=pipeline");
 }
 
+// A = input gradient then a separate ReLU-backward pass, B = the ReLU backward fused into the
+// input gradient's tasks (conv3x3_backward_input_relu). Args: preset index, bf16.
+void BM_UpdateFusedRelu(benchmark::State& state) {
+  namespace kn = hands::kernels;
+  const bool bf16 = state.range(1) != 0;
+  if (bf16 && !kn::bf16_supported(kn::table())) {
+    state.SkipWithError("the kernel table has no bf16 entries");
+    return;
+  }
+  const bool before = kn::fused_relu_backward();
+  ab_updates(state, bench_config(static_cast<int>(state.range(0)), bf16),
+             [] { kn::set_fused_relu_backward(false); }, [] { kn::set_fused_relu_backward(true); },
+             [before] { kn::set_fused_relu_backward(before); },
+             std::string(kPresets[state.range(0)]) + (bf16 ? " bf16" : " fp32") +
+                 " conv=" + kn::conv_algo_name(kn::conv_algo()) + " A=relu pass B=fused");
+}
+
 // Batched acting: one actor forward (encoders + trunk + policy) for N envs on their stacks.
 void BM_Act(benchmark::State& state) {
   const int n = static_cast<int>(state.range(0));
@@ -359,6 +377,7 @@ BENCHMARK(BM_Update)->ArgNames({"preset", "threads", "bf16"})->ArgsProduct({{0, 
 BENCHMARK(BM_UpdatePrecision)->ArgName("preset")->DenseRange(0, 2)->Iterations(6)->Unit(benchmark::kSecond)->UseRealTime();
 BENCHMARK(BM_UpdateBreakdown)->ArgNames({"preset", "bf16"})->ArgsProduct({{0, 1, 2}, {0, 1}})->Iterations(3)->Unit(benchmark::kSecond)->UseRealTime();
 BENCHMARK(BM_UpdateConv)->ArgName("preset")->Arg(2)->Iterations(6)->Unit(benchmark::kSecond)->UseRealTime();
+BENCHMARK(BM_UpdateFusedRelu)->ArgNames({"preset", "bf16"})->ArgsProduct({{2}, {0, 1}})->Iterations(6)->Unit(benchmark::kSecond)->UseRealTime();
 BENCHMARK(BM_UpdateBf16Pipeline)->ArgName("preset")->Arg(2)->Iterations(6)->Unit(benchmark::kSecond)->UseRealTime();
 BENCHMARK(BM_Act)->ArgName("envs")->Arg(8)->Arg(32)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_TrainFrames)->ArgName("envs")->Arg(8)->Iterations(1)->Unit(benchmark::kSecond)->UseRealTime();

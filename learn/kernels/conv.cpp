@@ -197,12 +197,14 @@ void conv3x3_forward_u8(float* out, const uint8_t* in, const float* w, const flo
   });
 }
 
-void conv3x3_backward_input(float* din, const float* dout, const float* w, const Conv3x3Dims& d,
-                            int batch, ConvWorkspace& ws, const Table& k, Precision p,
-                            ConvAlgo a) {
-  check_batch(batch, "conv3x3_backward_input", d);
+namespace {
+
+// The input gradient, optionally with the layer below's ReLU mask applied per task.
+void backward_input(float* din, const float* dout, const float* w, const Conv3x3Dims& d,
+                    int batch, ConvWorkspace& ws, const Table& k, Precision p, ConvAlgo a,
+                    const detail::ReluMask& mask) {
   if (uses_winograd(a, d, p)) {
-    detail::winograd_backward_input(din, dout, w, d, batch, ws, k, a);
+    detail::winograd_backward_input(din, dout, w, d, batch, ws, k, a, mask);
     return;
   }
   const bool bf16 = p == Precision::bf16;
@@ -257,6 +259,8 @@ void conv3x3_backward_input(float* din, const float* dout, const float* w, const
           }
         }
         k.conv3x3_fwd_bf16(dst_din, strip, wp.data(), nullptr, dp, r1 - r0, false);
+        mask.apply(din, b * isz + static_cast<size_t>(r0) * d.iw * d.cin,
+                   static_cast<size_t>(r1 - r0) * d.iw * d.cin);
         continue;
       }
       float* strip = thread_scratch(static_cast<size_t>(np) * prow);
@@ -272,8 +276,49 @@ void conv3x3_backward_input(float* din, const float* dout, const float* w, const
         }
       }
       k.conv3x3_fwd(dst_din, strip, wt, nullptr, dp, 0, r1 - r0, false);
+      mask.apply(din, b * isz + static_cast<size_t>(r0) * d.iw * d.cin,
+                 static_cast<size_t>(r1 - r0) * d.iw * d.cin);
     }
   });
+}
+
+std::atomic<int>& fused_relu_state() {
+  static std::atomic<int> state{[] {
+    // Off by default: measured no faster (bench_update BM_UpdateFusedRelu, README).
+    const char* env = std::getenv("HANDS_FUSED_RELU");
+    if (!env || !*env) return 0;
+    const std::string v = env;
+    if (v != "0" && v != "1") throw Error("HANDS_FUSED_RELU: expected 0 or 1, got '" + v + "'");
+    return v == "1" ? 1 : 0;
+  }()};
+  return state;
+}
+
+}  // namespace
+
+bool fused_relu_backward() { return fused_relu_state().load(std::memory_order_relaxed) != 0; }
+void set_fused_relu_backward(bool on) {
+  fused_relu_state().store(on ? 1 : 0, std::memory_order_relaxed);
+}
+
+void conv3x3_backward_input(float* din, const float* dout, const float* w, const Conv3x3Dims& d,
+                            int batch, ConvWorkspace& ws, const Table& k, Precision p,
+                            ConvAlgo a) {
+  check_batch(batch, "conv3x3_backward_input", d);
+  backward_input(din, dout, w, d, batch, ws, k, p, a, {});
+}
+
+void conv3x3_backward_input_relu(float* din, const float* dout, const float* w, const float* y,
+                                 const uint16_t* y16, const Conv3x3Dims& d, int batch,
+                                 ConvWorkspace& ws, const Table& k, Precision p, ConvAlgo a) {
+  check_batch(batch, "conv3x3_backward_input_relu", d);
+  if ((y == nullptr) == (y16 == nullptr)) {
+    throw Error("conv3x3_backward_input_relu: give exactly one of y (fp32) and y16 (bf16)");
+  }
+  detail::ReluMask mask;
+  mask.y = y;
+  mask.y16 = y16;
+  backward_input(din, dout, w, d, batch, ws, k, p, a, mask);
 }
 
 namespace {

@@ -2,6 +2,7 @@
 // the ISA translation units.
 #pragma once
 #include <cstddef>
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -43,12 +44,37 @@ inline void flip_transpose_3x3(float* wt, const float* w, const Conv3x3Dims& d) 
   }
 }
 
+// dx (n) *= (y > 0) in place, serially (inside a task: the fused ReLU backward of
+// conv3x3_backward_input_relu); y fp32, or bf16 (widened exactly: its bits in the high half).
+inline void relu_mask(float* dx, const float* y, size_t n) {
+  for (size_t i = 0; i < n; ++i) dx[i] = y[i] > 0.0f ? dx[i] : 0.0f;
+}
+inline void relu_mask(float* dx, const uint16_t* y, size_t n) {
+  // bf16 > 0 as a float iff, as a 16-bit signed integer, it is > 0 (sign clear, not +0).
+  for (size_t i = 0; i < n; ++i) dx[i] = static_cast<int16_t>(y[i]) > 0 ? dx[i] : 0.0f;
+}
+// The mask of a fused input gradient: fp32 or bf16 ReLU output, one of them non-null.
+struct ReluMask {
+  const float* y = nullptr;
+  const uint16_t* y16 = nullptr;
+  bool on() const { return y || y16; }
+  // Masks din[at .. at + n) by y[at .. at + n).
+  void apply(float* din, size_t at, size_t n) const {
+    if (y) {
+      relu_mask(din + at, y + at, n);
+    } else if (y16) {
+      relu_mask(din + at, y16 + at, n);
+    }
+  }
+};
+
 // The Winograd drivers (winograd.cpp) behind conv3x3_forward / _backward_input /
 // _backward_weight when uses_winograd(a, d, p); the caller has checked batch and dims.
 void winograd_forward(float* out, const float* in, const float* w, const float* bias,
                       const Conv3x3Dims& d, int batch, bool relu, const Table& k, ConvAlgo a);
 void winograd_backward_input(float* din, const float* dout, const float* w, const Conv3x3Dims& d,
-                             int batch, ConvWorkspace& ws, const Table& k, ConvAlgo a);
+                             int batch, ConvWorkspace& ws, const Table& k, ConvAlgo a,
+                             const ReluMask& mask = {});
 void winograd_backward_weight(float* dw, float* db, const float* in, const float* dout,
                               const Conv3x3Dims& d, int batch, ConvWorkspace& ws, const Table& k,
                               ConvAlgo a);

@@ -63,17 +63,18 @@ inline constexpr int kWgradChunk = 4;
 inline constexpr int kWinoWgradChunk = 16;
 
 // Which algorithm computes the fp32 stride-1 convolutions (convs 2-4 of the encoder):
-//   direct     the 3x3 microkernels (default);
+//   direct     the 3x3 microkernels;
 //   winograd2  Winograd F(2x2, 3x3): 16 products per 4 outputs instead of 36;
-//   winograd4  Winograd F(4x4, 3x3): 36 products per 16 outputs instead of 144.
-// "winograd" names winograd4 (the faster one here; README, Winograd). Stride-2 layers, the
+//   winograd4  Winograd F(4x4, 3x3): 36 products per 16 outputs instead of 144 (the process
+//              default: the fp32 update 1.2-1.4x faster, learning test passed; README, Winograd).
+// "winograd" names winograd4. Stride-2 layers, the
 // uint8 first layer and bf16 always run direct. Winograd's error bound: winograd.hpp / README.
 enum class ConvAlgo { direct, winograd2, winograd4 };
 const char* conv_algo_name(ConvAlgo a);
 // Parses "direct" | "winograd" | "winograd2" | "winograd4"; throws hands::Error naming the value.
 ConvAlgo parse_conv_algo(const char* name);
 // The process default: set_conv_algo's last value, else HANDS_CONV (read once; an unknown value
-// throws hands::Error), else direct. The encoder layers read it at every call.
+// throws hands::Error), else winograd4. The encoder layers read it at every call.
 ConvAlgo conv_algo();
 // Overrides the process default (benchmarks and tests compare algorithms in one process; do
 // not call while another thread runs the learner).
@@ -131,6 +132,21 @@ void conv3x3_backward_weight(float* dw, float* db, const float* in, const float*
 void conv3x3_backward_weight_u8(float* dw, float* db, const uint8_t* in, const float* dout,
                                 const Conv3x3Dims& d, int batch, ConvWorkspace& ws,
                                 const Table& k = table(), Precision p = Precision::fp32);
+
+// The input gradient and the ReLU backward of the layer below in one pass: din = (the input
+// gradient of dout) * (y > 0), y (B, IH, IW, Cin) that layer's ReLU output, given as fp32 (y) or
+// as bf16 (y16, the bf16 pipeline's activation): exactly one is non-null. Each task masks the
+// rows it has just written while they are in cache, instead of a second pass over din. Bit for
+// bit conv3x3_backward_input then relu_backward (or relu_backward_bf16).
+void conv3x3_backward_input_relu(float* din, const float* dout, const float* w, const float* y,
+                                 const uint16_t* y16, const Conv3x3Dims& d, int batch,
+                                 ConvWorkspace& ws, const Table& k = table(),
+                                 Precision p = Precision::fp32, ConvAlgo a = ConvAlgo::direct);
+// Whether the encoder uses conv3x3_backward_input_relu (else the two calls): the last
+// set_fused_relu_backward, else HANDS_FUSED_RELU (0 | 1, read once), else off: the interleaved
+// measurement (bench_update BM_UpdateFusedRelu) found it no faster, so it stays an option.
+bool fused_relu_backward();
+void set_fused_relu_backward(bool on);
 
 // ---- the bf16 pipeline: activations stay bf16 between convolutions -------------------------
 //

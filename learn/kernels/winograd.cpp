@@ -55,7 +55,8 @@ namespace {
 std::atomic<int>& algo_state() {
   static std::atomic<int> state{[] {
     const char* env = std::getenv("HANDS_CONV");
-    return static_cast<int>(env && *env ? parse_conv_algo(env) : ConvAlgo::direct);
+    // Default F(4x4): measured 1.2-1.4x faster fp32 updates (README, Winograd).
+    return static_cast<int>(env && *env ? parse_conv_algo(env) : ConvAlgo::winograd4);
   }()};
   return state;
 }
@@ -314,8 +315,11 @@ void transform_weights(float* u, const float* w, int cin, int cout, int m) {
 
 // The forward kernel over (image, tile row) tasks: out (B, OH, OW, Cout) from in (B, IH, IW,
 // Cin) padded by `pad` (dp describes one image as the kernel sees it).
+// mask (input gradient only): din's rows of each tile row are multiplied by the layer below's
+// ReLU mask right after the kernel wrote them.
 void run_forward(float* out, const float* in, const float* u, const float* bias,
-                 const Conv3x3Dims& dp, int pad, int batch, bool relu, const Table& k, int m) {
+                 const Conv3x3Dims& dp, int pad, int batch, bool relu, const Table& k, int m,
+                 const detail::ReluMask& mask = {}) {
   auto fwd = m == 2 ? k.wino2_fwd : k.wino4_fwd;
   const int a = m + 2, nty = (dp.oh + m - 1) / m, ntx = (dp.ow + m - 1) / m;
   const size_t isz = image_size(dp.ih, dp.iw, dp.cin), osz = image_size(dp.oh, dp.ow, dp.cout);
@@ -325,6 +329,11 @@ void run_forward(float* out, const float* in, const float* u, const float* bias,
     for (int t = r.begin(); t < r.end(); ++t) {
       const int b = t / nty, ty = t % nty;
       fwd(out + b * osz, in + b * isz, u, bias, dp, pad, ty, ty + 1, relu, sc);
+      if (mask.on()) {
+        const int y0 = ty * m, y1 = std::min(dp.oh, y0 + m);
+        const size_t row = image_size(1, dp.ow, dp.cout);
+        mask.apply(out, b * osz + y0 * row, static_cast<size_t>(y1 - y0) * row);
+      }
     }
   });
 }
@@ -342,7 +351,7 @@ void detail::winograd_forward(float* out, const float* in, const float* w, const
 
 void detail::winograd_backward_input(float* din, const float* dout, const float* w,
                                      const Conv3x3Dims& d, int batch, ConvWorkspace& ws,
-                                     const Table& k, ConvAlgo a) {
+                                     const Table& k, ConvAlgo a, const ReluMask& mask) {
   const int m = tile_size(a);
   // wt (3, 3, Cout, Cin): the flipped, transposed kernel, as for the direct driver.
   float* wt = ws.wt();
@@ -350,7 +359,7 @@ void detail::winograd_backward_input(float* din, const float* dout, const float*
   float* u = thread_scratch<11, float>(static_cast<size_t>(m + 2) * (m + 2) * d.cin * d.cout);
   transform_weights(u, wt, d.cout, d.cin, m);
   const Conv3x3Dims dp{d.oh, d.ow, d.cout, d.cin, 1, d.ih, d.iw};
-  run_forward(din, dout, u, nullptr, dp, 2, batch, false, k, m);
+  run_forward(din, dout, u, nullptr, dp, 2, batch, false, k, m, mask);
 }
 
 void detail::winograd_backward_weight(float* dw, float* db, const float* in, const float* dout,

@@ -188,17 +188,26 @@ void Encoder::backward(ParamStore& ps, Acts& acts, const float* d_out, const kn:
                                       grad(i), c.dims, batch, acts.ws[i], k, p, algo);
         }
       }
+      const size_t n = image_size(convs_[i - 1].dims) * batch;
+      const float* y = acts.piped ? nullptr : acts.a[i - 1].data();
+      const uint16_t* y16 = acts.piped ? acts.a16[i - 1].data() : nullptr;
+      if (kn::fused_relu_backward()) {
+        // The layer below's ReLU backward inside the input gradient's tasks.
+        const prof::Scope timer("conv", layer, " dgrad+relu");
+        kn::conv3x3_backward_input_relu(grad(i - 1), grad(i), ps.param(c.w), y, y16, c.dims,
+                                        batch, acts.ws[i], k, p, algo);
+        continue;
+      }
       {
         const prof::Scope timer("conv", layer, " dgrad");
         kn::conv3x3_backward_input(grad(i - 1), grad(i), ps.param(c.w), c.dims, batch,
                                    acts.ws[i], k, p, algo);
       }
       const prof::Scope timer("relu bwd");
-      const size_t n = image_size(convs_[i - 1].dims) * batch;
-      if (acts.piped) {
-        kn::relu_backward_bf16(grad(i - 1), grad(i - 1), acts.a16[i - 1].data(), n);
+      if (y16) {
+        kn::relu_backward_bf16(grad(i - 1), grad(i - 1), y16, n);
       } else {
-        kn::relu_backward(grad(i - 1), grad(i - 1), acts.a[i - 1].data(), n);
+        kn::relu_backward(grad(i - 1), grad(i - 1), y, n);
       }
     }
   }

@@ -1,6 +1,6 @@
 hands_test(test_learn
   SOURCES test_conv.cpp test_kernels.cpp test_gradcheck.cpp test_layers.cpp test_bf16.cpp
-    test_winograd.cpp
+    test_winograd.cpp test_pipeline.cpp
     test_amx_emulated.cpp
   LIBS hands::learn)
 
@@ -14,7 +14,10 @@ hands_test(test_replay SOURCES test_replay.cpp LIBS hands::learn)
 hands_test(test_agent SOURCES test_agent.cpp LIBS hands::learn)
 hands_test(test_golden SOURCES test_golden.cpp LIBS hands_tools_lib)
 
-# The golden PyTorch update once more with Winograd F(4x4) for convs 2-4 (gradient tolerance
-# scaled as test_golden.cpp explains).
+# The golden PyTorch update with Winograd F(4x4) for convs 2-4 named explicitly (the default
+# since issue 13; gradient tolerance scaled as test_golden.cpp explains), and once more with the
+# direct convolutions.
 add_test(NAME test_golden_winograd COMMAND test_golden --gtest_filter=Golden.*)
 set_tests_properties(test_golden_winograd PROPERTIES ENVIRONMENT HANDS_CONV=winograd TIMEOUT 600)
+add_test(NAME test_golden_direct COMMAND test_golden --gtest_filter=Golden.*)
+set_tests_properties(test_golden_direct PROPERTIES ENVIRONMENT HANDS_CONV=direct TIMEOUT 600)

@@ -93,11 +93,14 @@ TEST(Encoder, ProfileSectionsPerLayer) {
     }
   }
   for (const char* want : {"conv1 fwd", "conv2 fwd", "conv3 fwd", "conv4 fwd", "conv1 wgrad",
-                           "conv2 wgrad", "conv4 wgrad", "conv2 dgrad", "conv4 dgrad", "relu bwd",
-                           "trunk linear fwd", "trunk linear bwd", "trunk ln+tanh"}) {
+                           "conv2 wgrad", "conv4 wgrad", "relu bwd", "trunk linear fwd",
+                           "trunk linear bwd", "trunk ln+tanh"}) {
     EXPECT_EQ(names.count(want), 1u) << want;
   }
-  EXPECT_EQ(names.count("conv1 dgrad"), 0u);  // the first layer needs no input gradient
+  // The input gradients (with the layer below's ReLU backward fused in when switched on).
+  const std::string dgrad = kn::fused_relu_backward() ? " dgrad+relu" : " dgrad";
+  for (int l = 2; l <= 4; ++l) EXPECT_EQ(names.count("conv" + std::to_string(l) + dgrad), 1u) << l;
+  EXPECT_EQ(names.count("conv1" + dgrad), 0u);  // the first layer needs no input gradient
   prof::reset();
   EXPECT_TRUE(prof::snapshot().empty());
 }

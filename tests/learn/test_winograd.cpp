@@ -21,6 +21,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdlib>
 #include <cstdio>
 #include <string>
 #include <vector>
@@ -598,4 +599,13 @@ TEST(Winograd, FlopCounts) {
   const kn::Conv3x3Dims s2 = kn::make_conv3x3_dims(84, 84, 9, 32, 2);
   EXPECT_EQ(kn::conv3x3_flops(s2, 2, kn::ConvOp::forward, kn::ConvAlgo::winograd4, kn::Precision::fp32),
             2.0 * 9 * 9 * 32 * 41 * 41 * 2);
+}
+
+// Issue 13: Winograd F(4x4) is the process default for the fp32 stride-1 layers (HANDS_CONV
+// unset); direct stays one HANDS_CONV=direct away.
+TEST(Winograd, DefaultIsF4) {
+  if (const char* env = std::getenv("HANDS_CONV"); env && *env) {
+    GTEST_SKIP() << "HANDS_CONV=" << env << " picks the algorithm";
+  }
+  EXPECT_EQ(hands::kernels::conv_algo(), hands::kernels::ConvAlgo::winograd4);
 }
