@@ -7,14 +7,18 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cassert>
+#include <cstdlib>
 #include <cstring>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include "core/error.hpp"
 #include "learn/kernels/driver_util.hpp"
 #include "learn/kernels/kernels.hpp"
+#include "learn/kernels/profile.hpp"
 
 namespace hands::kernels {
 namespace {
@@ -63,11 +67,16 @@ ConvWorkspace::ConvWorkspace(const Conv3x3Dims& d, int max_batch)
 
 namespace {
 
+// profile.hpp cpu sections: bf16 conversion / packing of weights and of activations.
+constexpr const char* kProfWeights = "bf16 convert weights";
+constexpr const char* kProfActs = "bf16 convert activations";
+
 // Readable elements a bf16 microkernel may touch past the input rows it is given.
 size_t bf16_slack(const Conv3x3Dims& d) { return static_cast<size_t>(16) * d.stride * d.cin + 64; }
 
 // The packed bf16 weight pairs (3, KP, COUTP) of w (3, 3, Cin, Cout) (isa_table.hpp).
 std::vector<uint32_t> pack_weights(const float* w, const Conv3x3Dims& d, const Table& k) {
+  const profile::Scope timer(kProfWeights, true);
   const int run = 3 * d.cin, pairs = (run + 1) / 2;
   const size_t kp = round16(static_cast<size_t>(pairs)), coutp = round16(static_cast<size_t>(d.cout));
   std::vector<uint32_t> wp(3 * kp * coutp, 0u);
@@ -81,9 +90,29 @@ std::vector<uint32_t> pack_weights(const float* w, const Conv3x3Dims& d, const T
   return wp;
 }
 
-// The bf16 forward: `convert(dst, src, n)` turns n input values (float or uint8) into bf16.
-template <class Pixel, class Convert>
-void forward_bf16(float* out, const Pixel* in, const float* w, const float* bias,
+// One bf16 forward row block into out (fp32, or bf16: the bf16-output entry, else the fp32 one
+// into scratch rounded with to_bf16, the same bits).
+inline void fwd_bf16_block(float* out, const uint16_t* in, const uint32_t* wp, const float* bias,
+                           const Conv3x3Dims& d, int rows, bool relu, const Table& k) {
+  k.conv3x3_fwd_bf16(out, in, wp, bias, d, rows, relu);
+}
+inline void fwd_bf16_block(uint16_t* out, const uint16_t* in, const uint32_t* wp,
+                           const float* bias, const Conv3x3Dims& d, int rows, bool relu,
+                           const Table& k) {
+  if (k.conv3x3_fwd_bf16_out) {
+    k.conv3x3_fwd_bf16_out(out, in, wp, bias, d, rows, relu);
+    return;
+  }
+  const size_t n = static_cast<size_t>(rows) * d.ow * d.cout;
+  float* tmp = detail::thread_scratch<5, float>(n);
+  k.conv3x3_fwd_bf16(tmp, in, wp, bias, d, rows, relu);
+  k.to_bf16(out, tmp, n);
+}
+
+// The bf16 forward: `convert(dst, src, n)` turns n input values (float or uint8) into bf16; a
+// bf16 input (Pixel = uint16_t) is read in place (its buffer carries the slack).
+template <class Out, class Pixel, class Convert>
+void forward_bf16(Out* out, const Pixel* in, const float* w, const float* bias,
                   const Conv3x3Dims& d, int batch, bool relu, const Table& k, Convert convert) {
   const std::vector<uint32_t> wp = pack_weights(w, d, k);
   const int blocks = (d.oh + kRowBlockBf16 - 1) / kRowBlockBf16;
@@ -94,12 +123,23 @@ void forward_bf16(float* out, const Pixel* in, const float* w, const float* bias
       const int b = t / blocks, oy0 = (t % blocks) * kRowBlockBf16;
       const int oy1 = std::min(oy0 + kRowBlockBf16, d.oh);
       const int iy0 = oy0 * d.stride, iy1 = (oy1 - 1) * d.stride + 3;
-      const size_t n = static_cast<size_t>(iy1 - iy0) * row;
-      uint16_t* buf = detail::thread_scratch<1, uint16_t>(n + slack);
-      convert(buf, in + b * isz + iy0 * row, n);
-      std::memset(buf + n, 0, sizeof(uint16_t) * slack);
-      k.conv3x3_fwd_bf16(out + b * osz + static_cast<size_t>(oy0) * d.ow * d.cout, buf, wp.data(),
-                         bias, d, oy1 - oy0, relu);
+      const uint16_t* src;
+      if constexpr (std::is_same_v<Pixel, uint16_t>) {
+        (void)convert;
+        (void)slack;
+        src = in + b * isz + iy0 * row;
+      } else {
+        const size_t n = static_cast<size_t>(iy1 - iy0) * row;
+        uint16_t* buf = detail::thread_scratch<1, uint16_t>(n + slack);
+        {
+          const profile::Scope timer(kProfActs, true);
+          convert(buf, in + b * isz + iy0 * row, n);
+          std::memset(buf + n, 0, sizeof(uint16_t) * slack);
+        }
+        src = buf;
+      }
+      fwd_bf16_block(out + b * osz + static_cast<size_t>(oy0) * d.ow * d.cout, src, wp.data(),
+                     bias, d, oy1 - oy0, relu, k);
     }
   });
 }
@@ -157,12 +197,14 @@ void conv3x3_forward_u8(float* out, const uint8_t* in, const float* w, const flo
   });
 }
 
-void conv3x3_backward_input(float* din, const float* dout, const float* w, const Conv3x3Dims& d,
-                            int batch, ConvWorkspace& ws, const Table& k, Precision p,
-                            ConvAlgo a) {
-  check_batch(batch, "conv3x3_backward_input", d);
+namespace {
+
+// The input gradient, optionally with the layer below's ReLU mask applied per task.
+void backward_input(float* din, const float* dout, const float* w, const Conv3x3Dims& d,
+                    int batch, ConvWorkspace& ws, const Table& k, Precision p, ConvAlgo a,
+                    const detail::ReluMask& mask) {
   if (uses_winograd(a, d, p)) {
-    detail::winograd_backward_input(din, dout, w, d, batch, ws, k, a);
+    detail::winograd_backward_input(din, dout, w, d, batch, ws, k, a, mask);
     return;
   }
   const bool bf16 = p == Precision::bf16;
@@ -187,33 +229,38 @@ void conv3x3_backward_input(float* din, const float* dout, const float* w, const
       float* dst_din = din + b * isz + static_cast<size_t>(r0) * d.iw * d.cin;
       if (bf16) {
         uint16_t* strip = detail::thread_scratch<1, uint16_t>(np * prow + slack);
-        // Stride 1 writes every row's interior: zero only the 2-pixel borders, the rows outside
-        // dout and the slack. Stride 2 (zero dilation between pixels) zeroes everything.
-        const bool dense = d.stride == 1;
-        if (!dense) std::memset(strip, 0, sizeof(uint16_t) * np * prow);
-        std::memset(strip + np * prow, 0, sizeof(uint16_t) * slack);
-        const size_t border = static_cast<size_t>(2) * d.cout, interior = static_cast<size_t>(d.ow) * d.cout;
-        for (int j = 0; j < np; ++j) {
-          const int q = r0 + j - 2;
-          uint16_t* row_j = strip + j * prow;
-          if (q < 0 || q % d.stride != 0 || q / d.stride >= d.oh) {
-            if (dense) std::memset(row_j, 0, sizeof(uint16_t) * prow);
-            continue;
-          }
-          const float* src = g + static_cast<size_t>(q / d.stride) * d.ow * d.cout;
-          uint16_t* dst = row_j + border;
-          if (dense) {
-            std::memset(row_j, 0, sizeof(uint16_t) * border);
-            std::memset(dst + interior, 0, sizeof(uint16_t) * (prow - border - interior));
-            k.to_bf16(dst, src, interior);
-          } else {
-            for (int ox = 0; ox < d.ow; ++ox) {
-              k.to_bf16(dst + static_cast<size_t>(ox) * d.stride * d.cout, src + ox * d.cout,
-                        static_cast<size_t>(d.cout));
+        {
+          const profile::Scope timer(kProfActs, true);
+          // Stride 1 writes every row's interior: zero only the 2-pixel borders, the rows outside
+          // dout and the slack. Stride 2 (zero dilation between pixels) zeroes everything.
+          const bool dense = d.stride == 1;
+          if (!dense) std::memset(strip, 0, sizeof(uint16_t) * np * prow);
+          std::memset(strip + np * prow, 0, sizeof(uint16_t) * slack);
+          const size_t border = static_cast<size_t>(2) * d.cout, interior = static_cast<size_t>(d.ow) * d.cout;
+          for (int j = 0; j < np; ++j) {
+            const int q = r0 + j - 2;
+            uint16_t* row_j = strip + j * prow;
+            if (q < 0 || q % d.stride != 0 || q / d.stride >= d.oh) {
+              if (dense) std::memset(row_j, 0, sizeof(uint16_t) * prow);
+              continue;
+            }
+            const float* src = g + static_cast<size_t>(q / d.stride) * d.ow * d.cout;
+            uint16_t* dst = row_j + border;
+            if (dense) {
+              std::memset(row_j, 0, sizeof(uint16_t) * border);
+              std::memset(dst + interior, 0, sizeof(uint16_t) * (prow - border - interior));
+              k.to_bf16(dst, src, interior);
+            } else {
+              for (int ox = 0; ox < d.ow; ++ox) {
+                k.to_bf16(dst + static_cast<size_t>(ox) * d.stride * d.cout, src + ox * d.cout,
+                          static_cast<size_t>(d.cout));
+              }
             }
           }
         }
         k.conv3x3_fwd_bf16(dst_din, strip, wp.data(), nullptr, dp, r1 - r0, false);
+        mask.apply(din, b * isz + static_cast<size_t>(r0) * d.iw * d.cin,
+                   static_cast<size_t>(r1 - r0) * d.iw * d.cin);
         continue;
       }
       float* strip = thread_scratch(static_cast<size_t>(np) * prow);
@@ -229,8 +276,49 @@ void conv3x3_backward_input(float* din, const float* dout, const float* w, const
         }
       }
       k.conv3x3_fwd(dst_din, strip, wt, nullptr, dp, 0, r1 - r0, false);
+      mask.apply(din, b * isz + static_cast<size_t>(r0) * d.iw * d.cin,
+                 static_cast<size_t>(r1 - r0) * d.iw * d.cin);
     }
   });
+}
+
+std::atomic<int>& fused_relu_state() {
+  static std::atomic<int> state{[] {
+    // Off by default: measured no faster (bench_update BM_UpdateFusedRelu, README).
+    const char* env = std::getenv("HANDS_FUSED_RELU");
+    if (!env || !*env) return 0;
+    const std::string v = env;
+    if (v != "0" && v != "1") throw Error("HANDS_FUSED_RELU: expected 0 or 1, got '" + v + "'");
+    return v == "1" ? 1 : 0;
+  }()};
+  return state;
+}
+
+}  // namespace
+
+bool fused_relu_backward() { return fused_relu_state().load(std::memory_order_relaxed) != 0; }
+void set_fused_relu_backward(bool on) {
+  fused_relu_state().store(on ? 1 : 0, std::memory_order_relaxed);
+}
+
+void conv3x3_backward_input(float* din, const float* dout, const float* w, const Conv3x3Dims& d,
+                            int batch, ConvWorkspace& ws, const Table& k, Precision p,
+                            ConvAlgo a) {
+  check_batch(batch, "conv3x3_backward_input", d);
+  backward_input(din, dout, w, d, batch, ws, k, p, a, {});
+}
+
+void conv3x3_backward_input_relu(float* din, const float* dout, const float* w, const float* y,
+                                 const uint16_t* y16, const Conv3x3Dims& d, int batch,
+                                 ConvWorkspace& ws, const Table& k, Precision p, ConvAlgo a) {
+  check_batch(batch, "conv3x3_backward_input_relu", d);
+  if ((y == nullptr) == (y16 == nullptr)) {
+    throw Error("conv3x3_backward_input_relu: give exactly one of y (fp32) and y16 (bf16)");
+  }
+  detail::ReluMask mask;
+  mask.y = y;
+  mask.y16 = y16;
+  backward_input(din, dout, w, d, batch, ws, k, p, a, mask);
 }
 
 namespace {
@@ -326,11 +414,14 @@ void wgrad_driver_bf16(float* dw, float* db, const Pixel* in, const float* dout,
             detail::prefetch_l2(g0 + s * osz + static_cast<size_t>(oy1) * orow, static_cast<size_t>(ny1 - oy1) * orow);
           }
         }
-        const size_t n_in = static_cast<size_t>(iy1 - iy0) * row;
-        pack(xin, in0 + iy0 * row, in1 ? in1 + iy0 * row : nullptr, n_in);
-        std::memset(xin + n_in, 0, sizeof(uint32_t) * slack);
-        k.pack_pairs(gout, g0 + oy0 * orow, g1 ? g1 + oy0 * orow : nullptr,
-                     static_cast<size_t>(oy1 - oy0) * orow);
+        {
+          const profile::Scope timer(kProfActs, true);
+          const size_t n_in = static_cast<size_t>(iy1 - iy0) * row;
+          pack(xin, in0 + iy0 * row, in1 ? in1 + iy0 * row : nullptr, n_in);
+          std::memset(xin + n_in, 0, sizeof(uint32_t) * slack);
+          k.pack_pairs(gout, g0 + oy0 * orow, g1 ? g1 + oy0 * orow : nullptr,
+                       static_cast<size_t>(oy1 - oy0) * orow);
+        }
         Conv3x3Dims db_ = d;
         db_.ih = iy1 - iy0;
         db_.oh = oy1 - oy0;
@@ -378,6 +469,69 @@ void conv3x3_backward_weight_u8(float* dw, float* db, const uint8_t* in, const f
     k.u8_to_centered(buf, x, n);
     return static_cast<const float*>(buf);
   });
+}
+
+// ---- the bf16 pipeline ----------------------------------------------------------------------
+
+namespace {
+
+std::atomic<int>& pipeline_state() {
+  static std::atomic<int> state{[] {
+    const char* env = std::getenv("HANDS_BF16_PIPELINE");
+    if (!env || !*env) return 1;
+    const std::string v = env;
+    if (v != "0" && v != "1") {
+      throw Error("HANDS_BF16_PIPELINE: expected 0 or 1, got '" + v + "'");
+    }
+    return v == "1" ? 1 : 0;
+  }()};
+  return state;
+}
+
+}  // namespace
+
+bool bf16_pipeline() { return pipeline_state().load(std::memory_order_relaxed) != 0; }
+void set_bf16_pipeline(bool on) { pipeline_state().store(on ? 1 : 0, std::memory_order_relaxed); }
+
+size_t conv3x3_bf16_slack(const Conv3x3Dims& d) { return bf16_slack(d); }
+
+void conv3x3_forward_u8_to_bf16(uint16_t* out, const uint8_t* in, const float* w,
+                                const float* bias, const Conv3x3Dims& d, int batch, bool relu,
+                                const Table& k) {
+  check_batch(batch, "conv3x3_forward_u8_to_bf16", d);
+  detail::require_bf16(k, "conv3x3_forward_u8_to_bf16");
+  forward_bf16(out, in, w, bias, d, batch, relu, k,
+               [&k](uint16_t* dst, const uint8_t* src, size_t n) { k.u8_to_bf16(dst, src, n); });
+}
+
+void conv3x3_forward_bf16_to_bf16(uint16_t* out, const uint16_t* in, const float* w,
+                                  const float* bias, const Conv3x3Dims& d, int batch, bool relu,
+                                  const Table& k) {
+  check_batch(batch, "conv3x3_forward_bf16_to_bf16", d);
+  detail::require_bf16(k, "conv3x3_forward_bf16_to_bf16");
+  forward_bf16(out, in, w, bias, d, batch, relu, k, nullptr);
+}
+
+void conv3x3_forward_from_bf16(float* out, const uint16_t* in, const float* w, const float* bias,
+                               const Conv3x3Dims& d, int batch, bool relu, const Table& k) {
+  check_batch(batch, "conv3x3_forward_from_bf16", d);
+  detail::require_bf16(k, "conv3x3_forward_from_bf16");
+  forward_bf16(out, in, w, bias, d, batch, relu, k, nullptr);
+}
+
+void conv3x3_backward_weight_from_bf16(float* dw, float* db, const uint16_t* in,
+                                       const float* dout, const Conv3x3Dims& d, int batch,
+                                       ConvWorkspace& ws, const Table& k) {
+  // Pairs of bf16 values are a 16-bit interleave (no rounding): the same pairs pack_pairs makes
+  // from the fp32 values these bf16 came from.
+  wgrad_driver_bf16(dw, db, in, dout, d, batch, ws, k,
+                    [](uint32_t* dst, const uint16_t* lo, const uint16_t* hi, size_t n) {
+                      if (hi) {
+                        for (size_t i = 0; i < n; ++i) dst[i] = uint32_t{lo[i]} | uint32_t{hi[i]} << 16;
+                      } else {
+                        for (size_t i = 0; i < n; ++i) dst[i] = lo[i];
+                      }
+                    });
 }
 
 }  // namespace hands::kernels

@@ -63,23 +63,33 @@ inline constexpr int kWgradChunk = 4;
 inline constexpr int kWinoWgradChunk = 16;
 
 // Which algorithm computes the fp32 stride-1 convolutions (convs 2-4 of the encoder):
-//   direct     the 3x3 microkernels (default);
+//   direct     the 3x3 microkernels;
 //   winograd2  Winograd F(2x2, 3x3): 16 products per 4 outputs instead of 36;
-//   winograd4  Winograd F(4x4, 3x3): 36 products per 16 outputs instead of 144.
-// "winograd" names winograd4 (the faster one here; README, Winograd). Stride-2 layers, the
+//   winograd4  Winograd F(4x4, 3x3): 36 products per 16 outputs instead of 144 (the process
+//              default: the fp32 update 1.2-1.4x faster, learning test passed; README, Winograd).
+// "winograd" names winograd4. Stride-2 layers, the
 // uint8 first layer and bf16 always run direct. Winograd's error bound: winograd.hpp / README.
 enum class ConvAlgo { direct, winograd2, winograd4 };
 const char* conv_algo_name(ConvAlgo a);
 // Parses "direct" | "winograd" | "winograd2" | "winograd4"; throws hands::Error naming the value.
 ConvAlgo parse_conv_algo(const char* name);
 // The process default: set_conv_algo's last value, else HANDS_CONV (read once; an unknown value
-// throws hands::Error), else direct. The encoder layers read it at every call.
+// throws hands::Error), else winograd4. The encoder layers read it at every call.
 ConvAlgo conv_algo();
 // Overrides the process default (benchmarks and tests compare algorithms in one process; do
 // not call while another thread runs the learner).
 void set_conv_algo(ConvAlgo a);
 // Whether `a` changes how the convolution (d, p) is computed (Winograd: fp32, stride 1).
 bool uses_winograd(ConvAlgo a, const Conv3x3Dims& d, Precision p);
+
+// Which product of a convolution a FLOP count is for.
+enum class ConvOp { forward, backward_input, backward_weight };
+// FLOPs one call executes (a multiply-add counts 2). Direct: 2 * 9 * Cin * Cout * OH * OW per
+// image for every op (the count "% of the FMA bound" has always used). Winograd (where
+// uses_winograd(a, d, p)): the alpha^2 GEMMs over the (ragged) tiles plus the input / output
+// (forward, input gradient) or input / dout (weight gradient) transforms, each counted as 2 per
+// nonzero of the transform matrices; the once-per-call weight transforms are left out.
+double conv3x3_flops(const Conv3x3Dims& d, int batch, ConvOp op, ConvAlgo a, Precision p);
 
 // Scratch a convolution's backward needs, sized once for a maximum batch.
 class ConvWorkspace {
@@ -122,6 +132,57 @@ void conv3x3_backward_weight(float* dw, float* db, const float* in, const float*
 void conv3x3_backward_weight_u8(float* dw, float* db, const uint8_t* in, const float* dout,
                                 const Conv3x3Dims& d, int batch, ConvWorkspace& ws,
                                 const Table& k = table(), Precision p = Precision::fp32);
+
+// The input gradient and the ReLU backward of the layer below in one pass: din = (the input
+// gradient of dout) * (y > 0), y (B, IH, IW, Cin) that layer's ReLU output, given as fp32 (y) or
+// as bf16 (y16, the bf16 pipeline's activation): exactly one is non-null. Each task masks the
+// rows it has just written while they are in cache, instead of a second pass over din. Bit for
+// bit conv3x3_backward_input then relu_backward (or relu_backward_bf16).
+void conv3x3_backward_input_relu(float* din, const float* dout, const float* w, const float* y,
+                                 const uint16_t* y16, const Conv3x3Dims& d, int batch,
+                                 ConvWorkspace& ws, const Table& k = table(),
+                                 Precision p = Precision::fp32, ConvAlgo a = ConvAlgo::direct);
+// Whether the encoder uses conv3x3_backward_input_relu (else the two calls): the last
+// set_fused_relu_backward, else HANDS_FUSED_RELU (0 | 1, read once), else off: the interleaved
+// measurement (bench_update BM_UpdateFusedRelu) found it no faster, so it stays an option.
+bool fused_relu_backward();
+void set_fused_relu_backward(bool on);
+
+// ---- the bf16 pipeline: activations stay bf16 between convolutions -------------------------
+//
+// In bf16 every product rounds its operands to bf16 anyway, so a layer whose output only feeds
+// bf16 products can write that output as bf16 directly (the epilogue rounds the fp32 result, as
+// to_bf16 would) and the next layer reads it without a conversion pass. Results are bit for bit
+// those of the fp32-in / fp32-out bf16 entry points above on the same values.
+//
+// Whether the encoder runs its bf16 convolutions this way: set_bf16_pipeline's last value, else
+// HANDS_BF16_PIPELINE (0 | 1, read once; another value throws hands::Error), else on. (The
+// switch exists so bench_update can measure the old path against the new in one process.)
+bool bf16_pipeline();
+void set_bf16_pipeline(bool on);
+// bf16 elements a bf16-input convolution may read past the end of its input rows: a buffer
+// handed to the *_from_bf16 functions has at least this many readable (finite) bf16 after its
+// last image.
+size_t conv3x3_bf16_slack(const Conv3x3Dims& d);
+// out (B, OH, OW, Cout) bf16 = bf16([relu](conv + bias)) from uint8 pixels (as
+// conv3x3_forward_u8 in bf16).
+void conv3x3_forward_u8_to_bf16(uint16_t* out, const uint8_t* in, const float* w,
+                                const float* bias, const Conv3x3Dims& d, int batch, bool relu,
+                                const Table& k = table());
+// The same from a bf16 input (B, IH, IW, Cin) (+ slack): to bf16 (out16) or to fp32 (out).
+void conv3x3_forward_bf16_to_bf16(uint16_t* out, const uint16_t* in, const float* w,
+                                  const float* bias, const Conv3x3Dims& d, int batch, bool relu,
+                                  const Table& k = table());
+void conv3x3_forward_from_bf16(float* out, const uint16_t* in, const float* w, const float* bias,
+                               const Conv3x3Dims& d, int batch, bool relu,
+                               const Table& k = table());
+// conv3x3_backward_weight in bf16 with the input already bf16 (B, IH, IW, Cin) (+ slack).
+void conv3x3_backward_weight_from_bf16(float* dw, float* db, const uint16_t* in,
+                                       const float* dout, const Conv3x3Dims& d, int batch,
+                                       ConvWorkspace& ws, const Table& k = table());
+// dx (n) = dy * (y > 0) for a bf16 ReLU output y (the bf16 pipeline's saved activation). dx may
+// alias dy.
+void relu_backward_bf16(float* dx, const float* dy, const uint16_t* y, size_t n);
 
 // ---- linear (rows = batch) ------------------------------------------------------------------
 

@@ -55,7 +55,8 @@ namespace {
 std::atomic<int>& algo_state() {
   static std::atomic<int> state{[] {
     const char* env = std::getenv("HANDS_CONV");
-    return static_cast<int>(env && *env ? parse_conv_algo(env) : ConvAlgo::direct);
+    // Default F(4x4): measured 1.2-1.4x faster fp32 updates (README, Winograd).
+    return static_cast<int>(env && *env ? parse_conv_algo(env) : ConvAlgo::winograd4);
   }()};
   return state;
 }
@@ -68,6 +69,47 @@ void set_conv_algo(ConvAlgo a) { algo_state().store(static_cast<int>(a), std::me
 
 bool uses_winograd(ConvAlgo a, const Conv3x3Dims& d, Precision p) {
   return a != ConvAlgo::direct && d.stride == 1 && p == Precision::fp32;
+}
+
+// ---- FLOP counts --------------------------------------------------------------------------------
+
+namespace {
+
+template <class M, int R, int C>
+constexpr int nonzeros(const M (&m)[R][C]) {
+  int n = 0;
+  for (int i = 0; i < R; ++i) {
+    for (int j = 0; j < C; ++j) n += m[i][j] != 0;
+  }
+  return n;
+}
+
+// Per image: F(m x m) on an (oh, ow) output from (cin, cout) channels.
+template <class F>
+double wino_flops(int oh, int ow, int cin, int cout) {
+  constexpr int m = F::m, a = F::a;
+  const double tiles = static_cast<double>((oh + m - 1) / m) * ((ow + m - 1) / m);
+  // B^T d B: two passes of a columns (rows) through B^T's nonzeros.
+  const double input_t = 2.0 * 2 * nonzeros(F::BT) * a;
+  // A^T M A (forward, input gradient) and A dY A^T (weight gradient): a then m columns (rows)
+  // through A^T's nonzeros.
+  const double output_t = 2.0 * nonzeros(F::AT) * (a + m);
+  const double gemm = 2.0 * a * a * cin * cout;
+  return tiles * (gemm + input_t * cin + output_t * cout);
+}
+
+}  // namespace
+
+double conv3x3_flops(const Conv3x3Dims& d, int batch, ConvOp op, ConvAlgo a, Precision p) {
+  if (!uses_winograd(a, d, p)) return 2.0 * 9 * d.cin * d.cout * d.oh * d.ow * batch;
+  // The input gradient runs the forward kernel on dout padded by 2: an (ih, iw) output from
+  // cout channels to cin.
+  const bool din = op == ConvOp::backward_input;
+  const int oh = din ? d.ih : d.oh, ow = din ? d.iw : d.ow;
+  const int ci = din ? d.cout : d.cin, co = din ? d.cin : d.cout;
+  const double per = a == ConvAlgo::winograd2 ? wino_flops<wino::F2>(oh, ow, ci, co)
+                                              : wino_flops<wino::F4>(oh, ow, ci, co);
+  return per * batch;
 }
 
 // ---- scalar reference twins ---------------------------------------------------------------------
@@ -273,8 +315,11 @@ void transform_weights(float* u, const float* w, int cin, int cout, int m) {
 
 // The forward kernel over (image, tile row) tasks: out (B, OH, OW, Cout) from in (B, IH, IW,
 // Cin) padded by `pad` (dp describes one image as the kernel sees it).
+// mask (input gradient only): din's rows of each tile row are multiplied by the layer below's
+// ReLU mask right after the kernel wrote them.
 void run_forward(float* out, const float* in, const float* u, const float* bias,
-                 const Conv3x3Dims& dp, int pad, int batch, bool relu, const Table& k, int m) {
+                 const Conv3x3Dims& dp, int pad, int batch, bool relu, const Table& k, int m,
+                 const detail::ReluMask& mask = {}) {
   auto fwd = m == 2 ? k.wino2_fwd : k.wino4_fwd;
   const int a = m + 2, nty = (dp.oh + m - 1) / m, ntx = (dp.ow + m - 1) / m;
   const size_t isz = image_size(dp.ih, dp.iw, dp.cin), osz = image_size(dp.oh, dp.ow, dp.cout);
@@ -284,6 +329,11 @@ void run_forward(float* out, const float* in, const float* u, const float* bias,
     for (int t = r.begin(); t < r.end(); ++t) {
       const int b = t / nty, ty = t % nty;
       fwd(out + b * osz, in + b * isz, u, bias, dp, pad, ty, ty + 1, relu, sc);
+      if (mask.on()) {
+        const int y0 = ty * m, y1 = std::min(dp.oh, y0 + m);
+        const size_t row = image_size(1, dp.ow, dp.cout);
+        mask.apply(out, b * osz + y0 * row, static_cast<size_t>(y1 - y0) * row);
+      }
     }
   });
 }
@@ -301,7 +351,7 @@ void detail::winograd_forward(float* out, const float* in, const float* w, const
 
 void detail::winograd_backward_input(float* din, const float* dout, const float* w,
                                      const Conv3x3Dims& d, int batch, ConvWorkspace& ws,
-                                     const Table& k, ConvAlgo a) {
+                                     const Table& k, ConvAlgo a, const ReluMask& mask) {
   const int m = tile_size(a);
   // wt (3, 3, Cout, Cin): the flipped, transposed kernel, as for the direct driver.
   float* wt = ws.wt();
@@ -309,7 +359,7 @@ void detail::winograd_backward_input(float* din, const float* dout, const float*
   float* u = thread_scratch<11, float>(static_cast<size_t>(m + 2) * (m + 2) * d.cin * d.cout);
   transform_weights(u, wt, d.cout, d.cin, m);
   const Conv3x3Dims dp{d.oh, d.ow, d.cout, d.cin, 1, d.ih, d.iw};
-  run_forward(din, dout, u, nullptr, dp, 2, batch, false, k, m);
+  run_forward(din, dout, u, nullptr, dp, 2, batch, false, k, m, mask);
 }
 
 void detail::winograd_backward_weight(float* dw, float* db, const float* in, const float* dout,

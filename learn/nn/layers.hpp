@@ -36,6 +36,7 @@ struct Linear {
   int in = 0, out = 0;
   size_t w = 0, b = 0;
   kernels::Precision precision = kernels::Precision::fp32;  // of both products
+  const char* profile_name = "linear";  // its section in kernels/profile.hpp's breakdown
   Linear() = default;
   Linear(ParamStore& ps, int in_dim, int out_dim,
          kernels::Precision p = kernels::Precision::fp32);
@@ -67,6 +68,11 @@ class Encoder {
     bool with_grad;
     const uint8_t* obs = nullptr;            // (B, H, W, C), the last forward's input
     std::vector<std::vector<float>> a;       // per layer: output (B, OH, OW, F)
+    // The bf16 pipeline (precision bf16 and kernels::bf16_pipeline()): layer i < last writes its
+    // output here as bf16 (+ the next layer's read slack), and a[i] is then not written; the
+    // last layer still writes a.back() in fp32 (the trunk's input). Sized on first use.
+    std::vector<std::vector<uint16_t>> a16;
+    bool piped = false;                      // whether the last forward used a16
     std::vector<std::vector<float>> g;       // 2 ping-pong gradient buffers (largest layer)
     std::vector<kernels::ConvWorkspace> ws;  // per layer (with_grad only)
   };
