@@ -92,6 +92,7 @@ struct World {
 struct Case {
   bool atlas = true;
   bool baseline_cull = false;  // give the baseline the atlas's frustum culling too
+  hands::render::LodConfig lod;  // the baseline's level of detail (the atlas's is cfg.lod)
   int lp_threads = 0;
   AtlasConfig cfg;
 };
@@ -133,7 +134,7 @@ bool read_all(int fd, void* p, size_t n) {
       atlas = std::make_unique<Atlas>(world.model.get(), kEnvs, world.cameras, cs.cfg);
     } else {
       single = std::make_unique<hands::render::ImageRenderer>(world.model.get(), kWidth, kHeight,
-                                                               cs.baseline_cull);
+                                                               cs.baseline_cull, cs.lod);
     }
     auto step = [&] {
       if (atlas) {
@@ -277,6 +278,7 @@ void run_case(benchmark::State& state, const Case& cs, const std::string& name) 
 
 // A paired run: the baseline and an atlas case step in turn, each in its own child, so load from
 // other processes on a shared machine hits both alike; reports both rates and their ratio.
+// (pair_lod/ cases pair full detail, as "baseline", with level of detail, as "atlas".)
 void run_pair(benchmark::State& state, const Case& base, const Case& atlas, const std::string& name) {
   Child b(base), a(atlas);
   if (!b.ready() || !a.ready()) {
@@ -373,6 +375,16 @@ void register_all() {
     b.baseline_cull = true;
     cases.emplace_back("baseline_culled/lp:0", b);
   }
+  {
+    // Full detail (level of detail off, render/lod.hpp) for the baseline and the default atlas.
+    Case b;
+    b.atlas = false;
+    b.lod.enabled = false;
+    cases.emplace_back("baseline_full/lp:0", b);
+    Case a;
+    a.cfg.lod.enabled = false;
+    cases.emplace_back("atlas_full/window/contexts:2/flush:4/lp:0", a);
+  }
   // Paired runs against baseline/lp:0 (all baselines measure alike: LP_NUM_THREADS does not help
   // one 84 x 84 image).
   {
@@ -391,6 +403,31 @@ void register_all() {
                                std::to_string(p.contexts) + "/flush:" + std::to_string(p.flush) +
                                "/lp:" + std::to_string(p.lp);
       benchmark::RegisterBenchmark(name.c_str(), [base, a, name](benchmark::State& s) { run_pair(s, base, a, name); })
+          ->UseManualTime()
+          ->Iterations(kStepsPerRun)
+          ->Unit(benchmark::kMillisecond);
+    }
+  }
+  // What level of detail gains: full detail against LOD, same renderer, stepping in turn; and its
+  // parts (planes alone, tessellation alone) for the atlas.
+  {
+    Case full, lod;
+    full.atlas = lod.atlas = false;
+    full.lod.enabled = false;
+    const std::string name = "pair_lod/baseline/lp:0";
+    benchmark::RegisterBenchmark(name.c_str(), [full, lod, name](benchmark::State& s) { run_pair(s, full, lod, name); })
+        ->UseManualTime()
+        ->Iterations(kStepsPerRun)
+        ->Unit(benchmark::kMillisecond);
+    Case afull;
+    afull.cfg.lod.enabled = false;
+    for (int part = 0; part < 3; ++part) {
+      Case a;
+      a.cfg.lod.flat_planes = part != 2;
+      a.cfg.lod.tessellation = part != 1;
+      const std::string an = std::string("pair_lod/atlas") + (part == 0 ? "" : part == 1 ? "_planes" : "_tessellation") +
+                             "/contexts:2/flush:4/lp:0";
+      benchmark::RegisterBenchmark(an.c_str(), [afull, a, an](benchmark::State& s) { run_pair(s, afull, a, an); })
           ->UseManualTime()
           ->Iterations(kStepsPerRun)
           ->Unit(benchmark::kMillisecond);

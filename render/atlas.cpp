@@ -94,6 +94,16 @@ Atlas::Atlas(const mjModel* model, int num_envs, std::vector<int> cameras, Atlas
   model_ = cfg_.target == Target::kOffscreen ? copy_render_model(model, atlas_w, atlas_h)
                                              : copy_render_model(model, cfg_.width, cfg_.height);
   obs_.assign(size_t(tiles_) * 3 * cfg_.height * cfg_.width, 0);
+  if (cfg_.lod.enabled && cfg_.lod.flat_planes && planes_may_be_flat(model_.get())) flatten_planes(model_.get());
+  // Levels draw into the one buffer bound, which is the window's; an offscreen level would bind
+  // its own FBO, so kOffscreen keeps one level.
+  LodConfig tess = cfg_.lod;
+  tess.tessellation = tess.tessellation && cfg_.target == Target::kWindow;
+  lod_ = LodModels(model_.get(), cfg_.width, cfg_.height, tess, cameras_);
+  for (int cam : cameras_) {
+    cam_level_.push_back(lod_.level_of[size_t(cam)]);
+    cam_quality_.push_back(model_quality(lod_.models[size_t(cam_level_.back())]));
+  }
 
   // Static bodies: no joint and no mocap body from them up to the world.
   static_body_.assign(model_->nbody, 1);
@@ -133,7 +143,8 @@ Atlas::Atlas(const mjModel* model, int num_envs, std::vector<int> cameras, Atlas
     workers_.push_back(std::move(w));
     wp->thread = std::thread([this, wp, &ready] {
       try {
-        wp->gl = std::make_unique<GlContext>(model_.get(), buf_w_, rows_ * cfg_.height, cfg_.target);
+        wp->gl = std::make_unique<GlContext>(model_.get(), buf_w_, rows_ * cfg_.height, cfg_.target,
+                                             lod_.levels());
         if (use_static_) {
           GLint dw = 0, dh = 0, bytes = 0;
           void* dbuf = nullptr;
@@ -213,7 +224,7 @@ enum Pass { kAll = 0, kStaticOnly = 1, kMovingOnly = 2 };
 void Atlas::render_tile(Worker& w, int t, int pass) {
   const mjrRect viewport{(t % cols_) * cfg_.width, (rows_ - 1 - t / cols_) * cfg_.height, cfg_.width,
                          cfg_.height};
-  const mjrContext* con = w.gl->mjr();
+  const mjrContext* con = w.gl->mjr(cam_level_[size_t(t % num_cameras())]);
   if (pass == kAll && !cfg_.cull) {
     mjr_render(viewport, &w.scene, con);
     return;

@@ -10,6 +10,7 @@
 #include <mujoco/mujoco.h>
 
 #include "render/context.hpp"
+#include "render/lod.hpp"
 
 namespace hands::render {
 
@@ -33,6 +34,11 @@ struct AtlasConfig {
   // layer, then per step draw only the moving geoms and composite by depth while de-tiling.
   // Used only with kWindow, all lights static and no transparent geom (else ignored).
   bool static_layer = true;
+  // Level of detail (render/lod.hpp): planes as one cell where that cannot change the lighting,
+  // fixed cameras with the coarsest tessellation their error bound allows. Per-camera
+  // tessellation needs kWindow (every level draws into the one window buffer); with kOffscreen
+  // only the planes are simplified (tested: an offscreen level would draw into its own FBO).
+  LodConfig lod;
 };
 
 // Seconds spent per stage, summed over draw() calls. scene/render/finish are summed over contexts
@@ -69,6 +75,8 @@ class Atlas {
   int grid_rows() const { return rows_; }
   // Whether camera index c (0..C-1) draws over the cached static layer.
   bool uses_static_layer(int c) const { return use_static_ && cam_static_[c]; }
+  // The tessellation camera index c (0..C-1) is drawn with.
+  Quality camera_quality(int c) const { return cam_quality_[size_t(c)]; }
 
   const AtlasTimes& times() const { return times_; }
   void reset_times() { times_ = {}; }
@@ -91,6 +99,9 @@ class Atlas {
   ModelPtr model_;
   std::vector<char> static_body_;  // (nbody) body never moves
   std::vector<char> cam_static_;   // (C) camera c may use the static layer
+  LodModels lod_;                  // the mjrContext levels' models
+  std::vector<int> cam_level_;     // (C) level of camera c in every worker's GlContext
+  std::vector<Quality> cam_quality_;  // (C)
   bool use_static_ = false;
   std::vector<uint8_t> obs_;  // (N, C, 3, H, W)
   std::vector<std::unique_ptr<Worker>> workers_;

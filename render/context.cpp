@@ -47,7 +47,8 @@ void apply_scene_flags(mjvScene* scene) {
   scene->flags[mjRND_SKYBOX] = 0;
 }
 
-GlContext::GlContext(const mjModel* model, int width, int height, Target target)
+GlContext::GlContext(const mjModel* model, int width, int height, Target target,
+                     const std::vector<const mjModel*>& levels)
     : width_(width), height_(height), target_(target), window_(size_t(width) * height * 4) {
   std::lock_guard lock(g_create_mutex);
   if (!g_context_made.load()) {
@@ -70,9 +71,30 @@ GlContext::GlContext(const mjModel* model, int width, int height, Target target)
     OSMesaDestroyContext(ctx);
     throw Error("render: MuJoCo could not select the requested framebuffer");
   }
+  extra_.resize(levels.size());
+  for (size_t k = 0; k < levels.size(); ++k) {
+    mjr_defaultContext(&extra_[k]);
+    mjr_makeContext(levels[k], &extra_[k], mjFONTSCALE_50);
+  }
+  // Making a context may bind its own buffers: select level 0's again.
+  if (!levels.empty()) mjr_setBuffer(target == Target::kWindow ? mjFB_WINDOW : mjFB_OFFSCREEN, &mjr_);
+}
+
+void GlContext::make_current() {
+  auto* ctx = static_cast<OSMesaContext>(osmesa_);
+  if (OSMesaGetCurrentContext() == ctx) return;
+  if (!OSMesaMakeCurrent(ctx, window_.data(), GL_UNSIGNED_BYTE, width_, height_)) {
+    throw Error("render: OSMesaMakeCurrent failed");
+  }
+}
+
+void GlContext::select(int level) {
+  mjrContext* con = level == 0 ? &mjr_ : &extra_.at(size_t(level - 1));
+  mjr_setBuffer(target_ == Target::kWindow ? mjFB_WINDOW : mjFB_OFFSCREEN, con);
 }
 
 GlContext::~GlContext() {
+  for (mjrContext& c : extra_) mjr_freeContext(&c);
   mjr_freeContext(&mjr_);
   OSMesaDestroyContext(static_cast<OSMesaContext>(osmesa_));
 }

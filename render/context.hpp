@@ -39,14 +39,25 @@ void apply_scene_flags(mjvScene* scene);
 
 // An OSMesa context current on the thread that made it, with a window buffer of width x height
 // (RGBA, bottom row first) and a MuJoCo render context for `model`. Use it only on that thread.
+// With `levels`, one more MuJoCo render context per model given (the same scene at another
+// vis.quality: render/lod.hpp), all in the same OpenGL context; mjr(k) is level k, mjr(0) the
+// first. Only mjr(0) selects its framebuffer (mjr_setBuffer); the others draw into whatever is bound.
 class GlContext {
  public:
-  GlContext(const mjModel* model, int width, int height, Target target);
+  GlContext(const mjModel* model, int width, int height, Target target,
+            const std::vector<const mjModel*>& levels = {});
   ~GlContext();
   GlContext(const GlContext&) = delete;
   GlContext& operator=(const GlContext&) = delete;
 
-  const mjrContext* mjr() const { return &mjr_; }
+  const mjrContext* mjr(int level = 0) const { return level == 0 ? &mjr_ : &extra_[size_t(level - 1)]; }
+  int levels() const { return 1 + int(extra_.size()); }
+  // Makes this context current on the calling thread if another one is (several renderers on
+  // one thread); a no-op when it already is.
+  void make_current();
+  // Binds level k's own framebuffer of this context's target (e.g. its offscreen FBO), to draw
+  // and read back with mjr(k).
+  void select(int level);
   int width() const { return width_; }
   int height() const { return height_; }
   Target target() const { return target_; }
@@ -59,6 +70,7 @@ class GlContext {
   std::vector<uint8_t> window_;  // (height, width, 4)
   void* osmesa_ = nullptr;       // OSMesaContext
   mjrContext mjr_;
+  std::vector<mjrContext> extra_;  // levels 1.. (never resized after construction)
 };
 
 }  // namespace hands::render

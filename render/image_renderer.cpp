@@ -7,13 +7,15 @@ namespace {
 constexpr int kMaxGeoms = 2000;
 }  // namespace
 
-ImageRenderer::ImageRenderer(const mjModel* model, int width, int height, bool cull)
+ImageRenderer::ImageRenderer(const mjModel* model, int width, int height, bool cull, LodConfig lod)
     : width_(width),
       height_(height),
       cull_(cull),
       model_(copy_render_model(model, width, height)),
       rgb_(size_t(width) * height * 3) {
-  gl_ = std::make_unique<GlContext>(model_.get(), 1, 1, Target::kOffscreen);
+  if (lod.enabled && lod.flat_planes && planes_may_be_flat(model_.get())) flatten_planes(model_.get());
+  lod_ = LodModels(model_.get(), width, height, lod);
+  gl_ = std::make_unique<GlContext>(model_.get(), 1, 1, Target::kOffscreen, lod_.levels());
   mjv_defaultScene(&scene_);
   mjv_makeScene(model_.get(), &scene_, kMaxGeoms);
   visible_.resize(kMaxGeoms);
@@ -25,18 +27,22 @@ ImageRenderer::ImageRenderer(const mjModel* model, int width, int height, bool c
 ImageRenderer::~ImageRenderer() { mjv_freeScene(&scene_); }
 
 void ImageRenderer::render(uint8_t* out, mjData* data, int camera) {
+  gl_->make_current();
   mjvCamera cam;
   mjv_defaultCamera(&cam);
   cam.type = mjCAMERA_FIXED;
   cam.fixedcamid = camera;
   mjv_updateScene(model_.get(), data, &option_, &perturb_, &cam, mjCAT_ALL, &scene_);
   const mjrRect viewport{0, 0, width_, height_};
+  const int level = lod_.level_of.at(size_t(camera));
+  const mjrContext* con = gl_->mjr(level);
+  if (gl_->levels() > 1) gl_->select(level);  // each level reads back its own offscreen buffer
   if (cull_) {
-    render_culled(viewport, &scene_, gl_->mjr(), model_.get(), visible_.data());
+    render_culled(viewport, &scene_, con, model_.get(), visible_.data());
   } else {
-    mjr_render(viewport, &scene_, gl_->mjr());
+    mjr_render(viewport, &scene_, con);
   }
-  mjr_readPixels(rgb_.data(), nullptr, viewport, gl_->mjr());
+  mjr_readPixels(rgb_.data(), nullptr, viewport, con);
 
   // (H, W, 3) bottom row first -> (3, H, W) top row first.
   const size_t plane = size_t(width_) * height_;

@@ -9,14 +9,17 @@
 #include <mujoco/mujoco.h>
 
 #include "render/context.hpp"
+#include "render/lod.hpp"
 
 namespace hands::render {
 
 class ImageRenderer {
  public:
-  // Makes its GL context current on the calling thread; call render() on that thread only.
+  // Makes its GL context current on the calling thread; call render() on that thread only (it
+  // makes the context current again if another renderer's is).
   // cull: drop off-screen geoms first (render/cull.hpp); off is what per-env renderers do today.
-  ImageRenderer(const mjModel* model, int width, int height, bool cull = false);
+  // lod: the same level of detail per camera as the atlas's (render/lod.hpp).
+  ImageRenderer(const mjModel* model, int width, int height, bool cull = false, LodConfig lod = {});
   ~ImageRenderer();
   ImageRenderer(const ImageRenderer&) = delete;
   ImageRenderer& operator=(const ImageRenderer&) = delete;
@@ -29,6 +32,7 @@ class ImageRenderer {
   int height_;
   bool cull_;
   ModelPtr model_;
+  LodModels lod_;
   std::unique_ptr<GlContext> gl_;
   mjvScene scene_;
   mjvOption option_;

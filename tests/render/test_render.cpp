@@ -122,11 +122,16 @@ TEST(Atlas, DeterministicAcrossRunsContextsAndTargets) {
   unshared.share_scene = false;
   EXPECT_EQ(count_diff(draw_once(world, unshared), ref), 0) << "share_scene off";
   // The FBO is a different render target for llvmpipe; its pixels may differ by one level in a
-  // few values (same rounding as in TileMatchesCameraRenderedAlone), never more.
+  // few values (same rounding as in TileMatchesCameraRenderedAlone), never more. It keeps one
+  // tessellation level (render/lod.hpp), so it is compared with a window atlas drawn alike.
   AtlasConfig fbo = base;
   fbo.target = Target::kOffscreen;
+  fbo.lod.tessellation = false;
+  AtlasConfig window_one_level = base;
+  window_one_level.lod.tessellation = false;
+  const std::vector<uint8_t> one_level = draw_once(world, window_one_level);
   const std::vector<uint8_t> fbo_ref = draw_once(world, fbo);
-  const Diff d = diff(fbo_ref.data(), ref.data(), ref.size());
+  const Diff d = diff(fbo_ref.data(), one_level.data(), ref.size());
   EXPECT_LE(d.max_abs, 1);
   EXPECT_LE(d.count, int(ref.size() / 100));
   fbo.contexts = 2;
