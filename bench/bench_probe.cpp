@@ -40,6 +40,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <ctime>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -501,6 +502,15 @@ std::map<std::string, std::vector<double>>& us_per_view() {
   static std::map<std::string, std::vector<double>> r;
   return r;
 }
+std::map<std::string, std::vector<double>>& cpu_us_per_view() {
+  static std::map<std::string, std::vector<double>> r;
+  return r;
+}
+double process_cpu_seconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return double(ts.tv_sec) + 1e-9 * double(ts.tv_nsec);
+}
 double median(std::vector<double> v) {
   std::sort(v.begin(), v.end());
   const size_t n = v.size();
@@ -546,6 +556,7 @@ void run_probe(benchmark::State& state, Path path, int tris, int geoms, int cont
   step();  // warm-up: llvmpipe compiles its shaders on first use
   step();
   double seconds = 0;
+  const double cpu0 = process_cpu_seconds();
   for (auto _ : state) {
     hands::Stopwatch sw;
     step();
@@ -556,7 +567,12 @@ void run_probe(benchmark::State& state, Path path, int tris, int geoms, int cont
   const double views = double(kTiles) * double(state.iterations());
   const double us = 1e6 * seconds / views;
   us_per_view()[name].push_back(us);
+  // CPU time of every thread per view: what a view costs the machine whatever the load (on a
+  // shared machine the wall time also holds the time other processes had the cores).
+  const double cpu_us = 1e6 * (process_cpu_seconds() - cpu0) / views;
+  cpu_us_per_view()[name].push_back(cpu_us);
   state.counters["us_per_view"] = us;
+  state.counters["cpu_us_per_view"] = cpu_us;
   state.counters["views_per_s"] = views / seconds;
   state.counters["tris_per_view"] = real_tris;
   threads.clear();
@@ -621,8 +637,8 @@ void count_real_scene() {
 void print_summary() {
   std::fprintf(stderr, "\nmedian us per 84x84 view (64 tiles per step):\n");
   for (const auto& [name, v] : us_per_view()) {
-    std::fprintf(stderr, "  %-40s %9.1f us/view  %8.0f views/s  (%zu runs)\n", name.c_str(), median(v),
-                 1e6 / median(v), v.size());
+    std::fprintf(stderr, "  %-40s %9.1f us/view  %8.0f views/s  %9.1f CPU us/view  (%zu runs)\n", name.c_str(),
+                 median(v), 1e6 / median(v), median(cpu_us_per_view()[name]), v.size());
   }
 }
 
