@@ -27,6 +27,7 @@
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
+#include <ctime>
 #include <filesystem>
 #include <map>
 #include <memory>
@@ -120,7 +121,15 @@ bool read_all(int fd, void* p, size_t n) {
   return true;
 }
 
-// The child: build the renderer, then serve steps until told to quit.
+// CPU seconds of every thread of this process (a child: its renderer's threads and TBB's).
+double process_cpu_seconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return double(ts.tv_sec) + 1e-9 * double(ts.tv_nsec);
+}
+
+// The child: build the renderer, then serve steps until told to quit. Per step it answers with
+// the wall seconds and the CPU seconds the step took.
 [[noreturn]] void child_main(const Case& cs, int in, int out) {
   int status = 0;
   try {
@@ -159,10 +168,11 @@ bool read_all(int fd, void* p, size_t n) {
     char cmd;
     while (read_all(in, &cmd, 1) && cmd != kQuit) {
       if (cmd == kStep) {
+        const double c0 = process_cpu_seconds();
         hands::Stopwatch sw;
         step();
-        const double s = sw.seconds();
-        write_all(out, &s, sizeof(s));
+        const double s[2] = {sw.seconds(), process_cpu_seconds() - c0};
+        write_all(out, s, sizeof(s));
       } else if (cmd == kResetTimes) {
         if (atlas) atlas->reset_times();
       } else if (cmd == kTimes) {
@@ -210,10 +220,12 @@ class Child {
   double step() {
     const char s = kStep;
     write_all(to_, &s, 1);
-    double t = 0;
-    if (!read_all(from_, &t, sizeof(t))) throw std::runtime_error("child died");
-    return t;
+    double t[2] = {0, 0};
+    if (!read_all(from_, t, sizeof(t))) throw std::runtime_error("child died");
+    cpu_ += t[1];
+    return t[0];
   }
+  double cpu_seconds() const { return cpu_; }  // summed over step()
   void reset_times() {
     const char r = kResetTimes;
     write_all(to_, &r, 1);
@@ -228,6 +240,7 @@ class Child {
 
  private:
   pid_t pid_ = -1;
+  double cpu_ = 0;
   int to_ = -1;
   int from_ = -1;
   bool ready_ = false;
@@ -235,6 +248,11 @@ class Child {
 
 // images/s of every repetition, by case name, for the ratio summary.
 std::map<std::string, std::vector<double>>& rates() {
+  static std::map<std::string, std::vector<double>> r;
+  return r;
+}
+
+std::map<std::string, std::vector<double>>& cpu_us() {
   static std::map<std::string, std::vector<double>> r;
   return r;
 }
@@ -262,6 +280,10 @@ void run_case(benchmark::State& state, const Case& cs, const std::string& name) 
   const double rate = images / seconds;
   rates()[name].push_back(rate);
   state.counters["images_per_s"] = rate;
+  // CPU time per image whatever the load: on a shared machine wall time also holds other
+  // processes' turns on the cores.
+  state.counters["cpu_us_per_image"] = 1e6 * child.cpu_seconds() / images;
+  cpu_us()[name].push_back(1e6 * child.cpu_seconds() / images);
   state.counters["lp_threads"] = cs.lp_threads;
   if (cs.atlas) {
     const AtlasTimes t = child.times();
@@ -298,6 +320,9 @@ void run_pair(benchmark::State& state, const Case& base, const Case& atlas, cons
   state.counters["atlas_images_per_s"] = images / ta;
   state.counters["baseline_images_per_s"] = images / tb;
   state.counters["ratio"] = tb / ta;
+  state.counters["baseline_cpu_us_per_image"] = 1e6 * b.cpu_seconds() / images;
+  state.counters["atlas_cpu_us_per_image"] = 1e6 * a.cpu_seconds() / images;
+  rates()["pair_cpu_ratio " + name].push_back(b.cpu_seconds() / a.cpu_seconds());
   const AtlasTimes t = a.times();
   const double per = 1e6 / double(std::max<int64_t>(t.draws, 1));
   state.counters["scene_us"] = t.scene * per;
@@ -323,11 +348,13 @@ void print_summary() {
               best == 0 ? "not run" : best_name.c_str(), best);
   for (const auto& [name, v] : rates()) {
     if (name.rfind("pair_ratio ", 0) == 0) {
-      std::fprintf(stderr, "  %-48s paired ratio x%.2f  (%zu runs)\n", name.c_str() + 11, median(v), v.size());
+      std::fprintf(stderr, "  %-48s paired ratio x%.2f, CPU-time ratio x%.2f  (%zu runs)\n", name.c_str() + 11,
+                   median(v), median(rates()["pair_cpu_ratio " + name.substr(11)]), v.size());
       continue;
     }
-    std::fprintf(stderr, "  %-48s %8.0f images/s  x%.2f  (%zu runs)\n", name.c_str(), median(v),
-                best > 0 ? median(v) / best : 0.0, v.size());
+    if (name.rfind("pair_cpu_ratio ", 0) == 0) continue;
+    std::fprintf(stderr, "  %-48s %8.0f images/s  x%.2f  %7.0f CPU us/image  (%zu runs)\n", name.c_str(), median(v),
+                best > 0 ? median(v) / best : 0.0, median(cpu_us()[name]), v.size());
   }
 }
 

@@ -192,6 +192,20 @@ TEST(Lod, ImagesCloseToFullDetailPerTaskAndCamera) {
       std::printf("  atlas vs baseline, same LOD: %d of %zu values differ (max %d)\n", differ, b.size(), max_abs);
       EXPECT_LE(differ, int(b.size() / 500)) << task << " " << cname;
       EXPECT_GE(psnr(atlas.obs(), b.data(), b.size()), 40.0) << task << " " << cname;
+
+      // The default atlas (flat planes, static layer composited by depth) against the atlas at
+      // full detail: what training sees with and without level of detail.
+      AtlasConfig fc;
+      fc.lod.enabled = false;
+      Atlas atlas_full(m, n, {cam}, fc), atlas_default(m, n, {cam});
+      atlas_full.draw(batch->data());
+      atlas_default.draw(batch->data());
+      int changed = 0;
+      for (size_t i = 0; i < b.size(); ++i) changed += atlas_full.obs()[i] != atlas_default.obs()[i];
+      // Measured: identical but for one edge pixel (3 values) of button-press's wrist view.
+      std::printf("  default atlas vs full detail: %d values differ\n", changed);
+      EXPECT_LE(changed, int(b.size() / 2000)) << task << " " << cname;
+      EXPECT_GE(psnr(atlas_full.obs(), atlas_default.obs(), b.size()), 45.0) << task << " " << cname;
     }
   }
 }
