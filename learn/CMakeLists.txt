@@ -13,6 +13,10 @@ add_library(hands_learn
   kernels/elementwise.cpp
   kernels/optim.cpp
   kernels/augment.cpp
+  kernels/resnet_kernels.cpp
+  kernels/resnet_reference.cpp
+  kernels/resnet_avx2.cpp
+  kernels/resnet_avx512.cpp
   nn/params.cpp
   nn/layers.cpp
   replay/replay.cpp
@@ -31,3 +35,7 @@ set_source_files_properties(kernels/avx512bf16.cpp PROPERTIES
 # allows it.
 set_source_files_properties(kernels/amx.cpp PROPERTIES
   COMPILE_OPTIONS "-mavx512f;-mavx512vl;-mavx512bw;-mavx512dq;-mavx512bf16;-mavx2;-mfma;-mamx-tile;-mamx-bf16")
+# The ResNet kernels (issue 16): the same flags as avx2.cpp / avx512.cpp.
+set_source_files_properties(kernels/resnet_avx2.cpp PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma")
+set_source_files_properties(kernels/resnet_avx512.cpp PROPERTIES
+  COMPILE_OPTIONS "-mavx512f;-mavx512vl;-mavx512bw;-mavx512dq;-mavx2;-mfma")

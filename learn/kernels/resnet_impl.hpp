@@ -1,0 +1,327 @@
+// The ResNet microkernels (resnet_table.hpp) written once over a vector-traits type T (the
+// avx512_traits.hpp Avx512, or resnet_avx2.cpp's traits) and instantiated by each ISA
+// translation unit with its own flags. Everything is in an anonymous namespace (see
+// simd_impl.hpp for why).
+//
+// Convolution as an implicit GEMM over the padded channels-last input: a register tile is P
+// output pixels (anywhere in the batch: pixel q's window starts at offs[q], so 3 x 3 maps of
+// the last stage still fill whole tiles) x NV vectors of output channels; the reduction runs
+// over the K rows of the window, each a contiguous run of K Cin floats in both the input and
+// the weight (K, K Cin, Cout).
+#pragma once
+#include <cstddef>
+#include <cstdint>
+
+#include "learn/kernels/resnet_table.hpp"
+
+namespace hands::kernels {
+namespace {
+
+template <class T>
+struct ResTile {
+  static constexpr int NV = T::L == 16 ? 4 : 2;  // vectors of channels per tile
+  static constexpr int P = 6;                    // pixels (forward, input gradient)
+  static constexpr int C = 6;                    // weight rows (weight gradient)
+  static constexpr int CB = NV * T::L;           // channels per tile
+};
+
+// ---- forward ------------------------------------------------------------------------------
+
+template <class T, int P, bool Full>
+inline void res_fwd_tile(float* out, const float* inp, const int64_t* offs, const float* w,
+                         const ConvDims& d, int co0, const typename T::M* m) {
+  using V = typename T::V;
+  constexpr int NV = ResTile<T>::NV, L = T::L;
+  const size_t cout = static_cast<size_t>(d.cout);
+  const int run = d.k * d.cin;
+  const size_t rs = static_cast<size_t>(d.iwp) * d.cin;
+  V acc[P][NV];
+#pragma GCC unroll 8
+  for (int p = 0; p < P; ++p) {
+#pragma GCC unroll 4
+    for (int v = 0; v < NV; ++v) acc[p][v] = T::zero();
+  }
+  const float* x[P];
+#pragma GCC unroll 8
+  for (int p = 0; p < P; ++p) x[p] = inp + offs[p];
+  for (int ky = 0; ky < d.k; ++ky) {
+    const float* wk = w + static_cast<size_t>(ky) * run * cout + co0;
+    const size_t xo = ky * rs;
+    for (int j = 0; j < run; ++j) {
+      V wv[NV];
+#pragma GCC unroll 4
+      for (int v = 0; v < NV; ++v) wv[v] = T::template ld<Full>(wk + v * L, m[v]);
+#pragma GCC unroll 8
+      for (int p = 0; p < P; ++p) {
+        const V xv = T::bcast(x[p] + xo + j);
+#pragma GCC unroll 4
+        for (int v = 0; v < NV; ++v) acc[p][v] = T::fma(xv, wv[v], acc[p][v]);
+      }
+      wk += cout;
+    }
+  }
+#pragma GCC unroll 8
+  for (int p = 0; p < P; ++p) {
+#pragma GCC unroll 4
+    for (int v = 0; v < NV; ++v) T::template st<Full>(out + p * cout + co0 + v * L, acc[p][v], m[v]);
+  }
+}
+
+template <class T, int P>
+inline void res_fwd_pick(int p, bool full, float* out, const float* inp, const int64_t* offs,
+                         const float* w, const ConvDims& d, int co0, const typename T::M* m) {
+  if (p == P) {
+    if (full) {
+      res_fwd_tile<T, P, true>(out, inp, offs, w, d, co0, m);
+    } else {
+      res_fwd_tile<T, P, false>(out, inp, offs, w, d, co0, m);
+    }
+  } else if constexpr (P > 1) {
+    res_fwd_pick<T, P - 1>(p, full, out, inp, offs, w, d, co0, m);
+  }
+}
+
+template <class T>
+void res_conv_fwd_impl(float* out, const float* inp, const int64_t* offs, const float* w,
+                       const ConvDims& d, int64_t q0, int64_t q1, int co0, int co1) {
+  constexpr int NV = ResTile<T>::NV, L = T::L, P = ResTile<T>::P, CB = ResTile<T>::CB;
+  const size_t cout = static_cast<size_t>(d.cout);
+  // Channel blocks outer: one block's weights (K K Cin x CB floats) stay in L2 over the pixels.
+  for (int c = co0; c < co1; c += CB) {
+    const int left = co1 - c;
+    typename T::M m[NV];
+    for (int v = 0; v < NV; ++v) m[v] = T::mask(left - v * L);
+    for (int64_t q = q0; q < q1; q += P) {
+      const int n = static_cast<int>(q1 - q < P ? q1 - q : P);
+      res_fwd_pick<T, P>(n, left >= CB, out + static_cast<size_t>(q) * cout, inp, offs + q, w, d,
+                         c, m);
+    }
+  }
+}
+
+// ---- input gradient (scatter) -------------------------------------------------------------
+
+template <class T, int P, bool Full>
+inline void res_bwdi_tile(float* dinp, const float* dout, const int64_t* offs, const float* wt,
+                          const ConvDims& d, int ci0, const typename T::M* m) {
+  using V = typename T::V;
+  constexpr int NV = ResTile<T>::NV, L = T::L;
+  const size_t cin = static_cast<size_t>(d.cin), cout = static_cast<size_t>(d.cout);
+  for (int ky = 0; ky < d.k; ++ky) {
+    for (int kx = 0; kx < d.k; ++kx) {
+      V acc[P][NV];
+#pragma GCC unroll 8
+      for (int p = 0; p < P; ++p) {
+#pragma GCC unroll 4
+        for (int v = 0; v < NV; ++v) acc[p][v] = T::zero();
+      }
+      const float* wk = wt + static_cast<size_t>(ky * d.k + kx) * cout * cin + ci0;
+      for (size_t co = 0; co < cout; ++co) {
+        V wv[NV];
+#pragma GCC unroll 4
+        for (int v = 0; v < NV; ++v) wv[v] = T::template ld<Full>(wk + v * L, m[v]);
+#pragma GCC unroll 8
+        for (int p = 0; p < P; ++p) {
+          const V g = T::bcast(dout + p * cout + co);
+#pragma GCC unroll 4
+          for (int v = 0; v < NV; ++v) acc[p][v] = T::fma(g, wv[v], acc[p][v]);
+        }
+        wk += cin;
+      }
+      const size_t tap = (static_cast<size_t>(ky) * d.iwp + kx) * cin + ci0;
+#pragma GCC unroll 8
+      for (int p = 0; p < P; ++p) {
+        float* dst = dinp + offs[p] + tap;
+#pragma GCC unroll 4
+        for (int v = 0; v < NV; ++v) {
+          const V old = T::template ld<Full>(dst + v * L, m[v]);
+          T::template st<Full>(dst + v * L, T::add(old, acc[p][v]), m[v]);
+        }
+      }
+    }
+  }
+}
+
+template <class T, int P>
+inline void res_bwdi_pick(int p, bool full, float* dinp, const float* dout, const int64_t* offs,
+                          const float* wt, const ConvDims& d, int ci0, const typename T::M* m) {
+  if (p == P) {
+    if (full) {
+      res_bwdi_tile<T, P, true>(dinp, dout, offs, wt, d, ci0, m);
+    } else {
+      res_bwdi_tile<T, P, false>(dinp, dout, offs, wt, d, ci0, m);
+    }
+  } else if constexpr (P > 1) {
+    res_bwdi_pick<T, P - 1>(p, full, dinp, dout, offs, wt, d, ci0, m);
+  }
+}
+
+template <class T>
+void res_conv_bwd_input_impl(float* dinp, const float* dout, const int64_t* offs,
+                             const float* wt, const ConvDims& d, int64_t q0, int64_t q1, int ci0,
+                             int ci1) {
+  constexpr int NV = ResTile<T>::NV, L = T::L, P = ResTile<T>::P, CB = ResTile<T>::CB;
+  const size_t cout = static_cast<size_t>(d.cout);
+  for (int c = ci0; c < ci1; c += CB) {
+    const int left = ci1 - c;
+    typename T::M m[NV];
+    for (int v = 0; v < NV; ++v) m[v] = T::mask(left - v * L);
+    for (int64_t q = q0; q < q1; q += P) {
+      const int n = static_cast<int>(q1 - q < P ? q1 - q : P);
+      res_bwdi_pick<T, P>(n, left >= CB, dinp, dout + static_cast<size_t>(q) * cout, offs + q,
+                          wt, d, c, m);
+    }
+  }
+}
+
+// ---- weight gradient ----------------------------------------------------------------------
+
+// dw: row (ky, j0) of the (K, K Cin, Cout) view + co0; x = inp + ky row offset + j0.
+template <class T, int C, bool Full>
+inline void res_wgrad_tile(float* dw, const float* x, const int64_t* offs, const float* dout,
+                           const ConvDims& d, int64_t q0, int64_t q1, int co0,
+                           const typename T::M* m) {
+  using V = typename T::V;
+  constexpr int NV = ResTile<T>::NV, L = T::L;
+  const size_t cout = static_cast<size_t>(d.cout);
+  V acc[C][NV];
+#pragma GCC unroll 8
+  for (int c = 0; c < C; ++c) {
+#pragma GCC unroll 4
+    for (int v = 0; v < NV; ++v) acc[c][v] = T::template ld<Full>(dw + c * cout + v * L, m[v]);
+  }
+  const float* g = dout + static_cast<size_t>(q0) * cout + co0;
+  for (int64_t q = q0; q < q1; ++q) {
+    V gv[NV];
+#pragma GCC unroll 4
+    for (int v = 0; v < NV; ++v) gv[v] = T::template ld<Full>(g + v * L, m[v]);
+    const float* xq = x + offs[q];
+#pragma GCC unroll 8
+    for (int c = 0; c < C; ++c) {
+      const V xv = T::bcast(xq + c);
+#pragma GCC unroll 4
+      for (int v = 0; v < NV; ++v) acc[c][v] = T::fma(xv, gv[v], acc[c][v]);
+    }
+    g += cout;
+  }
+#pragma GCC unroll 8
+  for (int c = 0; c < C; ++c) {
+#pragma GCC unroll 4
+    for (int v = 0; v < NV; ++v) T::template st<Full>(dw + c * cout + v * L, acc[c][v], m[v]);
+  }
+}
+
+template <class T, int C>
+inline void res_wgrad_pick(int c, bool full, float* dw, const float* x, const int64_t* offs,
+                           const float* dout, const ConvDims& d, int64_t q0, int64_t q1, int co0,
+                           const typename T::M* m) {
+  if (c == C) {
+    if (full) {
+      res_wgrad_tile<T, C, true>(dw, x, offs, dout, d, q0, q1, co0, m);
+    } else {
+      res_wgrad_tile<T, C, false>(dw, x, offs, dout, d, q0, q1, co0, m);
+    }
+  } else if constexpr (C > 1) {
+    res_wgrad_pick<T, C - 1>(c, full, dw, x, offs, dout, d, q0, q1, co0, m);
+  }
+}
+
+// Pixels per pass: one pass's dout block (kWgradPass x CB floats) and input lines stay in L1/L2
+// while every weight row of the tile reuses them.
+inline constexpr int64_t kWgradPass = 256;
+
+template <class T>
+void res_conv_wgrad_impl(float* dw, const float* inp, const int64_t* offs, const float* dout,
+                         const ConvDims& d, int64_t q0, int64_t q1, int co0, int co1) {
+  constexpr int NV = ResTile<T>::NV, L = T::L, C = ResTile<T>::C, CB = ResTile<T>::CB;
+  const size_t cout = static_cast<size_t>(d.cout);
+  const int run = d.k * d.cin;
+  const size_t rs = static_cast<size_t>(d.iwp) * d.cin;
+  for (int64_t p0 = q0; p0 < q1; p0 += kWgradPass) {
+    const int64_t p1 = q1 - p0 < kWgradPass ? q1 : p0 + kWgradPass;
+    for (int c = co0; c < co1; c += CB) {
+      const int left = co1 - c;
+      typename T::M m[NV];
+      for (int v = 0; v < NV; ++v) m[v] = T::mask(left - v * L);
+      for (int ky = 0; ky < d.k; ++ky) {
+        for (int j = 0; j < run; j += C) {
+          const int n = run - j < C ? run - j : C;
+          res_wgrad_pick<T, C>(n, left >= CB, dw + (static_cast<size_t>(ky) * run + j) * cout + c,
+                               inp + ky * rs + j, offs, dout, d, p0, p1, c, m);
+        }
+      }
+    }
+  }
+}
+
+// ---- BatchNorm (memory-bound loops over channels; the compiler vectorises them) ----------
+
+void res_bn_sums_impl(double* sum, double* ssd, const float* x, const float* mean, int64_t r0,
+                      int64_t r1, int c) {
+  for (int64_t r = r0; r < r1; ++r) {
+    const float* xr = x + static_cast<size_t>(r) * c;
+    if (sum) {
+      for (int i = 0; i < c; ++i) sum[i] += xr[i];
+    }
+    if (ssd) {
+      for (int i = 0; i < c; ++i) {
+        const double e = static_cast<double>(xr[i]) - mean[i];
+        ssd[i] += e * e;
+      }
+    }
+  }
+}
+
+void res_bn_apply_impl(float* y, const float* x, const float* scale, const float* shift,
+                       const float* res, bool relu, int64_t r0, int64_t r1, int c) {
+  for (int64_t r = r0; r < r1; ++r) {
+    const size_t o = static_cast<size_t>(r) * c;
+    for (int i = 0; i < c; ++i) {
+      float v = x[o + i] * scale[i] + shift[i];
+      if (res) v += res[o + i];
+      if (relu) v = v > 0.0f ? v : 0.0f;
+      y[o + i] = v;
+    }
+  }
+}
+
+void res_bn_bwd_sums_impl(double* sdz, double* sdzx, float* dres, const float* dy,
+                          const float* y, const float* x, const float* mean, bool relu,
+                          int64_t r0, int64_t r1, int c) {
+  for (int64_t r = r0; r < r1; ++r) {
+    const size_t o = static_cast<size_t>(r) * c;
+    for (int i = 0; i < c; ++i) {
+      const float dz = relu && !(y[o + i] > 0.0f) ? 0.0f : dy[o + i];
+      if (dres) dres[o + i] = dz;
+      sdz[i] += dz;
+      sdzx[i] += static_cast<double>(dz) * (static_cast<double>(x[o + i]) - mean[i]);
+    }
+  }
+}
+
+void res_bn_bwd_apply_impl(float* dx, const float* dy, const float* y, const float* x,
+                           const float* mean, const float* a, const float* b, const float* c0,
+                           bool relu, int64_t r0, int64_t r1, int c) {
+  for (int64_t r = r0; r < r1; ++r) {
+    const size_t o = static_cast<size_t>(r) * c;
+    for (int i = 0; i < c; ++i) {
+      const float dz = relu && !(y[o + i] > 0.0f) ? 0.0f : dy[o + i];
+      dx[o + i] = a[i] * dz + b[i] * (x[o + i] - mean[i]) + c0[i];
+    }
+  }
+}
+
+template <class T>
+void fill_res_simd(ResTable& t, Isa isa) {
+  t.isa = isa;
+  t.conv_fwd = res_conv_fwd_impl<T>;
+  t.conv_bwd_input = res_conv_bwd_input_impl<T>;
+  t.conv_wgrad = res_conv_wgrad_impl<T>;
+  t.bn_sums = res_bn_sums_impl;
+  t.bn_apply = res_bn_apply_impl;
+  t.bn_bwd_sums = res_bn_bwd_sums_impl;
+  t.bn_bwd_apply = res_bn_bwd_apply_impl;
+}
+
+}  // namespace
+}  // namespace hands::kernels

@@ -1,0 +1,418 @@
+// Threaded drivers of the ResNet kernels (resnet_kernels.hpp): padding, pixel offsets, the task
+// partition (a function of the shapes only) and the fixed-order reductions.
+#include "learn/kernels/resnet_kernels.hpp"
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <string>
+
+#include "core/error.hpp"
+#include "learn/kernels/driver_util.hpp"
+
+namespace hands::kernels {
+namespace {
+
+constexpr int64_t kPixelBlock = 384;  // output pixels per forward task
+constexpr int kChanBlock = 64;        // channels per task (forward, input gradient, wgrad)
+constexpr int64_t kWgradPixels = 1024;  // at least this many pixels per weight-gradient partial
+constexpr int kWgradMinChunks = 8;      // ... unless the batch then gives fewer partials
+constexpr int64_t kBnRows = 1024;       // rows per BatchNorm partial
+
+struct ResTables {
+  ResTable ref{}, avx2{}, avx512{};
+  ResTables() {
+    fill_res_reference(ref);
+    fill_res_avx2(avx2);
+    fill_res_avx512(avx512);
+  }
+};
+
+size_t sz(int64_t x) { return static_cast<size_t>(x); }
+
+void check(const ConvDims& d, int batch, const char* what) {
+  if (batch < 1) throw Error(std::string(what) + ": batch must be >= 1");
+  const ConvDims e = make_conv_dims(d.ih, d.iw, d.cin, d.cout, d.k, d.stride, d.pad);
+  if (e.oh != d.oh || e.ow != d.ow || e.ihp != d.ihp || e.iwp != d.iwp) {
+    throw Error(std::string(what) + ": inconsistent ConvDims (build them with make_conv_dims)");
+  }
+}
+
+// ws.offs[q] for every output pixel of the batch.
+void fill_offsets(ResConvWorkspace& ws, const ConvDims& d, int batch) {
+  const int64_t q_n = int64_t{batch} * d.oh * d.ow;
+  if (ws.offs.size() < sz(q_n)) ws.offs.resize(sz(q_n));
+  const int64_t img = int64_t{d.ihp} * d.iwp * d.cin;
+  int64_t q = 0;
+  for (int b = 0; b < batch; ++b) {
+    for (int oy = 0; oy < d.oh; ++oy) {
+      for (int ox = 0; ox < d.ow; ++ox) {
+        ws.offs[sz(q++)] = b * img + (int64_t{oy} * d.stride * d.iwp + int64_t{ox} * d.stride) * d.cin;
+      }
+    }
+  }
+}
+
+// ws.pad (B, IHP, IWP, Cin) = in zero-padded, as float(x) / div (IEEE division: the same floats
+// as the caller's x / 255).
+template <class S>
+void pad_input(ResConvWorkspace& ws, const S* in, const ConvDims& d, int batch, float div) {
+  const size_t img = sz(int64_t{d.ihp} * d.iwp * d.cin);
+  if (ws.pad.size() < img * sz(batch)) ws.pad.resize(img * sz(batch));
+  float* pad = ws.pad.data();
+  tbb::parallel_for(0, batch, [&](int b) {
+    float* dst = pad + sz(b) * img;
+    std::memset(dst, 0, img * sizeof(float));
+    const size_t row = sz(int64_t{d.iw} * d.cin);
+    for (int y = 0; y < d.ih; ++y) {
+      const S* s = in + (sz(b) * sz(d.ih) + sz(y)) * row;
+      float* t = dst + (sz(y + d.pad) * sz(d.iwp) + sz(d.pad)) * sz(d.cin);
+      for (size_t i = 0; i < row; ++i) t[i] = static_cast<float>(s[i]) / div;
+    }
+  });
+}
+
+void forward_padded(float* out, const float* w, const ConvDims& d, int batch,
+                    ResConvWorkspace& ws, const ResTable& t) {
+  fill_offsets(ws, d, batch);
+  const int64_t q_n = int64_t{batch} * d.oh * d.ow;
+  const int64_t nq = (q_n + kPixelBlock - 1) / kPixelBlock;
+  const int nc = (d.cout + kChanBlock - 1) / kChanBlock;
+  const float* pad = ws.pad.data();
+  const int64_t* offs = ws.offs.data();
+  tbb::parallel_for(int64_t{0}, nq * nc, [&](int64_t task) {
+    const int64_t qb = task / nc;
+    const int cb = static_cast<int>(task % nc);
+    const int64_t q0 = qb * kPixelBlock, q1 = std::min(q_n, q0 + kPixelBlock);
+    const int c0 = cb * kChanBlock, c1 = std::min(d.cout, c0 + kChanBlock);
+    t.conv_fwd(out, pad, offs, w, d, q0, q1, c0, c1);
+  });
+}
+
+void wgrad_padded(float* dw, const float* dout, const ConvDims& d, int batch,
+                  ResConvWorkspace& ws, const ResTable& t) {
+  fill_offsets(ws, d, batch);
+  const int chunk = conv_wgrad_chunk(d, batch);
+  const int nchunks = (batch + chunk - 1) / chunk;
+  const size_t wsize = sz(int64_t{d.k} * d.k * d.cin * d.cout);
+  if (ws.partials.size() < wsize * sz(nchunks)) ws.partials.resize(wsize * sz(nchunks));
+  float* parts = ws.partials.data();
+  const int nc = (d.cout + kChanBlock - 1) / kChanBlock;
+  const int64_t px = int64_t{d.oh} * d.ow;
+  const float* pad = ws.pad.data();
+  const int64_t* offs = ws.offs.data();
+  tbb::parallel_for(0, nchunks, [&](int c) {
+    std::memset(parts + sz(c) * wsize, 0, wsize * sizeof(float));
+  });
+  tbb::parallel_for(0, nchunks * nc, [&](int task) {
+    const int c = task / nc, cb = task % nc;
+    const int64_t q0 = int64_t{c} * chunk * px;
+    const int64_t q1 = std::min<int64_t>(batch, int64_t{c + 1} * chunk) * px;
+    const int c0 = cb * kChanBlock, c1 = std::min(d.cout, c0 + kChanBlock);
+    t.conv_wgrad(parts + sz(c) * wsize, pad, offs, dout, d, q0, q1, c0, c1);
+  });
+  // dw += partials in chunk order, split over elements.
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, wsize, 4096), [&](const tbb::blocked_range<size_t>& r) {
+    for (size_t i = r.begin(); i < r.end(); ++i) {
+      float s = parts[i];
+      for (int c = 1; c < nchunks; ++c) s += parts[sz(c) * wsize + i];
+      dw[i] += s;
+    }
+  });
+}
+
+}  // namespace
+
+ConvDims make_conv_dims(int ih, int iw, int cin, int cout, int k, int stride, int pad) {
+  if (k < 1 || stride < 1 || pad < 0) throw Error("conv: kernel and stride must be >= 1, pad >= 0");
+  if (pad >= k) throw Error("conv: pad must be smaller than the kernel");
+  if (cin < 1 || cout < 1) throw Error("conv: channel counts must be >= 1");
+  if (ih + 2 * pad < k || iw + 2 * pad < k) throw Error("conv: padded input smaller than the kernel");
+  ConvDims d{ih, iw, cin, cout, k, stride, pad, 0, 0, ih + 2 * pad, iw + 2 * pad};
+  d.oh = (d.ihp - k) / stride + 1;
+  d.ow = (d.iwp - k) / stride + 1;
+  return d;
+}
+
+const ResTable& res_table(const Table& k) {
+  static const ResTables t;
+  switch (k.isa) {
+    case Isa::reference:
+      return t.ref;
+    case Isa::avx2:
+      return t.avx2;
+    default:
+      return t.avx512;
+  }
+}
+
+int conv_wgrad_chunk(const ConvDims& d, int batch) {
+  const int64_t px = int64_t{d.oh} * d.ow;
+  const int64_t by_pixels = (kWgradPixels + px - 1) / px;
+  const int64_t by_count = (batch + kWgradMinChunks - 1) / kWgradMinChunks;
+  return static_cast<int>(std::max<int64_t>(1, std::min(by_pixels, by_count)));
+}
+
+void conv_forward(float* out, const float* in, const float* w, const ConvDims& d, int batch,
+                  ResConvWorkspace& ws, const Table& k) {
+  check(d, batch, "conv_forward");
+  pad_input(ws, in, d, batch, 1.0f);
+  forward_padded(out, w, d, batch, ws, res_table(k));
+}
+
+void conv_forward_u8(float* out, const uint8_t* in, const float* w, const ConvDims& d, int batch,
+                     ResConvWorkspace& ws, const Table& k) {
+  check(d, batch, "conv_forward_u8");
+  pad_input(ws, in, d, batch, 255.0f);
+  forward_padded(out, w, d, batch, ws, res_table(k));
+}
+
+void conv_backward_weight(float* dw, const float* in, const float* dout, const ConvDims& d,
+                          int batch, ResConvWorkspace& ws, const Table& k) {
+  check(d, batch, "conv_backward_weight");
+  pad_input(ws, in, d, batch, 1.0f);
+  wgrad_padded(dw, dout, d, batch, ws, res_table(k));
+}
+
+void conv_backward_weight_u8(float* dw, const uint8_t* in, const float* dout, const ConvDims& d,
+                             int batch, ResConvWorkspace& ws, const Table& k) {
+  check(d, batch, "conv_backward_weight_u8");
+  pad_input(ws, in, d, batch, 255.0f);
+  wgrad_padded(dw, dout, d, batch, ws, res_table(k));
+}
+
+void conv_backward_input(float* din, const float* dout, const float* w, const ConvDims& d,
+                         int batch, ResConvWorkspace& ws, const Table& k) {
+  check(d, batch, "conv_backward_input");
+  const ResTable& t = res_table(k);
+  fill_offsets(ws, d, batch);
+  // wt (K, K, Cout, Cin): per tap, w transposed.
+  const size_t taps = sz(int64_t{d.k} * d.k), nw = sz(int64_t{d.cin} * d.cout);
+  if (ws.wt.size() < taps * nw) ws.wt.resize(taps * nw);
+  for (size_t tp = 0; tp < taps; ++tp) {
+    for (int ci = 0; ci < d.cin; ++ci) {
+      for (int co = 0; co < d.cout; ++co) {
+        ws.wt[tp * nw + sz(co) * sz(d.cin) + sz(ci)] = w[tp * nw + sz(ci) * sz(d.cout) + sz(co)];
+      }
+    }
+  }
+  const size_t img = sz(int64_t{d.ihp} * d.iwp * d.cin);
+  if (ws.pad.size() < img * sz(batch)) ws.pad.resize(img * sz(batch));
+  float* pad = ws.pad.data();
+  tbb::parallel_for(0, batch, [&](int b) { std::memset(pad + sz(b) * img, 0, img * sizeof(float)); });
+  // Tasks own whole images (the scatter of neighbouring pixels overlaps) x a channel block.
+  const int64_t px = int64_t{d.oh} * d.ow;
+  const int chunk = static_cast<int>(std::max<int64_t>(1, kPixelBlock / px));
+  const int nchunks = (batch + chunk - 1) / chunk;
+  const int nc = (d.cin + kChanBlock - 1) / kChanBlock;
+  const float* wt = ws.wt.data();
+  const int64_t* offs = ws.offs.data();
+  tbb::parallel_for(0, nchunks * nc, [&](int task) {
+    const int c = task / nc, cb = task % nc;
+    const int64_t q0 = int64_t{c} * chunk * px;
+    const int64_t q1 = std::min<int64_t>(batch, int64_t{c + 1} * chunk) * px;
+    const int c0 = cb * kChanBlock, c1 = std::min(d.cin, c0 + kChanBlock);
+    t.conv_bwd_input(pad, dout, offs, wt, d, q0, q1, c0, c1);
+  });
+  // din = the interior of the padded gradient.
+  tbb::parallel_for(0, batch, [&](int b) {
+    const size_t row = sz(int64_t{d.iw} * d.cin);
+    for (int y = 0; y < d.ih; ++y) {
+      const float* s = pad + sz(b) * img + (sz(y + d.pad) * sz(d.iwp) + sz(d.pad)) * sz(d.cin);
+      std::memcpy(din + (sz(b) * sz(d.ih) + sz(y)) * row, s, row * sizeof(float));
+    }
+  });
+}
+
+// ---- BatchNorm ----------------------------------------------------------------------------
+
+namespace {
+
+// Per-chunk double partials of `cols` values each, summed in chunk order into out (cols).
+template <class F>
+void chunked_sums(double* out, int cols, int64_t rows, F&& fill) {
+  const int64_t nch = std::max<int64_t>(1, (rows + kBnRows - 1) / kBnRows);
+  double* parts = detail::thread_scratch<1, double>(sz(nch) * sz(cols));
+  tbb::parallel_for(int64_t{0}, nch, [&](int64_t ch) {
+    double* p = parts + sz(ch) * sz(cols);
+    std::fill(p, p + cols, 0.0);
+    fill(p, ch * kBnRows, std::min(rows, (ch + 1) * kBnRows));
+  });
+  std::fill(out, out + cols, 0.0);
+  for (int64_t ch = 0; ch < nch; ++ch) {
+    for (int i = 0; i < cols; ++i) out[i] += parts[sz(ch) * sz(cols) + sz(i)];
+  }
+}
+
+void apply_rows(const ResTable& t, float* y, const float* x, const float* scale, const float* shift,
+                const float* res, bool relu, int64_t rows, int c) {
+  tbb::parallel_for(tbb::blocked_range<int64_t>(0, rows, kBnRows), [&](const tbb::blocked_range<int64_t>& r) {
+    t.bn_apply(y, x, scale, shift, res, relu, r.begin(), r.end(), c);
+  });
+}
+
+void check_bn(int64_t rows, int c, const char* what) {
+  if (rows < 1 || c < 1) throw Error(std::string(what) + ": rows and channels must be >= 1");
+}
+
+}  // namespace
+
+void batchnorm_forward_train(float* y, float* mean, float* rstd, float* running_mean,
+                             float* running_var, const float* x, const float* gamma,
+                             const float* beta, const float* res, bool relu, int64_t rows, int c,
+                             float momentum, float eps, const Table& k) {
+  check_bn(rows, c, "batchnorm_forward_train");
+  const ResTable& t = res_table(k);
+  std::vector<double>& s = *detail::thread_scratch<2, std::vector<double>>(1);
+  s.assign(sz(3) * sz(c), 0.0);
+  double* sum = s.data();
+  double* ssd = sum + c;
+  chunked_sums(sum, c, rows, [&](double* p, int64_t r0, int64_t r1) {
+    t.bn_sums(p, nullptr, x, nullptr, r0, r1, c);
+  });
+  const double n = static_cast<double>(rows);
+  for (int i = 0; i < c; ++i) mean[i] = static_cast<float>(sum[i] / n);
+  chunked_sums(ssd, c, rows, [&](double* p, int64_t r0, int64_t r1) {
+    t.bn_sums(nullptr, p, x, mean, r0, r1, c);
+  });
+  std::vector<float>& sc = *detail::thread_scratch<3, std::vector<float>>(1);
+  sc.resize(sz(2) * sz(c));
+  for (int i = 0; i < c; ++i) {
+    const double var = ssd[i] / n;
+    rstd[i] = static_cast<float>(1.0 / std::sqrt(var + eps));
+    sc[sz(i)] = gamma[i] * rstd[i];
+    sc[sz(c + i)] = beta[i] - mean[i] * sc[sz(i)];
+    const double unbiased = rows > 1 ? ssd[i] / (n - 1.0) : var;
+    running_mean[i] = static_cast<float>((1.0 - momentum) * running_mean[i] + momentum * static_cast<double>(mean[i]));
+    running_var[i] = static_cast<float>((1.0 - momentum) * running_var[i] + momentum * unbiased);
+  }
+  apply_rows(t, y, x, sc.data(), sc.data() + c, res, relu, rows, c);
+}
+
+void batchnorm_forward_eval(float* y, float* mean, float* rstd, const float* running_mean,
+                            const float* running_var, const float* x, const float* gamma,
+                            const float* beta, const float* res, bool relu, int64_t rows, int c,
+                            float eps, const Table& k) {
+  check_bn(rows, c, "batchnorm_forward_eval");
+  std::vector<float>& sc = *detail::thread_scratch<3, std::vector<float>>(1);
+  sc.resize(sz(2) * sz(c));
+  for (int i = 0; i < c; ++i) {
+    mean[i] = running_mean[i];
+    rstd[i] = static_cast<float>(1.0 / std::sqrt(static_cast<double>(running_var[i]) + eps));
+    sc[sz(i)] = gamma[i] * rstd[i];
+    sc[sz(c + i)] = beta[i] - mean[i] * sc[sz(i)];
+  }
+  apply_rows(res_table(k), y, x, sc.data(), sc.data() + c, res, relu, rows, c);
+}
+
+void batchnorm_backward(float* dx, float* dres, float* dgamma, float* dbeta, const float* dy,
+                        const float* y, const float* x, const float* mean, const float* rstd,
+                        const float* gamma, bool relu, bool training, int64_t rows, int c,
+                        const Table& k) {
+  check_bn(rows, c, "batchnorm_backward");
+  const ResTable& t = res_table(k);
+  // One pass for both sums: each chunk's partial holds (sdz, sdzx).
+  std::vector<double>& s = *detail::thread_scratch<2, std::vector<double>>(1);
+  s.assign(sz(2) * sz(c), 0.0);
+  chunked_sums(s.data(), 2 * c, rows, [&](double* p, int64_t r0, int64_t r1) {
+    t.bn_bwd_sums(p, p + c, dres, dy, y, x, mean, relu, r0, r1, c);
+  });
+  const double* sdz = s.data();
+  const double* sdzx = sdz + c;
+  std::vector<float>& co = *detail::thread_scratch<3, std::vector<float>>(1);
+  co.resize(sz(3) * sz(c));
+  const double n = static_cast<double>(rows);
+  for (int i = 0; i < c; ++i) {
+    const double r = rstd[i], g = gamma[i];
+    dgamma[i] += static_cast<float>(sdzx[i] * r);
+    dbeta[i] += static_cast<float>(sdz[i]);
+    co[sz(i)] = static_cast<float>(g * r);
+    co[sz(c + i)] = training ? static_cast<float>(-g * r * r * r * sdzx[i] / n) : 0.0f;
+    co[sz(2 * c + i)] = training ? static_cast<float>(-g * r * sdz[i] / n) : 0.0f;
+  }
+  tbb::parallel_for(tbb::blocked_range<int64_t>(0, rows, kBnRows), [&](const tbb::blocked_range<int64_t>& r) {
+    t.bn_bwd_apply(dx, dy, y, x, mean, co.data(), co.data() + c, co.data() + 2 * c, relu, r.begin(),
+                   r.end(), c);
+  });
+}
+
+// ---- pooling ------------------------------------------------------------------------------
+
+void maxpool3x3s2_forward(float* y, int32_t* arg, const float* x, int batch, int h, int w, int c) {
+  if (batch < 1 || h < 1 || w < 1 || c < 1) throw Error("maxpool3x3s2_forward: empty shape");
+  const int oh = (h - 1) / 2 + 1, ow = (w - 1) / 2 + 1;
+  tbb::parallel_for(0, batch, [&](int b) {
+    const float* xb = x + sz(b) * sz(h) * sz(w) * sz(c);
+    for (int oy = 0; oy < oh; ++oy) {
+      for (int ox = 0; ox < ow; ++ox) {
+        const size_t o = ((sz(b) * sz(oh) + sz(oy)) * sz(ow) + sz(ox)) * sz(c);
+        float* yo = y + o;
+        int32_t* ao = arg + o;
+        // PyTorch's CPU kernel: start at -inf with the window's first pixel, replace on a
+        // strictly larger value or a NaN (so the first of equal values wins, NaN propagates).
+        const int y0 = std::max(0, 2 * oy - 1), x0 = std::max(0, 2 * ox - 1);
+        for (int i = 0; i < c; ++i) {
+          yo[i] = -std::numeric_limits<float>::infinity();
+          ao[i] = y0 * w + x0;
+        }
+        for (int iy = y0; iy < std::min(h, 2 * oy + 2); ++iy) {
+          for (int ix = x0; ix < std::min(w, 2 * ox + 2); ++ix) {
+            const float* xi = xb + (sz(iy) * sz(w) + sz(ix)) * sz(c);
+            const int32_t idx = iy * w + ix;
+            for (int i = 0; i < c; ++i) {
+              if (xi[i] > yo[i] || std::isnan(xi[i])) {
+                yo[i] = xi[i];
+                ao[i] = idx;
+              }
+            }
+          }
+        }
+      }
+    }
+  });
+}
+
+void maxpool3x3s2_backward(float* dx, const float* dy, const int32_t* arg, int batch, int h, int w,
+                           int c) {
+  const int oh = (h - 1) / 2 + 1, ow = (w - 1) / 2 + 1;
+  tbb::parallel_for(0, batch, [&](int b) {
+    float* db = dx + sz(b) * sz(h) * sz(w) * sz(c);
+    std::memset(db, 0, sz(h) * sz(w) * sz(c) * sizeof(float));
+    const size_t o0 = sz(b) * sz(oh) * sz(ow) * sz(c);
+    for (size_t p = 0; p < sz(oh) * sz(ow); ++p) {
+      for (int i = 0; i < c; ++i) {
+        const size_t o = o0 + p * sz(c) + sz(i);
+        db[sz(arg[o]) * sz(c) + sz(i)] += dy[o];
+      }
+    }
+  });
+}
+
+void avgpool_forward(float* y, const float* x, int batch, int hw, int c) {
+  if (batch < 1 || hw < 1 || c < 1) throw Error("avgpool_forward: empty shape");
+  tbb::parallel_for(0, batch, [&](int b) {
+    float* yb = y + sz(b) * sz(c);
+    std::fill(yb, yb + c, 0.0f);
+    const float* xb = x + sz(b) * sz(hw) * sz(c);
+    for (int p = 0; p < hw; ++p) {
+      for (int i = 0; i < c; ++i) yb[i] += xb[sz(p) * sz(c) + sz(i)];
+    }
+    const float n = static_cast<float>(hw);
+    for (int i = 0; i < c; ++i) yb[i] /= n;
+  });
+}
+
+void avgpool_backward(float* dx, const float* dy, int batch, int hw, int c) {
+  tbb::parallel_for(0, batch, [&](int b) {
+    const float n = static_cast<float>(hw);
+    for (int p = 0; p < hw; ++p) {
+      for (int i = 0; i < c; ++i) dx[(sz(b) * sz(hw) + sz(p)) * sz(c) + sz(i)] = dy[sz(b) * sz(c) + sz(i)] / n;
+    }
+  });
+}
+
+}  // namespace hands::kernels
