@@ -19,6 +19,7 @@ add_library(hands_learn
   kernels/resnet_avx512.cpp
   nn/params.cpp
   nn/layers.cpp
+  nn/resnet.cpp
   replay/replay.cpp
   agents/drqv2.cpp
 )

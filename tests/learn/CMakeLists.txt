@@ -20,7 +20,7 @@ add_test(NAME test_golden_winograd COMMAND test_golden --gtest_filter=Golden.*)
 set_tests_properties(test_golden_winograd PROPERTIES ENVIRONMENT HANDS_CONV=winograd TIMEOUT 600)
 
 # The ResNet-18 policy (issue 16): its kernels and layers, and the golden PyTorch step.
-hands_test(test_resnet SOURCES test_resnet_kernels.cpp LIBS hands::learn)
+hands_test(test_resnet SOURCES test_resnet_kernels.cpp test_resnet_net.cpp LIBS hands::learn)
 add_test(NAME test_resnet_reference_path COMMAND test_resnet)
 set_tests_properties(test_resnet_reference_path PROPERTIES ENVIRONMENT HANDS_KERNELS=reference
   TIMEOUT 600)
