@@ -27,9 +27,11 @@ struct ResTile {
 
 // ---- forward ------------------------------------------------------------------------------
 
+// Kernel rows [ky0, ky1) of the window; ky0 > 0 continues the sums stored in out (the same
+// summation order as one pass over every row: rows in order, then (kx, ci)).
 template <class T, int P, bool Full>
 inline void res_fwd_tile(float* out, const float* inp, const int64_t* offs, const float* w,
-                         const ConvDims& d, int co0, const typename T::M* m) {
+                         const ConvDims& d, int co0, const typename T::M* m, int ky0, int ky1) {
   using V = typename T::V;
   constexpr int NV = ResTile<T>::NV, L = T::L;
   const size_t cout = static_cast<size_t>(d.cout);
@@ -39,12 +41,14 @@ inline void res_fwd_tile(float* out, const float* inp, const int64_t* offs, cons
 #pragma GCC unroll 8
   for (int p = 0; p < P; ++p) {
 #pragma GCC unroll 4
-    for (int v = 0; v < NV; ++v) acc[p][v] = T::zero();
+    for (int v = 0; v < NV; ++v) {
+      acc[p][v] = ky0 == 0 ? T::zero() : T::template ld<Full>(out + p * cout + co0 + v * L, m[v]);
+    }
   }
   const float* x[P];
 #pragma GCC unroll 8
   for (int p = 0; p < P; ++p) x[p] = inp + offs[p];
-  for (int ky = 0; ky < d.k; ++ky) {
+  for (int ky = ky0; ky < ky1; ++ky) {
     const float* wk = w + static_cast<size_t>(ky) * run * cout + co0;
     const size_t xo = ky * rs;
     for (int j = 0; j < run; ++j) {
@@ -69,46 +73,57 @@ inline void res_fwd_tile(float* out, const float* inp, const int64_t* offs, cons
 
 template <class T, int P>
 inline void res_fwd_pick(int p, bool full, float* out, const float* inp, const int64_t* offs,
-                         const float* w, const ConvDims& d, int co0, const typename T::M* m) {
+                         const float* w, const ConvDims& d, int co0, const typename T::M* m,
+                         int ky0, int ky1) {
   if (p == P) {
     if (full) {
-      res_fwd_tile<T, P, true>(out, inp, offs, w, d, co0, m);
+      res_fwd_tile<T, P, true>(out, inp, offs, w, d, co0, m, ky0, ky1);
     } else {
-      res_fwd_tile<T, P, false>(out, inp, offs, w, d, co0, m);
+      res_fwd_tile<T, P, false>(out, inp, offs, w, d, co0, m, ky0, ky1);
     }
   } else if constexpr (P > 1) {
-    res_fwd_pick<T, P - 1>(p, full, out, inp, offs, w, d, co0, m);
+    res_fwd_pick<T, P - 1>(p, full, out, inp, offs, w, d, co0, m, ky0, ky1);
   }
 }
+
+// Weight rows (K Cin-long runs) per pass over the pixels: one pass's weights (at most
+// kFwdRun x CB floats, 128 KiB on AVX-512) stay in L2 while every pixel tile of the task reuses
+// them; the deep stages' full slabs (up to 4608 x 64 floats) would not.
+inline constexpr int kFwdRun = 512;
 
 template <class T>
 void res_conv_fwd_impl(float* out, const float* inp, const int64_t* offs, const float* w,
                        const ConvDims& d, int64_t q0, int64_t q1, int co0, int co1) {
   constexpr int NV = ResTile<T>::NV, L = T::L, P = ResTile<T>::P, CB = ResTile<T>::CB;
   const size_t cout = static_cast<size_t>(d.cout);
-  // Channel blocks outer: one block's weights (K K Cin x CB floats) stay in L2 over the pixels.
+  const int run = d.k * d.cin;
+  const int rows = run >= kFwdRun ? 1 : kFwdRun / run;
   for (int c = co0; c < co1; c += CB) {
     const int left = co1 - c;
     typename T::M m[NV];
     for (int v = 0; v < NV; ++v) m[v] = T::mask(left - v * L);
-    for (int64_t q = q0; q < q1; q += P) {
-      const int n = static_cast<int>(q1 - q < P ? q1 - q : P);
-      res_fwd_pick<T, P>(n, left >= CB, out + static_cast<size_t>(q) * cout, inp, offs + q, w, d,
-                         c, m);
+    for (int ky0 = 0; ky0 < d.k; ky0 += rows) {
+      const int ky1 = ky0 + rows < d.k ? ky0 + rows : d.k;
+      for (int64_t q = q0; q < q1; q += P) {
+        const int n = static_cast<int>(q1 - q < P ? q1 - q : P);
+        res_fwd_pick<T, P>(n, left >= CB, out + static_cast<size_t>(q) * cout, inp, offs + q, w,
+                           d, c, m, ky0, ky1);
+      }
     }
   }
 }
 
 // ---- input gradient (scatter) -------------------------------------------------------------
 
+// One tap (ky, kx) of P pixels.
 template <class T, int P, bool Full>
 inline void res_bwdi_tile(float* dinp, const float* dout, const int64_t* offs, const float* wt,
-                          const ConvDims& d, int ci0, const typename T::M* m) {
+                          const ConvDims& d, int ci0, const typename T::M* m, int ky, int kx) {
   using V = typename T::V;
   constexpr int NV = ResTile<T>::NV, L = T::L;
   const size_t cin = static_cast<size_t>(d.cin), cout = static_cast<size_t>(d.cout);
-  for (int ky = 0; ky < d.k; ++ky) {
-    for (int kx = 0; kx < d.k; ++kx) {
+  {
+    {
       V acc[P][NV];
 #pragma GCC unroll 8
       for (int p = 0; p < P; ++p) {
@@ -144,15 +159,16 @@ inline void res_bwdi_tile(float* dinp, const float* dout, const int64_t* offs, c
 
 template <class T, int P>
 inline void res_bwdi_pick(int p, bool full, float* dinp, const float* dout, const int64_t* offs,
-                          const float* wt, const ConvDims& d, int ci0, const typename T::M* m) {
+                          const float* wt, const ConvDims& d, int ci0, const typename T::M* m,
+                          int ky, int kx) {
   if (p == P) {
     if (full) {
-      res_bwdi_tile<T, P, true>(dinp, dout, offs, wt, d, ci0, m);
+      res_bwdi_tile<T, P, true>(dinp, dout, offs, wt, d, ci0, m, ky, kx);
     } else {
-      res_bwdi_tile<T, P, false>(dinp, dout, offs, wt, d, ci0, m);
+      res_bwdi_tile<T, P, false>(dinp, dout, offs, wt, d, ci0, m, ky, kx);
     }
   } else if constexpr (P > 1) {
-    res_bwdi_pick<T, P - 1>(p, full, dinp, dout, offs, wt, d, ci0, m);
+    res_bwdi_pick<T, P - 1>(p, full, dinp, dout, offs, wt, d, ci0, m, ky, kx);
   }
 }
 
@@ -166,10 +182,15 @@ void res_conv_bwd_input_impl(float* dinp, const float* dout, const int64_t* offs
     const int left = ci1 - c;
     typename T::M m[NV];
     for (int v = 0; v < NV; ++v) m[v] = T::mask(left - v * L);
-    for (int64_t q = q0; q < q1; q += P) {
-      const int n = static_cast<int>(q1 - q < P ? q1 - q : P);
-      res_bwdi_pick<T, P>(n, left >= CB, dinp, dout + static_cast<size_t>(q) * cout, offs + q,
-                          wt, d, c, m);
+    // Taps outer: one tap's transposed weights (Cout x CB floats) stay in L2 over the pixels.
+    for (int ky = 0; ky < d.k; ++ky) {
+      for (int kx = 0; kx < d.k; ++kx) {
+        for (int64_t q = q0; q < q1; q += P) {
+          const int n = static_cast<int>(q1 - q < P ? q1 - q : P);
+          res_bwdi_pick<T, P>(n, left >= CB, dinp, dout + static_cast<size_t>(q) * cout,
+                              offs + q, wt, d, c, m, ky, kx);
+        }
+      }
     }
   }
 }

@@ -19,8 +19,11 @@ namespace {
 
 constexpr int64_t kPixelBlock = 384;  // output pixels per forward task
 constexpr int kChanBlock = 64;        // channels per task (forward, input gradient, wgrad)
-constexpr int64_t kWgradPixels = 1024;  // at least this many pixels per weight-gradient partial
-constexpr int kWgradMinChunks = 8;      // ... unless the batch then gives fewer partials
+// Weight-gradient partials: enough (chunk x channel-block) tasks to balance the threads
+// (kWgradTasks), as few partials as that allows (each is a whole weight tensor to zero and sum:
+// 9.4 MB for stage 4), at least kWgradPixels output pixels each.
+constexpr int64_t kWgradPixels = 1024;
+constexpr int kWgradTasks = 16;
 constexpr int64_t kBnRows = 1024;       // rows per BatchNorm partial
 
 struct ResTables {
@@ -152,9 +155,11 @@ const ResTable& res_table(const Table& k) {
 
 int conv_wgrad_chunk(const ConvDims& d, int batch) {
   const int64_t px = int64_t{d.oh} * d.ow;
+  const int nc = (d.cout + kChanBlock - 1) / kChanBlock;
+  const int64_t chunks = (kWgradTasks + nc - 1) / nc;
   const int64_t by_pixels = (kWgradPixels + px - 1) / px;
-  const int64_t by_count = (batch + kWgradMinChunks - 1) / kWgradMinChunks;
-  return static_cast<int>(std::max<int64_t>(1, std::min(by_pixels, by_count)));
+  const int64_t by_count = (batch + chunks - 1) / chunks;
+  return static_cast<int>(std::max<int64_t>({1, by_pixels, by_count}));
 }
 
 void conv_forward(float* out, const float* in, const float* w, const ConvDims& d, int batch,

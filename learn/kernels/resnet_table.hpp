@@ -29,7 +29,8 @@ struct ResTable {
                    const ConvDims& d, int64_t q0, int64_t q1, int co0, int co1);
   // dinp (padded, B, IHP, IWP, Cin) += the input gradient of dout (q, Cout), q in [q0, q1),
   // input channels [ci0, ci1), through wt (K, K, Cout, Cin) (w transposed per tap).
-  // Sequential over q: callers give each task whole images so no two tasks touch one pixel.
+  // One fixed order per task (the SIMD tiles: taps, then pixels); callers give each task whole
+  // images so no two tasks touch one pixel.
   void (*conv_bwd_input)(float* dinp, const float* dout, const int64_t* offs, const float* wt,
                          const ConvDims& d, int64_t q0, int64_t q1, int ci0, int ci1);
   // dw (K, K, Cin, Cout)[..., co0:co1] += sum over q in [q0, q1) of padded input taps x dout

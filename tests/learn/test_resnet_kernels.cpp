@@ -180,12 +180,12 @@ TEST(ResConv, U8InputIsDividedBy255) {
 }
 
 TEST(ResConv, ThreadCountDoesNotChangeResults) {
-  const ConvDims d = make_conv_dims(6, 6, 64, 128, 3, 2, 1);
+  const ConvDims d = make_conv_dims(21, 21, 16, 70, 3, 2, 1);  // two channel blocks, one ragged
   const int batch = 37;  // several weight-gradient partials and a ragged last one
   ASSERT_GT((batch + conv_wgrad_chunk(d, batch) - 1) / conv_wgrad_chunk(d, batch), 2);
-  const auto x = random_vec(static_cast<size_t>(batch) * 36 * 64, 7);
-  const auto w = random_vec(9 * 64 * 128, 8);
-  const auto g = random_vec(static_cast<size_t>(batch) * d.oh * d.ow * 128, 9);
+  const auto x = random_vec(static_cast<size_t>(batch) * 21 * 21 * 16, 7);
+  const auto w = random_vec(9 * 16 * 70, 8);
+  const auto g = random_vec(static_cast<size_t>(batch) * d.oh * d.ow * 70, 9);
   std::vector<float> y[2], din[2], dw[2];
   for (int t = 0; t < 2; ++t) {
     test::Threads limit(t + 1);
