@@ -9,6 +9,7 @@
 // over the K rows of the window, each a contiguous run of K Cin floats in both the input and
 // the weight (K, K Cin, Cout).
 #pragma once
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
 
@@ -247,9 +248,11 @@ inline void res_wgrad_pick(int c, bool full, float* dw, const float* x, const in
   }
 }
 
-// Pixels per pass: one pass's dout block (kWgradPass x CB floats) and input lines stay in L1/L2
-// while every weight row of the tile reuses them.
-inline constexpr int64_t kWgradPass = 256;
+// Pixels per pass: one pass's input runs (pass x K Cin floats, <= kWgradPassFloats = 256 KiB)
+// and dout block stay in L2 while every weight-row tile of the pass reuses them (a pass of 256
+// pixels of stage 4 spans 1.5 MB of input lines, read from L3 at every tile: measured 40 % of
+// peak instead of ~60 %).
+inline constexpr int64_t kWgradPassFloats = 65536;
 
 template <class T>
 void res_conv_wgrad_impl(float* dw, const float* inp, const int64_t* offs, const float* dout,
@@ -258,8 +261,9 @@ void res_conv_wgrad_impl(float* dw, const float* inp, const int64_t* offs, const
   const size_t cout = static_cast<size_t>(d.cout);
   const int run = d.k * d.cin;
   const size_t rs = static_cast<size_t>(d.iwp) * d.cin;
-  for (int64_t p0 = q0; p0 < q1; p0 += kWgradPass) {
-    const int64_t p1 = q1 - p0 < kWgradPass ? q1 : p0 + kWgradPass;
+  const int64_t pass = std::clamp<int64_t>(kWgradPassFloats / run, 32, 1024);
+  for (int64_t p0 = q0; p0 < q1; p0 += pass) {
+    const int64_t p1 = q1 - p0 < pass ? q1 : p0 + pass;
     for (int c = co0; c < co1; c += CB) {
       const int left = co1 - c;
       typename T::M m[NV];
