@@ -15,8 +15,11 @@ add_library(hands_learn
   kernels/augment.cpp
   nn/params.cpp
   nn/layers.cpp
+  nn/squashed_gaussian.cpp
   replay/replay.cpp
   agents/drqv2.cpp
+  agents/learner.cpp
+  agents/drq.cpp
 )
 add_library(hands::learn ALIAS hands_learn)
 target_link_libraries(hands_learn PUBLIC hands::core Eigen3::Eigen TBB::tbb PRIVATE hands_options)

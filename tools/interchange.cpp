@@ -125,8 +125,60 @@ std::vector<TensorRef> agent_tensors(learn::Agent& agent) {
   return out;
 }
 
+std::vector<TensorRef> drq_tensors(learn::DrqAgent& agent) {
+  std::vector<TensorRef> out;
+  const auto names = agent.store_names();
+  const int C = agent.num_cameras();
+  auto add_trunk = [&](const std::string& prefix, int store, const learn::Trunk& t, const learn::Encoder& enc) {
+    const auto& last = enc.convs().back().dims;
+    TensorRef w = tensor(prefix + ".0.weight", store, t.fc().w, {t.width(), t.in_dim()}, TensorRef::Layout::TrunkWeight);
+    w.oh = last.oh;
+    w.ow = last.ow;
+    w.maps = last.cout;
+    out.push_back(w);
+    out.push_back(tensor(prefix + ".0.bias", store, t.fc().b, {t.width()}));
+    out.push_back(tensor(prefix + ".1.weight", store, t.gamma(), {t.width()}));
+    out.push_back(tensor(prefix + ".1.bias", store, t.beta(), {t.width()}));
+  };
+  // The target stores have the online ones' layout: the same offsets.
+  for (int target = 0; target < 2; ++target) {
+    for (int c = 0; c < C; ++c) {
+      const int store = target ? C + 2 + c : c;
+      const learn::Encoder& enc = agent.encoder(c);
+      const auto& convs = enc.convs();
+      for (size_t l = 0; l < convs.size(); ++l) {
+        const auto& d = convs[l].dims;
+        const std::string p = names[store] + ".convs." + std::to_string(2 * l);
+        TensorRef w = tensor(p + ".weight", store, convs[l].w, {d.cout, d.cin, 3, 3}, TensorRef::Layout::Conv);
+        w.cin = d.cin;
+        w.cout = d.cout;
+        out.push_back(w);
+        out.push_back(tensor(p + ".bias", store, convs[l].b, {d.cout}));
+      }
+      add_trunk(names[store] + ".trunk", store, agent.critic_trunk(c), enc);
+    }
+  }
+  for (int c = 0; c < C; ++c) {
+    add_trunk("actor.trunk_" + agent.config().cameras[static_cast<size_t>(c)], C, agent.actor_trunk(c), agent.encoder(c));
+  }
+  add_mlp(out, "actor.policy", C, agent.actor());
+  add_mlp(out, "critic.Q1", C + 1, agent.q(0));
+  add_mlp(out, "critic.Q2", C + 1, agent.q(1));
+  add_mlp(out, "critic_target.Q1", 2 * C + 2, agent.q(0));
+  add_mlp(out, "critic_target.Q2", 2 * C + 2, agent.q(1));
+  out.push_back(tensor("log_alpha", 2 * C + 3, 0, {}));
+  return out;
+}
+
 std::vector<float> to_torch(learn::Agent& agent, const TensorRef& t, bool grad) {
-  learn::ParamStore& ps = *agent.stores().at(t.store);
+  return to_torch(*agent.stores().at(t.store), t, grad);
+}
+
+void from_torch(learn::Agent& agent, const TensorRef& t, const float* v) {
+  from_torch(*agent.stores().at(t.store), t, v);
+}
+
+std::vector<float> to_torch(learn::ParamStore& ps, const TensorRef& t, bool grad) {
   const float* src = grad ? ps.grad(t.offset) : ps.param(t.offset);
   int64_t n = 1;
   for (int64_t d : t.shape) n *= d;
@@ -155,8 +207,8 @@ std::vector<float> to_torch(learn::Agent& agent, const TensorRef& t, bool grad) 
   return out;
 }
 
-void from_torch(learn::Agent& agent, const TensorRef& t, const float* v) {
-  float* dst = agent.stores().at(t.store)->param(t.offset);
+void from_torch(learn::ParamStore& ps, const TensorRef& t, const float* v) {
+  float* dst = ps.param(t.offset);
   int64_t n = 1;
   for (int64_t d : t.shape) n *= d;
   switch (t.layout) {

@@ -21,6 +21,7 @@
 #include <string>
 #include <vector>
 
+#include "learn/agents/drq.hpp"
 #include "learn/agents/drqv2.hpp"
 
 namespace hands::tools {
@@ -42,6 +43,15 @@ std::vector<TensorRef> agent_tensors(learn::Agent& agent);
 // inverse.
 std::vector<float> to_torch(learn::Agent& agent, const TensorRef& t, bool grad = false);
 void from_torch(learn::Agent& agent, const TensorRef& t, const float* torch_values);
+// The same on one store (t.store is not used).
+std::vector<float> to_torch(learn::ParamStore& ps, const TensorRef& t, bool grad = false);
+void from_torch(learn::ParamStore& ps, const TensorRef& t, const float* torch_values);
+
+// The DrQ agent's tensors (stores as DrqAgent::stores()), for its golden test
+// (tools/golden/drq_update.py): encoder_<cam>.convs.<2l>, encoder_<cam>.trunk.{0,1} (the critic's
+// trunk), the same under encoder_<cam>_target, actor.trunk_<cam>.{0,1}, actor.policy.{0,2,4},
+// critic.Q1/Q2.{0,2,4}, critic_target.Q1/Q2 and log_alpha (shape ()).
+std::vector<TensorRef> drq_tensors(learn::DrqAgent& agent);
 
 // Writes every tensor and manifest.json into `dir` (created if missing).
 void export_agent(learn::Agent& agent, const std::string& dir);

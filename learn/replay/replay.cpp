@@ -171,6 +171,8 @@ float Replay::nstep_reward(int env, int64_t seq) const {
   return r;
 }
 
+int64_t Replay::episode_first(int env, int64_t seq) const { return step(env, seq)->episode_first; }
+
 int64_t Replay::stored_begin(int env) const { return std::max<int64_t>(0, written_[env] - ring_); }
 
 bool Replay::sampleable(int env, int64_t seq) const {

@@ -77,6 +77,9 @@ class Replay {
   // r_t + g r_t+1 + ... over nstep rewards, and the bootstrap discount g^nstep.
   float nstep_reward(int env, int64_t seq) const;
   float bootstrap_discount() const { return bootstrap_; }
+  // The seq of the first step of the episode step `seq` belongs to (seq - episode_first is the
+  // agent step within the episode).
+  int64_t episode_first(int env, int64_t seq) const;
   int64_t next_seq(int64_t seq) const { return seq + config_.nstep; }
 
   // Cursors, for checkpoints: per env, steps written so far and the current episode's start.

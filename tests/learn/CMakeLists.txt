@@ -13,6 +13,8 @@ set_tests_properties(test_learn_reference_path PROPERTIES ENVIRONMENT HANDS_KERN
 hands_test(test_replay SOURCES test_replay.cpp LIBS hands::learn)
 hands_test(test_agent SOURCES test_agent.cpp LIBS hands::learn)
 hands_test(test_golden SOURCES test_golden.cpp LIBS hands_tools_lib)
+# DrQ (SAC): finite differences, golden PyTorch update (tools/golden/drq_update.py), determinism.
+hands_test(test_drq SOURCES test_drq.cpp LIBS hands_tools_lib)
 
 # The golden PyTorch update once more with Winograd F(4x4) for convs 2-4 (gradient tolerance
 # scaled as test_golden.cpp explains).
