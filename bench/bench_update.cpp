@@ -30,6 +30,7 @@
 #include "core/rng.hpp"
 #include "core/threads.hpp"
 #include "core/timer.hpp"
+#include "learn/agents/drq.hpp"
 #include "learn/agents/drqv2.hpp"
 #include "learn/kernels/kernels.hpp"
 #include "learn/replay/replay.hpp"
@@ -108,6 +109,45 @@ void BM_Update(benchmark::State& state) {
   state.counters["GFLOPS"] = Counter(double(updates) * flops * 1e-9, Counter::kIsRate);
   state.counters["peak_GFLOPS"] = peak;
   state.counters["fp32_peak_GFLOPS"] = fp32_peak;
+  state.counters["GFLOP_per_update"] = flops * 1e-9;
+  state.counters["bound_updates_per_s"] = peak / (flops * 1e-9);
+}
+
+// DrQ (SAC) updates/s at its batch 128 (HANDS_BENCH_DRQ_BATCH), 84 x 84, for h+p and 3+p in fp32
+// and bf16, against the FLOP bound at the peak measured in the same run (as BM_Update). Update
+// indices run on, so every other update steps the actor and the target (update_flops() averages
+// the same way).
+void BM_UpdateDrq(benchmark::State& state) {
+  const char* presets[] = {"h+p", "3+p"};
+  const int threads = static_cast<int>(state.range(1));
+  const bool bf16 = state.range(2) != 0;
+  if (bf16 && !hands::kernels::bf16_supported(hands::kernels::table())) {
+    state.SkipWithError("the kernel table has no bf16 entries");
+    return;
+  }
+  hands::ThreadLimit limit(threads);
+  hands::learn::DrqConfig cfg = hands::learn::drq_preset(presets[state.range(0)]);
+  const char* env = std::getenv("HANDS_BENCH_DRQ_BATCH");
+  cfg.batch = env && *env ? std::atoi(env) : 128;
+  cfg.precision = bf16 ? hands::kernels::Precision::bf16 : hands::kernels::Precision::fp32;
+  hands::learn::DrqAgent agent(cfg);
+  AgentConfig shape;  // the replay's shape: one camera, 84 x 84
+  shape.spec.cameras = cfg.cameras;
+  auto replay = random_replay(shape);
+  hands::Rng rng(2, 2);
+  const double peak = peak_gflops(threads, bf16);
+  int64_t updates = 0;
+  for (auto _ : state) {
+    agent.update(*replay, rng, 100000, updates);
+    ++updates;
+  }
+  state.SetLabel(std::string("drq ") + presets[state.range(0)] + " " + hands::kernels::isa_name(hands::kernels::table().isa) +
+                 " " + hands::kernels::precision_name(cfg.precision) + " batch=" + std::to_string(cfg.batch));
+  using benchmark::Counter;
+  const double flops = agent.update_flops();
+  state.counters["updates_per_s"] = Counter(double(updates), Counter::kIsRate);
+  state.counters["GFLOPS"] = Counter(double(updates) * flops * 1e-9, Counter::kIsRate);
+  state.counters["peak_GFLOPS"] = peak;
   state.counters["GFLOP_per_update"] = flops * 1e-9;
   state.counters["bound_updates_per_s"] = peak / (flops * 1e-9);
 }
@@ -208,6 +248,7 @@ void BM_TrainFrames(benchmark::State& state) {
 }
 
 BENCHMARK(BM_Update)->ArgNames({"preset", "threads", "bf16"})->ArgsProduct({{0, 1, 2}, {2}, {0, 1}})->Unit(benchmark::kMillisecond)->MinTime(5.0)->UseRealTime();
+BENCHMARK(BM_UpdateDrq)->ArgNames({"preset", "threads", "bf16"})->ArgsProduct({{0, 1}, {2}, {0, 1}})->Unit(benchmark::kMillisecond)->MinTime(5.0)->UseRealTime();
 BENCHMARK(BM_UpdateConv)->ArgName("preset")->Arg(2)->Iterations(6)->Unit(benchmark::kSecond)->UseRealTime();
 BENCHMARK(BM_Act)->ArgName("envs")->Arg(8)->Arg(32)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_TrainFrames)->ArgName("envs")->Arg(8)->Iterations(1)->Unit(benchmark::kSecond)->UseRealTime();

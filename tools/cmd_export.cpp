@@ -82,6 +82,10 @@ RunState load_run(const std::string& dir) {
     at = end + 1;
   }
   t.parse(words);
+  if (t.get_string("learner") != "drqv2") {
+    throw ArgError("run", dir + " is a learner=" + t.get_string("learner") +
+                              " run; export writes DrQ-v2 agents only");
+  }
   const std::string task = t.get_string("task");
   const envs::TaskInfo info = envs::make_task(task)->info();
   learn::AgentConfig c;

@@ -1,5 +1,6 @@
 #include "tools/train.hpp"
 
+#include <algorithm>
 #include <csignal>
 #include <deque>
 #include <cstring>
@@ -17,7 +18,9 @@
 #include "core/rng.hpp"
 #include "core/threads.hpp"
 #include "envs/batch.hpp"
+#include "learn/agents/drq.hpp"
 #include "learn/agents/drqv2.hpp"
+#include "learn/agents/learner.hpp"
 #include "learn/replay/replay.hpp"
 #include "render/atlas.hpp"
 #include "tools/cameras.hpp"
@@ -112,6 +115,7 @@ void plot_curves(const std::string& dir, const std::string& title) {
 int64_t replay_steps(const Args& a) {
   const int64_t given = a.get_int("replay_capacity");
   if (given > 0) return given;
+  if (a.get_string("learner") == "drq") return 100000;  // DrQ's (CUBE.md section 7)
   const std::string& task = a.get_string("task");
   return (task == "handle-press-side" || task == "button-press" || task == "reach-hard") ? 100000 : 400000;
 }
@@ -141,7 +145,7 @@ class Trainer {
   std::unique_ptr<envs::Batch> batch_, eval_train_, eval_test_;
   std::unique_ptr<render::Atlas> atlas_, eval_atlas_;
   std::unique_ptr<learn::Replay> replay_;
-  std::unique_ptr<learn::Agent> agent_;
+  std::unique_ptr<learn::Learner> agent_;
   std::unique_ptr<CsvLog> train_csv_, eval_csv_, episodes_csv_;
   std::vector<uint8_t> no_frames_;
 
@@ -155,7 +159,7 @@ class Trainer {
   Rng act_rng_, sample_rng_;
   std::vector<double> ep_reward_;           // (N) running episode return
   std::vector<double> window_reward_, window_success_;  // finished episodes since the last row
-  learn::UpdateMetrics last_metrics_;
+  learn::LearnerMetrics last_metrics_;
   std::vector<float> actions_, pstack_;
   std::vector<const uint8_t*> ptrs_;
   uint64_t csv_bytes_[3] = {0, 0, 0};  // log sizes a resumed run cuts back to
@@ -163,28 +167,72 @@ class Trainer {
 
 }  // namespace
 
+namespace {
+
+// The keys whose default depends on the learner, with learner=drq's value (DrQ's settings,
+// CUBE.md section 7 / the paper's Table 7); DrQ-v2's are the keys' own defaults.
+const std::vector<std::pair<std::string, std::string>>& drq_defaults() {
+  static const std::vector<std::pair<std::string, std::string>> d = {
+      {"batch", "128"}, {"lr", "0.001"}, {"seed_frames", "2000"}, {"update_every", "1"}};
+  return d;
+}
+
+// Keys only one learner reads; giving one with the other learner is an error.
+const std::vector<std::string> kDrqOnlyKeys = {"aug", "timeout_terminal", "init_temperature",
+                                               "actor_every", "target_every"};
+const std::vector<std::string> kDrqV2OnlyKeys = {"std_steps", "init"};
+
+}  // namespace
+
+void apply_learner_defaults(Args& a) {
+  if (a.get_string("learner") != "drq") return;
+  for (const auto& [key, value] : drq_defaults()) {
+    if (!a.given(key)) a.set(key, value);
+  }
+}
+
+namespace {
+
+std::string drq_default_note(const std::string& key) {
+  for (const auto& [k, v] : drq_defaults()) {
+    if (k == key) return "; learner=drq: " + v;
+  }
+  return "";
+}
+
+}  // namespace
+
 Args train_args() {
+  auto drq = [](const std::string& key) { return drq_default_note(key); };
   std::vector<ArgSpec> keys = {
       task_key(),
-      ArgSpec::choice("agent", "h+3+p+vib3", learn::agent_preset_names(), "agent preset"),
+      ArgSpec::choice("learner", "drqv2", {"drqv2", "drq"},
+                      "drqv2: DrQ-v2 (+ VIB), the Meta-World learner; drq: DrQ (SAC + augmentation), "
+                      "the cube-grasping learner, with its own defaults of batch, lr, seed_frames, "
+                      "update_every and replay_capacity (each key's help names them)"),
+      ArgSpec::choice("agent", "h+3+p+vib3", learn::agent_preset_names(),
+                      "agent preset (learner=drq: h+p, 3+p or h+3+p)"),
       ArgSpec::integer("seed", 1, 0, INT64_MAX, "run seed (envs, init, noise, sampling)"),
       ArgSpec::integer("frames", 6000, 1, int64_t{1} << 40,
                        "env frames to train for (agent steps x 2); the paper: frames=2000000"),
       ArgSpec::integer("envs", 4, 1, 256, "envs stepped together (1 = the paper's serial schedule)"),
-      ArgSpec::integer("batch", 256, 1, 8192, "update batch size"),
+      ArgSpec::integer("batch", 256, 1, 8192, "update batch size" + drq("batch")),
       ArgSpec::integer("size", 84, 24, 256, "image height and width"),
-      ArgSpec::integer("seed_frames", 4000, 0, int64_t{1} << 40, "frames of uniform random actions"),
+      ArgSpec::integer("seed_frames", 4000, 0, int64_t{1} << 40,
+                       "frames of uniform random actions" + drq("seed_frames")),
       ArgSpec::integer("eval_every", 10000, 0, int64_t{1} << 40,
                        "frames between evaluations (0: only at frame 0 and the end)"),
       ArgSpec::integer("eval_episodes", 20, 1, 32, "fixed layouts per split (seeds 0..n-1)"),
       ArgSpec::integer("checkpoint_every", 50000, 0, int64_t{1} << 40,
                        "frames between checkpoints (0: only at the end and on SIGINT/SIGTERM)"),
       ArgSpec::integer("replay_capacity", 0, 0, int64_t{1} << 32,
-                       "replay steps (0: the task's, 100000 or 400000)"),
+                       "replay steps (0: the task's, 100000 or 400000; learner=drq: 100000)"),
       ArgSpec::integer("episode_steps", 0, 0, 100000, "agent steps per episode (0: the task's 250)"),
       ArgSpec::integer("update_every", 2, 1, 1000,
-                       "agent steps per update, counted over all envs (the paper: 2)"),
-      ArgSpec::real("lr", 1e-4, 1e-8, 1, "Adam learning rate"),
+                       "agent steps per update, counted over all envs (the paper: 2)" + drq("update_every")),
+      ArgSpec::real("lr", 1e-4, 1e-8, 1, "Adam learning rate" + drq("lr")),
+      ArgSpec::integer("nstep", 3, 1, 100,
+                       "n-step returns of the critic target (both papers: 3; the authors' DrQ code: 1)"),
       ArgSpec::integer("feature_dim", 50, 1, 4096, "trunk output (z) size per camera"),
       ArgSpec::integer("hidden", 1024, 1, 8192, "actor and critic hidden width"),
       ArgSpec::choice("precision", "fp32", {"fp32", "bf16"},
@@ -192,10 +240,22 @@ Args train_args() {
                       "weights and Adam (needs AVX512-BF16 or AMX)"),
       ArgSpec::integer("encoder_layers", 4, 1, 8, "conv layers per encoder"),
       ArgSpec::integer("std_steps", 500000, 1, int64_t{1} << 40,
-                       "agent steps of the exploration std schedule 1.0 -> 0.1"),
-      ArgSpec::string("run_dir", "", "run directory (default runs/<task>/<agent>/seed<seed>)"),
+                       "agent steps of the exploration std schedule 1.0 -> 0.1 (learner=drqv2)"),
+      ArgSpec::choice("aug", "shift", {"shift", "none"},
+                      "learner=drq: random shifts of +-4 px (K = M = 2), or none (the paper's "
+                      "no-augmentation ablation)"),
+      ArgSpec::boolean("timeout_terminal", false,
+                       "learner=drq: no bootstrap from an episode's last observation, as the authors' "
+                       "DrQ code stores its time limits (false: the paper's, always bootstrap)"),
+      ArgSpec::real("init_temperature", 0.1, 1e-6, 100, "learner=drq: the SAC temperature's start"),
+      ArgSpec::integer("actor_every", 2, 1, 1000, "learner=drq: updates per actor and temperature step"),
+      ArgSpec::integer("target_every", 2, 1, 1000, "learner=drq: updates per soft target update"),
+      ArgSpec::string("run_dir", "",
+                      "run directory (default runs/<task>/<agent>/seed<seed>; learner=drq: "
+                      "runs/<task>/drq-<agent>/seed<seed>)"),
       ArgSpec::string("resume", "", "continue the run in this directory from its checkpoint"),
-      ArgSpec::string("init", "", "start from the parameters in this `hands export` directory"),
+      ArgSpec::string("init", "",
+                      "start from the parameters in this `hands export` directory (learner=drqv2)"),
       ArgSpec::integer("halt_at", 0, 0, int64_t{1} << 40,
                        "checkpoint and stop at this frame, as a preempted job would (0: never)"),
       ArgSpec::boolean("halt_in_eval", false,
@@ -204,8 +264,10 @@ Args train_args() {
       threads_key(),
   };
   return Args("train",
-              "Trains a DrQ-v2 agent (optionally with the paper's VIB) on one task and evaluates it\n"
-              "on 20 fixed train and 20 fixed test layouts at frame 0 and every eval_every frames.\n"
+              "Trains a DrQ-v2 agent (optionally with the paper's VIB) or, with learner=drq, a DrQ\n"
+              "(SAC) agent on one task and evaluates it on 20 fixed train and 20 fixed test layouts\n"
+              "at frame 0 and every eval_every frames. learner=drq changes the defaults of batch,\n"
+              "lr, seed_frames, update_every and replay_capacity to DrQ's (given keys win).\n"
               "Writes config.txt, train.csv, eval.csv and checkpoint.bin in the run directory.",
               keys);
 }
@@ -240,14 +302,18 @@ Trainer::Trainer(const Args& given) : args_(given) {
     saved.set("resume", dir_);
     args_ = saved;
   }
+  apply_learner_defaults(args_);
   const Args& a = args_;
+  const bool drq = a.get_string("learner") == "drq";
   threads_ = std::make_unique<ThreadLimit>(static_cast<int>(a.get_int("threads")));
   const std::string task = a.get_string("task"), agent_name = a.get_string("agent");
   // Checked before anything is written.
   check_train_args(a);
   if (dir_.empty()) {
     dir_ = a.get_string("run_dir");
-    if (dir_.empty()) dir_ = "runs/" + task + "/" + agent_name + "/seed" + std::to_string(a.get_int("seed"));
+    if (dir_.empty()) {
+      dir_ = "runs/" + task + "/" + (drq ? "drq-" : "") + agent_name + "/seed" + std::to_string(a.get_int("seed"));
+    }
   }
   n_ = static_cast<int>(a.get_int("envs"));
   size_ = static_cast<int>(a.get_int("size"));
@@ -271,8 +337,9 @@ Trainer::Trainer(const Args& given) : args_(given) {
   p_dim_ = batch_->proprio_dim();
 
   const learn::AgentSpec spec = learn::agent_preset(agent_name, learn::task_regularisers(task));
+  const std::vector<std::string> cam_names = drq ? learn::drq_preset(agent_name).cameras : spec.cameras;
   std::vector<int> cams;
-  for (const auto& c : spec.cameras) {
+  for (const auto& c : cam_names) {
     cams.push_back(parse_cameras(batch_->model(), "agent", c).front());
   }
   render::AtlasConfig rc;
@@ -291,24 +358,47 @@ Trainer::Trainer(const Args& given) : args_(given) {
   eval_test_ = std::make_unique<envs::Batch>(ec);
   if (!cams.empty()) eval_atlas_ = std::make_unique<render::Atlas>(batch_->model(), 2 * ev, cams, rc);
 
-  learn::AgentConfig ac;
-  ac.spec = spec;
-  ac.height = ac.width = size_;
-  ac.proprio_dim = p_dim_;
-  ac.action_dim = a_dim_;
-  ac.feature_dim = static_cast<int>(a.get_int("feature_dim"));
-  ac.hidden = static_cast<int>(a.get_int("hidden"));
-  ac.encoder_layers = static_cast<int>(a.get_int("encoder_layers"));
-  ac.batch = static_cast<int>(a.get_int("batch"));
-  ac.lr = a.get_float("lr");
-  ac.std_steps = a.get_int("std_steps");
-  ac.precision = kernels::parse_precision(a.get_string("precision").c_str());
-  ac.max_act_batch = std::max(n_, 2 * ev);
-  ac.seed = seed;
-  agent_ = std::make_unique<learn::Agent>(ac);
-  if (!a.get_string("init").empty() && a.get_string("resume").empty()) {
-    import_agent(*agent_, a.get_string("init"));
-    std::printf("initialised the agent from %s\n", a.get_string("init").c_str());
+  if (drq) {
+    learn::DrqConfig dc = learn::drq_preset(agent_name);
+    dc.height = dc.width = size_;
+    dc.proprio_dim = p_dim_;
+    dc.action_dim = a_dim_;
+    dc.feature_dim = static_cast<int>(a.get_int("feature_dim"));
+    dc.hidden = static_cast<int>(a.get_int("hidden"));
+    dc.encoder_layers = static_cast<int>(a.get_int("encoder_layers"));
+    dc.batch = static_cast<int>(a.get_int("batch"));
+    dc.lr = a.get_float("lr");
+    dc.init_temperature = static_cast<float>(a.get_float("init_temperature"));
+    dc.actor_every = static_cast<int>(a.get_int("actor_every"));
+    dc.target_every = static_cast<int>(a.get_int("target_every"));
+    dc.augment = a.get_string("aug") == "shift";
+    dc.timeout_terminal = a.get_bool("timeout_terminal");
+    dc.episode_steps = batch_->config().episode_steps;
+    dc.precision = kernels::parse_precision(a.get_string("precision").c_str());
+    dc.max_act_batch = std::max(n_, 2 * ev);
+    dc.seed = seed;
+    agent_ = std::make_unique<learn::DrqAgent>(dc);
+  } else {
+    learn::AgentConfig ac;
+    ac.spec = spec;
+    ac.height = ac.width = size_;
+    ac.proprio_dim = p_dim_;
+    ac.action_dim = a_dim_;
+    ac.feature_dim = static_cast<int>(a.get_int("feature_dim"));
+    ac.hidden = static_cast<int>(a.get_int("hidden"));
+    ac.encoder_layers = static_cast<int>(a.get_int("encoder_layers"));
+    ac.batch = static_cast<int>(a.get_int("batch"));
+    ac.lr = a.get_float("lr");
+    ac.std_steps = a.get_int("std_steps");
+    ac.precision = kernels::parse_precision(a.get_string("precision").c_str());
+    ac.max_act_batch = std::max(n_, 2 * ev);
+    ac.seed = seed;
+    auto v2 = std::make_unique<learn::DrqV2Learner>(ac);
+    if (!a.get_string("init").empty() && a.get_string("resume").empty()) {
+      import_agent(v2->agent(), a.get_string("init"));
+      std::printf("initialised the agent from %s\n", a.get_string("init").c_str());
+    }
+    agent_ = std::move(v2);
   }
 
   // Everything above only reads; from here on the run directory is written. A sweep re-runs what
@@ -324,6 +414,7 @@ Trainer::Trainer(const Args& given) : args_(given) {
     replay_cfg.height = replay_cfg.width = size_;
     replay_cfg.proprio_dim = p_dim_;
     replay_cfg.action_dim = a_dim_;
+    replay_cfg.nstep = static_cast<int>(a.get_int("nstep"));
     std::printf("%s\n", learn::replay_budget(replay_cfg, dir_).c_str());
     replay_ = std::make_unique<learn::Replay>(replay_cfg, (fs::path(dir_) / "replay.bin").string(), resuming);
   } catch (...) {
@@ -347,7 +438,7 @@ Trainer::Trainer(const Args& given) : args_(given) {
   const std::vector<std::string> train_cols = {"frame", "step", "episode", "episode_reward",
                                                "success", "fps", "updates", "updates_per_s",
                                                "critic_loss", "actor_loss", "q", "kl", "std",
-                                               "wall_s"};
+                                               "wall_s", "alpha", "entropy"};
   const std::vector<std::string> eval_cols = {"frame", "step", "episode", "train_success",
                                               "test_success", "train_reward", "test_reward"};
   // One row per evaluation episode: which fixed layout (split 0 = train, 1 = test), whether it
@@ -492,14 +583,15 @@ void Trainer::log_train(double fps, double ups) {
   train_csv_->row({double(loop_.agent_steps * kActionRepeat), double(loop_.agent_steps),
                    double(loop_.episodes), r / k, s / k, fps, double(loop_.updates), ups,
                    m.critic_loss, m.actor_loss, m.q_mean, m.kl,
-                   double(agent_->stddev(loop_.agent_steps)), loop_.elapsed});
+                   double(agent_->exploration_std(loop_.agent_steps)), loop_.elapsed, m.alpha, m.entropy});
   window_reward_.clear();
   window_success_.clear();
 }
 
 int Trainer::run() {
-  std::printf("hands train: %s, agent %s, seed %lld, %d envs, %lld frames -> %s\n",
-              args_.get_string("task").c_str(), args_.get_string("agent").c_str(),
+  std::printf("hands train: %s, %s agent %s, seed %lld, %d envs, %lld frames -> %s\n",
+              args_.get_string("task").c_str(), args_.get_string("learner").c_str(),
+              args_.get_string("agent").c_str(),
               static_cast<long long>(args_.get_int("seed")), n_,
               static_cast<long long>(total_frames_), dir_.c_str());
   std::fflush(stdout);
@@ -562,7 +654,13 @@ int Trainer::run() {
       }
     }
     while (loop_.update_credit >= update_every_) {
-      last_metrics_ = agent_->update(*replay_, sample_rng_, loop_.agent_steps, loop_.updates);
+      const learn::LearnerMetrics m = agent_->update(*replay_, sample_rng_, loop_.agent_steps, loop_.updates);
+      const double actor_loss = last_metrics_.actor_loss, entropy = last_metrics_.entropy;
+      last_metrics_ = m;
+      if (!m.actor_step) {  // logged as of the last actor step
+        last_metrics_.actor_loss = actor_loss;
+        last_metrics_.entropy = entropy;
+      }
       loop_.updates += 1;
       loop_.update_credit -= update_every_;
     }
@@ -665,7 +763,7 @@ void Trainer::load_checkpoint() {
     r.get_array(ep_reward_.data(), ep_reward_.size());
     window_reward_ = r.get_vector<double>();
     window_success_ = r.get_vector<double>();
-    last_metrics_ = r.get<learn::UpdateMetrics>();
+    last_metrics_ = r.get<learn::LearnerMetrics>();
     csv_bytes_[0] = r.get<uint64_t>();
     csv_bytes_[1] = r.get<uint64_t>();
     csv_bytes_[2] = r.get<uint64_t>();
@@ -708,6 +806,22 @@ int train(const Args& args) {
 }
 
 void check_train_args(const Args& a) {
+  // A key the chosen learner does not read is refused rather than silently ignored (compared
+  // with the default, since a resumed run's config.txt gives every key).
+  const Args defaults = train_args();
+  const bool drq = a.get_string("learner") == "drq";
+  for (const std::string& key : drq ? kDrqV2OnlyKeys : kDrqOnlyKeys) {
+    if (!a.same_value(defaults, key)) {
+      throw ArgError(key, std::string("is a learner=") + (drq ? "drqv2" : "drq") + " key (this run has learner=" +
+                              a.get_string("learner") + ")");
+    }
+  }
+  if (drq) {
+    const auto names = learn::drq_preset_names();
+    if (std::find(names.begin(), names.end(), a.get_string("agent")) == names.end()) {
+      learn::drq_preset(a.get_string("agent"));  // throws the ArgError naming the presets
+    }
+  }
   if (a.get_string("precision") == "bf16" && !kernels::bf16_supported(kernels::table())) {
     throw ArgError("precision", std::string("bf16 needs AVX512-BF16 or AMX; the ") +
                                     kernels::table().name + " kernels this process uses have no bf16 path");

@@ -20,6 +20,10 @@ Args train_args();
 // no directory (nor replay file) behind.
 int train(const Args& args);
 
+// learner=drq: sets the keys whose default is the learner's (batch, lr, seed_frames,
+// update_every) to DrQ's where they were not given; nothing for learner=drqv2.
+void apply_learner_defaults(Args& args);
+
 // The checks of a run's keys that need more than each key's own range (bf16 kernels present, an
 // init= directory that holds an export); throws ArgError naming the key. train() runs them first.
 void check_train_args(const Args& args);

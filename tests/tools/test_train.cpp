@@ -234,3 +234,121 @@ TEST(Train, ExportThenInitStartsFromTheSameParameters) {
 }
 
 }  // namespace hands::tools
+
+// ---- learner=drq ----------------------------------------------------------------------------------
+
+namespace hands::tools {
+
+namespace {
+
+std::vector<std::string> tiny_drq(const std::string& dir) {
+  return {"learner=drq",         "task=reach-hard",    "agent=h+p",        "frames=480",
+          "seed_frames=160",     "eval_every=240",     "eval_episodes=2",  "episode_steps=20",
+          "envs=2",              "batch=8",            "size=32",          "hidden=16",
+          "feature_dim=6",       "replay_capacity=800", "checkpoint_every=0", "run_dir=" + dir};
+}
+
+std::string config_value(const std::string& dir, const std::string& key) {
+  const std::string text = read_file((fs::path(dir) / "config.txt").string());
+  const size_t at = text.find("\n" + key + "=");
+  if (at == std::string::npos) return "";
+  const size_t from = at + key.size() + 2;
+  return text.substr(from, text.find('\n', from) - from);
+}
+
+}  // namespace
+
+// A DrQ run stopped at frame 240 (halt_at, as a preempted job) and resumed writes the same logs
+// and ends with the same parameters, Adam moments and temperature as one never stopped; and the
+// same for 1 and 2 threads.
+TEST(TrainDrq, ResumesExactlyAndIsThreadIndependent) {
+  const std::string straight = fresh_dir("drq_straight"), halted = fresh_dir("drq_halted");
+  const std::string two = fresh_dir("drq_two");
+  auto a = tiny_drq(straight);
+  a.push_back("threads=1");
+  ASSERT_EQ(run(a), 0);
+  auto words = tiny_drq(halted);
+  words.push_back("halt_at=240");
+  EXPECT_EQ(run(words), 143);
+  ASSERT_EQ(run({"resume=" + halted}), 0);
+  for (const char* f : {"eval.csv", "eval_episodes.csv"}) {
+    EXPECT_EQ(read_file((fs::path(straight) / f).string()), read_file((fs::path(halted) / f).string())) << f;
+  }
+  EXPECT_EQ(agent_params(straight), agent_params(halted));
+  auto b = tiny_drq(two);
+  b.push_back("threads=2");
+  ASSERT_EQ(run(b), 0);
+  EXPECT_EQ(read_file((fs::path(straight) / "eval.csv").string()), read_file((fs::path(two) / "eval.csv").string()));
+  EXPECT_EQ(agent_params(straight), agent_params(two));
+  // The training log carries the temperature and the policy's entropy; the temperature moved.
+  const auto tr = read_csv_columns((fs::path(straight) / "train.csv").string());
+  ASSERT_FALSE(tr.at("alpha").empty());
+  EXPECT_GT(tr.at("alpha").back(), 0.0);
+  EXPECT_NE(tr.at("alpha").back(), 0.1);
+  EXPECT_NE(tr.at("entropy").back(), 0.0);
+  // 6 stores per camera set: encoder_h, actor, critic, encoder_h_target, critic_target, log_alpha.
+  EXPECT_EQ(params_of(straight).size(), 6u);
+}
+
+// learner=drq brings DrQ's defaults for the keys not given (and config.txt records them); given
+// keys win; aug=none and the authors' 1-step / terminal-timeout settings run.
+TEST(TrainDrq, LearnerDefaultsAndAblationKeys) {
+  const std::string dir = fresh_dir("drq_defaults");
+  std::vector<std::string> words;
+  for (const auto& w : tiny_drq(dir)) {
+    if (w.rfind("batch=", 0) != 0 && w.rfind("seed_frames=", 0) != 0) words.push_back(w);
+  }
+  words[3] = "frames=100";
+  ASSERT_EQ(run(words), 0);
+  EXPECT_EQ(config_value(dir, "batch"), "128");
+  EXPECT_EQ(config_value(dir, "lr"), "0.001");
+  EXPECT_EQ(config_value(dir, "seed_frames"), "2000");
+  EXPECT_EQ(config_value(dir, "update_every"), "1");
+  EXPECT_EQ(config_value(dir, "learner"), "drq");
+  // DrQ-v2 keeps its own.
+  const std::string v2 = fresh_dir("drqv2_defaults");
+  auto w2 = tiny(v2);
+  w2[2] = "frames=100";
+  ASSERT_EQ(run(w2), 0);
+  EXPECT_EQ(config_value(v2, "lr"), "0.0001");
+  EXPECT_EQ(config_value(v2, "update_every"), "2");
+  EXPECT_EQ(config_value(v2, "learner"), "drqv2");
+
+  const std::string abl = fresh_dir("drq_ablation");
+  auto w3 = tiny_drq(abl);
+  w3[3] = "frames=320";
+  for (const char* k : {"aug=none", "nstep=1", "timeout_terminal=1", "lr=0.0003"}) w3.push_back(k);
+  ASSERT_EQ(run(w3), 0);
+  EXPECT_EQ(config_value(abl, "aug"), "none");
+  EXPECT_EQ(config_value(abl, "lr"), "0.0003");
+  EXPECT_EQ(config_value(abl, "nstep"), "1");
+}
+
+// Keys the chosen learner does not read, and agents it has no preset for, are refused naming the
+// key, before anything is written.
+TEST(TrainDrq, RefusesKeysOfTheOtherLearner) {
+  const std::string dir = fresh_dir("drq_refused");
+  auto expect_refused = [&](std::vector<std::string> words, const std::string& key) {
+    try {
+      run(words);
+      ADD_FAILURE() << key << " was accepted";
+    } catch (const ArgError& e) {
+      EXPECT_EQ(e.key(), key) << e.what();
+    }
+    EXPECT_FALSE(fs::exists(dir)) << key;
+  };
+  auto w = tiny_drq(dir);
+  w.push_back("std_steps=1000");
+  expect_refused(w, "std_steps");
+  w = tiny_drq(dir);
+  w[2] = "agent=h+3+p+vib3";
+  expect_refused(w, "agent");
+  auto v2 = tiny(dir);
+  v2.push_back("aug=none");
+  expect_refused(v2, "aug");
+  v2 = tiny(dir);
+  v2.push_back("init_temperature=0.5");
+  expect_refused(v2, "init_temperature");
+}
+
+}  // namespace hands::tools
