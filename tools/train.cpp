@@ -211,7 +211,7 @@ Args train_args() {
                       "the cube-grasping learner, with its own defaults of batch, lr, seed_frames, "
                       "update_every and replay_capacity (each key's help names them)"),
       ArgSpec::choice("agent", "h+3+p+vib3", learn::agent_preset_names(),
-                      "agent preset (learner=drq: h+p, 3+p or h+3+p)"),
+                      "agent preset (learner=drq: h+p, 3+p, h+3+p or p)"),
       ArgSpec::integer("seed", 1, 0, INT64_MAX, "run seed (envs, init, noise, sampling)"),
       ArgSpec::integer("frames", 6000, 1, int64_t{1} << 40,
                        "env frames to train for (agent steps x 2); the paper: frames=2000000"),

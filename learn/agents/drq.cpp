@@ -21,7 +21,7 @@ size_t sz(int64_t v) { return static_cast<size_t>(v); }
 
 // ---- presets ------------------------------------------------------------------------------------
 
-std::vector<std::string> drq_preset_names() { return {"h+p", "3+p", "h+3+p"}; }
+std::vector<std::string> drq_preset_names() { return {"h+p", "3+p", "h+3+p", "p"}; }
 
 DrqConfig drq_preset(const std::string& name) {
   DrqConfig c;
@@ -32,6 +32,8 @@ DrqConfig drq_preset(const std::string& name) {
     c.cameras = {"3"};
   } else if (name == "h+3+p") {
     c.cameras = {"h", "3"};
+  } else if (name == "p") {
+    c.cameras = {};  // proprioception only: the blind baseline of the learning test
   } else {
     std::string all;
     for (const auto& n : drq_preset_names()) all += (all.empty() ? "" : ", ") + n;

@@ -58,7 +58,7 @@ struct DrqConfig {
   kernels::Precision precision = kernels::Precision::fp32;
 };
 
-// The cameras of the presets h+p, 3+p, h+3+p; throws ArgError("agent", ...) for another name.
+// The cameras of the presets h+p, 3+p, h+3+p and p (no images); throws ArgError("agent", ...) for another name.
 DrqConfig drq_preset(const std::string& name);
 std::vector<std::string> drq_preset_names();
 
