@@ -153,6 +153,7 @@ class Trainer {
   struct Loop {
     int64_t agent_steps = 0, updates = 0, episodes = 0, iteration = 0, evals = 0;
     int64_t next_eval = 0, next_ckpt = 0, update_credit = 0;
+    int64_t last_eval_frame = -1;  // the frame of the latest evaluation (-1: none yet)
     double elapsed = 0;  // wall seconds of earlier sessions of this run
     double last_train_success = -1, last_test_success = -1, last_train_eval = -1;
   } loop_;
@@ -541,6 +542,7 @@ bool Trainer::evaluate() {
                         double(b.episode_success()[e % ev]), reward[e], double(first_success[e])});
   }
   loop_.last_train_eval = succ[0] / ev;
+  loop_.last_eval_frame = loop_.agent_steps * kActionRepeat;
   loop_.last_test_success = succ[1] / ev;
   loop_.evals += 1;
   eval_csv_->row({double(loop_.agent_steps * kActionRepeat), double(loop_.agent_steps),
@@ -686,8 +688,8 @@ int Trainer::run() {
     }
   }
   // The last evaluation covers the final frames unless one just ran.
-  if (loop_.evals == 0 || loop_.next_eval - (eval_every_ > 0 ? eval_every_ : total_frames_) <
-                              loop_.agent_steps * kActionRepeat) {
+  // (The loop's evaluation can land past next_eval, on the last iteration too: compare frames.)
+  if (loop_.evals == 0 || loop_.last_eval_frame != loop_.agent_steps * kActionRepeat) {
     if (!evaluate()) {
       progress.finish();
       return stop(" (in the last evaluation)");

@@ -91,4 +91,47 @@ TEST(Learning, BlindAgentCannotTellTheSideInBf16) {
   EXPECT_LE(best_train_success("p", {"precision=bf16"}), 0.6);
 }
 
+// ---- DrQ (SAC, learner=drq) ------------------------------------------------------------------
+//
+// The same reduced reach-hard with DrQ's own settings where they fit the reduction (lr 1e-3,
+// one update per agent step, temperature from 0.1) at batch 32 and 12 500 frames, so that a case
+// stays within ~5 minutes on 2 cores. The cube-grasping task of the paper's DrQ result (issue 14)
+// is not in this tree yet; on reach-hard the hand camera never sees the goal, so the agent that
+// can see it is 3+p (h+p cannot), and p is the blind one. Own run directories
+// (hands_learning_drq_*), apart from the DrQ-v2 cases'.
+
+namespace {
+
+double drq_best_train_success(const std::string& agent) {
+  const fs::path dir = fs::temp_directory_path() / ("hands_learning_drq_" + agent);
+  fs::remove_all(dir);
+  const std::vector<std::string> words = {
+      "learner=drq",      "task=reach-hard",   "agent=" + agent,    "seed=1",
+      "frames=12500",     "seed_frames=2000",  "batch=32",          "hidden=256",
+      "size=32",          "eval_every=2500",   "eval_episodes=20",  "episode_steps=30",
+      "envs=4",           "replay_capacity=20000", "checkpoint_every=0", "run_dir=" + dir.string()};
+  Args a = train_args();
+  a.parse(words);
+  EXPECT_EQ(train(a), 0);
+  const auto ev = read_csv_columns((dir / "eval.csv").string());
+  double best = 0;
+  for (size_t i = 0; i < ev.at("frame").size(); ++i) {
+    std::printf("drq %s: frame %6.0f  train success %3.0f%%  test success %3.0f%%\n", agent.c_str(),
+                ev.at("frame")[i], 100 * ev.at("train_success")[i], 100 * ev.at("test_success")[i]);
+    best = std::max(best, ev.at("train_success")[i]);
+  }
+  std::fflush(stdout);
+  return best;
+}
+
+}  // namespace
+
+TEST(LearningDrq, ThirdPersonAgentReachesBothGoals) {
+  EXPECT_GE(drq_best_train_success("3+p"), 0.8) << "drq 3+p should reach >= 80% train success";
+}
+
+TEST(LearningDrq, BlindAgentCannotTellTheSide) {
+  EXPECT_LE(drq_best_train_success("p"), 0.6) << "drq p (no images) should stay <= 60% train success";
+}
+
 }  // namespace hands::tools

@@ -324,6 +324,19 @@ TEST(TrainDrq, LearnerDefaultsAndAblationKeys) {
   EXPECT_EQ(config_value(abl, "nstep"), "1");
 }
 
+// An evaluation that lands past its due frame on the run's last iteration is the final one: it
+// is not repeated (4 frames per iteration with 2 envs; eval_every=250 lands at 252, the end).
+// Before, eval.csv got the row at 252 twice.
+TEST(Train, LastEvaluationIsNotRepeated) {
+  const std::string dir = fresh_dir("last_eval");
+  auto words = tiny(dir);
+  words[2] = "frames=250";
+  words[4] = "eval_every=250";
+  ASSERT_EQ(run(words), 0);
+  const auto ev = read_csv_columns((fs::path(dir) / "eval.csv").string());
+  EXPECT_EQ(ev.at("frame"), (std::vector<double>{0, 252}));
+}
+
 // Keys the chosen learner does not read, and agents it has no preset for, are refused naming the
 // key, before anything is written.
 TEST(TrainDrq, RefusesKeysOfTheOtherLearner) {
