@@ -259,6 +259,7 @@ TEST(Drq, AugmentationAndTerminalsInTheBatch) {
     cfg.augment = augment;
     cfg.timeout_terminal = true;
     cfg.episode_steps = 10;
+    cfg.batch = 16;
     DrqAgent agent(cfg);
     auto replay = random_replay(cfg, "hands_drq_batch.bin");
     Rng rng(9, 9);
@@ -281,7 +282,9 @@ TEST(Drq, AugmentationAndTerminalsInTheBatch) {
       EXPECT_EQ(in.discount[i], last ? 0.f : replay->bootstrap_discount()) << i;
       terminal += last;
     }
-    (void)terminal;
+    // Both kinds occur in the batch (random episodes of 13-30 steps against a limit of 10).
+    EXPECT_GT(terminal, 0);
+    EXPECT_LT(terminal, cfg.batch);
   }
 }
 
