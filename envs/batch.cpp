@@ -44,15 +44,23 @@ Batch::Batch(BatchConfig config) : config_(std::move(config)) {
   install_warning_handler();
   if (config_.num_envs < 1) throw ArgError("envs", "need at least one env");
   if (config_.action_repeat < 1) throw ArgError("action_repeat", "must be >= 1");
-  if (config_.frame_skip < 1) throw ArgError("frame_skip", "must be >= 1");
+  if (config_.frame_skip < 0) throw ArgError("frame_skip", "must be >= 1 (0 = the task's)");
   n_ = config_.num_envs;
   task_ = make_task(config_.task);
   if (config_.episode_steps <= 0) config_.episode_steps = task_->info().episode_steps;
+  if (config_.frame_skip == 0) config_.frame_skip = task_->info().frame_skip;
+  if (config_.reset_hold_steps == 0) config_.reset_hold_steps = task_->info().reset_hold_steps;
+  if (config_.reset_hold_steps < 0) throw ArgError("reset_hold_steps", "must be >= 0");
+  // Refuses an unknown shift before anything is built.
+  if (!config_.shift.empty()) {
+    Rng probe(0, 0);
+    (void)task_->sample_layout(probe, config_.split, config_.shift);
+  }
   if (!config_.fixed_layouts.empty() && static_cast<int>(config_.fixed_layouts.size()) < n_) {
     throw ArgError("envs", "more envs than fixed layouts (" +
                                std::to_string(config_.fixed_layouts.size()) + ")");
   }
-  model_ = load_model(task_->info());
+  model_ = load_model(*task_);
   robot_.bind(model_);
   task_->bind(model_);
   compute_home();
@@ -74,6 +82,7 @@ Batch::Batch(BatchConfig config) : config_(std::move(config)) {
   ep_success_.assign(n_, 0);
   done_.assign(n_, 0);
   first_.assign(n_, 0);
+  terminal_.assign(n_, 0);
   ep_step_.assign(n_, 0);
   reset_all();
 }
@@ -92,8 +101,8 @@ void Batch::compute_home() {
   for (int j = 0; j < 9; ++j) d->qpos[robot_.arm_qpos[j]] = model_->qpos_spring[robot_.arm_qpos[j]];
   for (int k = 0; k < 3; ++k) d->mocap_pos[3 * robot_.mocap + k] = info.hand_init[k];
   set_yaw_quat(d->mocap_quat + 4 * robot_.mocap, info.hand_init_yaw);
-  d->ctrl[robot_.finger_ctrl[0]] = -1;
-  d->ctrl[robot_.finger_ctrl[1]] = -1;
+  d->ctrl[robot_.finger_ctrl[0]] = info.open_grip_ctrl;
+  d->ctrl[robot_.finger_ctrl[1]] = info.open_grip_ctrl;
   for (int s = 0; s < 4000; ++s) mj_step(model_, d);
   for (int j = 0; j < 9; ++j) {
     home_qpos_[j] = d->qpos[robot_.arm_qpos[j]];
@@ -118,8 +127,9 @@ void Batch::reset_env(int i) {
   const TaskInfo& info = task_->info();
   mjData* d = data_[i];
   for (int attempt = 0;; ++attempt) {
-    layout_[i] = config_.fixed_layouts.empty() ? task_->sample_layout(rng_[i], config_.split)
-                                               : config_.fixed_layouts[i];
+    layout_[i] = config_.fixed_layouts.empty()
+                     ? task_->sample_layout(rng_[i], config_.split, config_.shift)
+                     : config_.fixed_layouts[i];
     mj_resetData(model_, d);
     for (int j = 0; j < 9; ++j) {
       d->qpos[robot_.arm_qpos[j]] = home_qpos_[j];
@@ -128,9 +138,10 @@ void Batch::reset_env(int i) {
     task_->place(model_, d, layout_[i]);
     yaw_[i] = info.hand_init_yaw;
     set_yaw_quat(d->mocap_quat + 4 * robot_.mocap, yaw_[i]);
-    for (int k = 0; k < 3; ++k) d->mocap_pos[3 * robot_.mocap + k] = info.hand_init[k];
-    d->ctrl[robot_.finger_ctrl[0]] = -1;
-    d->ctrl[robot_.finger_ctrl[1]] = -1;
+    const Vec3 start = task_->hand_start(layout_[i]);
+    for (int k = 0; k < 3; ++k) d->mocap_pos[3 * robot_.mocap + k] = start[k];
+    d->ctrl[robot_.finger_ctrl[0]] = info.open_grip_ctrl;
+    d->ctrl[robot_.finger_ctrl[1]] = info.open_grip_ctrl;
     for (int s = 0; s < config_.reset_hold_steps * config_.frame_skip; ++s) mj_step(model_, d);
     mj_forward(model_, d);
     if (!unstable(d)) break;
@@ -141,6 +152,7 @@ void Batch::reset_env(int i) {
   ep_step_[i] = 0;
   first_[i] = 1;
   done_[i] = 0;
+  terminal_[i] = 0;
   reward_[i] = 0.f;
   // The reset observation is not a step: success is first tested after the first action.
   success_[i] = 0;
@@ -155,6 +167,36 @@ void Batch::step_env(int i, const float* action_in) {
   float a[8];
   for (int k = 0; k < a_dim; ++k) a[k] = std::clamp(action_in[k], -1.0f, 1.0f);
   mjtNum* mocap = d->mocap_pos + 3 * robot_.mocap;
+  if (info.control == Control::EndEffector) {
+    // The cube suite: success is tested after every env step and ends the episode there (the
+    // authors' action-repeat wrapper stops at done); rewards are discounted over the repeat.
+    double reward = 0, weight = 1;
+    bool success = false;
+    for (int r = 0; r < config_.action_repeat && !success; ++r) {
+      for (int s = 0; s < config_.frame_skip; ++s) {
+        task_->apply_action(model_, d, robot_, a, s, config_.frame_skip);
+        mj_step(model_, d);
+      }
+      if (unstable(d)) {
+        instabilities_.fetch_add(1);
+        reset_env(i);
+        return;
+      }
+      mj_forward(model_, d);  // contacts and positions of the state reached, for reward and obs
+      reward += weight * task_->step_reward(model_, d, robot_, memo_[i]);
+      weight *= info.repeat_discount;
+      success = task_->success(model_, d, robot_);
+    }
+    reward_[i] = static_cast<float>(reward);
+    success_[i] = success ? 1 : 0;
+    ep_success_[i] = ep_success_[i] || success ? 1 : 0;
+    first_[i] = 0;
+    ep_step_[i] += 1;
+    terminal_[i] = success && info.terminate_on_success ? 1 : 0;
+    done_[i] = terminal_[i] || ep_step_[i] >= config_.episode_steps ? 1 : 0;
+    write_proprio(i);
+    return;
+  }
   float reward = 0.f;
   for (int r = 0; r < config_.action_repeat; ++r) {
     // The action moves the commanded target inside the hand box, as in Meta-World; the weld
@@ -197,18 +239,7 @@ void Batch::step_env(int i, const float* action_in) {
 }
 
 void Batch::write_proprio(int i) {
-  const mjData* d = data_[i];
-  float* p = proprio_.data() + static_cast<size_t>(i) * proprio_dim();
-  // The hand body's position, as the reference reports it (4.5 cm above the tcp).
-  const Vec3 hand = robot_.hand(d);
-  p[0] = static_cast<float>(hand[0]);
-  p[1] = static_cast<float>(hand[1]);
-  p[2] = static_cast<float>(hand[2]);
-  p[3] = static_cast<float>(robot_.opening(d));
-  if (proprio_dim() >= 8) {
-    const mjtNum* q = d->xquat + 4 * robot_.hand_body;
-    for (int k = 0; k < 4; ++k) p[4 + k] = static_cast<float>(q[k]);
-  }
+  task_->proprio(model_, data_[i], robot_, proprio_.data() + static_cast<size_t>(i) * proprio_dim());
 }
 
 void Batch::step(const float* actions) {
@@ -272,6 +303,7 @@ void Batch::save(ByteWriter& w) const {
   w.put_vector(ep_success_);
   w.put_vector(done_);
   w.put_vector(first_);
+  w.put_vector(terminal_);
   w.put_vector(ep_step_);
   w.put<int64_t>(instabilities_.load());
 }
@@ -302,6 +334,7 @@ void Batch::load(ByteReader& r) {
   r.get_array(ep_success_.data(), ep_success_.size());
   r.get_array(done_.data(), done_.size());
   r.get_array(first_.data(), first_.size());
+  r.get_array(terminal_.data(), terminal_.size());
   r.get_array(ep_step_.data(), ep_step_.size());
   instabilities_.store(r.get<int64_t>());
 }

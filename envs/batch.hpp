@@ -30,14 +30,15 @@ struct BatchConfig {
   int num_envs = 8;
   uint64_t seed = 0;
   Split split = Split::Train;
+  std::string shift;        // a named distribution of the task (Task::shifts()); "" = the split's
   int first_env = 0;        // global index of env 0: a batch of 1 can be env i of a larger one
   int action_repeat = 2;
-  int frame_skip = 5;
+  int frame_skip = 0;       // physics steps per env step; 0 = the task's (Meta-World 5)
   int episode_steps = 0;    // agent steps per episode; 0 = the task's (250)
-  // Env steps that hold the hand at hand_init before the first obs. The arm's 50-step hold of
-  // Meta-World is done once when the batch is built (every reset restores that settled arm), so a
-  // reset only needs a few steps to settle the newly placed objects.
-  int reset_hold_steps = 10;
+  // Env steps that hold the hand at hand_init before the first obs; 0 = the task's (10). The
+  // arm's 50-step hold of Meta-World is done once when the batch is built (every reset restores
+  // that settled arm), so a reset only needs a few steps to settle the newly placed objects.
+  int reset_hold_steps = 0;
   std::vector<Layout> fixed_layouts;  // non-empty: env i always resets to fixed_layouts[i]
 };
 
@@ -81,7 +82,10 @@ class Batch {
   const float* reward() const { return reward_.data(); }            // (N) summed over the repeat
   const uint8_t* success() const { return success_.data(); }        // (N) held after this step
   const uint8_t* episode_success() const { return ep_success_.data(); }  // (N) held this episode
-  const uint8_t* done() const { return done_.data(); }              // (N) time limit reached
+  const uint8_t* done() const { return done_.data(); }              // (N) episode over
+  // (N) the episode ended by the task's termination (success, terminate_on_success), not by the
+  // time limit: a learner does not bootstrap through it.
+  const uint8_t* terminal() const { return terminal_.data(); }
   const uint8_t* first() const { return first_.data(); }            // (N) first obs of an episode
   const int32_t* episode_step() const { return ep_step_.data(); }   // (N)
   const Layout& layout(int env) const { return layout_[env]; }
@@ -114,7 +118,7 @@ class Batch {
   std::vector<double> yaw_;          // (N) mocap yaw, for 5-D actions
   std::vector<float> proprio_;       // (N, P)
   std::vector<float> reward_;        // (N)
-  std::vector<uint8_t> success_, ep_success_, done_, first_;  // (N)
+  std::vector<uint8_t> success_, ep_success_, done_, first_, terminal_;  // (N)
   std::vector<int32_t> ep_step_;     // (N)
   std::atomic<int64_t> instabilities_{0};
   BatchTimes times_;

@@ -138,6 +138,33 @@ Layout Task::sample_layout(Rng& rng, Split split) const {
   throw Error(info_.name + ": could not draw a test layout outside the narrow boxes");
 }
 
+Layout Task::sample_layout(Rng& rng, Split split, const std::string& shift) const {
+  if (!shift.empty()) {
+    throw ArgError("shift", info_.name + " has no distribution shifts (got '" + shift + "')");
+  }
+  return sample_layout(rng, split);
+}
+
+std::vector<Distribution> Task::eval_distributions(const std::string& shift) const {
+  if (!shift.empty()) {
+    throw ArgError("shift", info_.name + " has no distribution shifts (got '" + shift + "')");
+  }
+  return {{"train", Split::Train, ""}, {"test", Split::Test, ""}};
+}
+
+void Task::proprio(const mjModel*, const mjData* d, const Robot& robot, float* p) const {
+  // The hand body's position, as the reference reports it (4.5 cm above the tcp).
+  const Vec3 hand = robot.hand(d);
+  p[0] = static_cast<float>(hand[0]);
+  p[1] = static_cast<float>(hand[1]);
+  p[2] = static_cast<float>(hand[2]);
+  p[3] = static_cast<float>(robot.opening(d));
+  if (info_.proprio_dim >= 8) {
+    const mjtNum* q = d->xquat + 4 * robot.hand_body;
+    for (int k = 0; k < 4; ++k) p[4 + k] = static_cast<float>(q[k]);
+  }
+}
+
 bool Task::in_narrow(const Layout& layout) const {
   for (size_t i = 0; i < info_.objects.size(); ++i) {
     if (!info_.objects[i].narrow.contains_xy(layout.pos[i])) return false;
@@ -178,13 +205,24 @@ mjModel* load_model(const TaskInfo& info) {
   return m;
 }
 
-std::vector<Layout> fixed_layouts(const Task& task, Split split, int count) {
+mjModel* load_model(const Task& task) {
+  mjModel* m = load_model(task.info());
+  try {
+    task.prepare_model(m);
+  } catch (...) {
+    mj_deleteModel(m);
+    throw;
+  }
+  return m;
+}
+
+std::vector<Layout> fixed_layouts(const Task& task, Split split, int count, const std::string& shift) {
   // A stream id of its own keeps these apart from every env's stream.
   constexpr uint64_t kFixedLayoutStream = 0x4c41594f5554ull;  // "LAYOUT"
   std::vector<Layout> out;
   for (int i = 0; i < count; ++i) {
     Rng rng(static_cast<uint64_t>(i), kFixedLayoutStream);
-    out.push_back(task.sample_layout(rng, split));
+    out.push_back(task.sample_layout(rng, split, shift));
   }
   return out;
 }

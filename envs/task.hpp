@@ -35,6 +35,12 @@ struct ObjectBoxes {
   Box3 narrow, wide;
 };
 
+// How an action moves the robot. MetaWorld: FACTS.md section 1 (mocap += 0.01 a inside the hand
+// box, the Workspace boundary, gripper ctrl = a). EndEffector: the cube suite's (CUBE.md section 1),
+// implemented by the task's apply_action: the grasp point's target moves by action_scale a[0:3],
+// the gripper width by 0.05 a[3].
+enum class Control { MetaWorld, EndEffector };
+
 struct TaskInfo {
   std::string name;         // e.g. "button-press"
   std::string asset;        // MJCF file in envs/assets, e.g. "button_press.xml"
@@ -45,14 +51,37 @@ struct TaskInfo {
   int proprio_dim = 4;      // hand position (3) + gripper opening (1) (+ hand quaternion)
   int episode_steps = 250;  // agent steps per episode
   double hand_init_yaw = 0; // radians about world z at reset (rotation variant a)
+  Control control = Control::MetaWorld;
+  int frame_skip = 5;       // physics steps per env step (BatchConfig::frame_skip 0 = this)
+  int reset_hold_steps = 10;  // env steps of settling at reset (BatchConfig 0 = this)
+  double open_grip_ctrl = -1;  // finger ctrl that holds the gripper open at reset
+  // Reward of an agent step = sum_r repeat_discount^r reward_r (Meta-World: a plain sum; the
+  // cube suite: the authors' DrQ ActionRepeatWrapper's r1 + 0.99 r2).
+  double repeat_discount = 1.0;
+  // The episode ends at the first env step whose success test holds (the cube suite's gym env
+  // returns terminated = success); otherwise only at the time limit.
+  bool terminate_on_success = false;
   std::vector<ObjectBoxes> objects;
   std::string notes;        // coin flips, locks and minimum distances, for `hands tasks`
 };
 
-// Where the objects go in one episode: up to four positions and one discrete choice.
+// Where the objects go in one episode: up to five positions and one discrete choice, plus the
+// cube suite's per-env shift: the table height offset, the table texture (0 = the default wood,
+// 1..25 the texture shift's) and the distractor colours (-1 = no distractor in that slot).
 struct Layout {
-  std::array<Vec3, 4> pos{};
+  std::array<Vec3, 5> pos{};
   int flip = 0;
+  int texture = 0;
+  double z_shift = 0;
+  std::array<int, 3> distractor_colour{-1, -1, -1};
+};
+
+// A named distribution of layouts: Meta-World's "train" and "test", or one of the cube suite's
+// shifts ("height-0.10", "distractors-red", ...), each drawn from (split, shift).
+struct Distribution {
+  std::string name;
+  Split split = Split::Train;
+  std::string shift;
 };
 
 // Per-episode values a reward or expert keeps (initial distances, expert phase).
@@ -106,6 +135,36 @@ class Task {
   // Draws one layout; Test layouts are drawn from the wide boxes until no object lies in its
   // narrow box.
   virtual Layout sample_layout(Rng& rng, Split split) const;
+  // Draws one layout of a named shift (see shifts()); "" is sample_layout(rng, split). A task
+  // without shifts refuses any other name (ArgError on "shift").
+  virtual Layout sample_layout(Rng& rng, Split split, const std::string& shift) const;
+  // The shift names sample_layout accepts besides "" (the cube suite's; none for Meta-World).
+  virtual std::vector<std::string> shifts() const { return {}; }
+  // The distributions a run trained on (split train, `shift`) is evaluated on, its own first:
+  // Meta-World's train and test; the cube suite's train and each test distribution of the shift's
+  // family (CUBE.md sections 2 and 4).
+  virtual std::vector<Distribution> eval_distributions(const std::string& shift) const;
+  // Called once on a freshly loaded model (procedural textures, per-task constants).
+  virtual void prepare_model(mjModel*) const {}
+  // Where the hand (mocap) is held during the reset: hand_init, or the cube suite's sampled EE start.
+  virtual Vec3 hand_start(const Layout&) const { return info_.hand_init; }
+  // Control::EndEffector: applies one env step's action (clipped to [-1, 1]) to the state, called
+  // before each of the env step's `substeps` physics steps (substep = 0 .. substeps-1), so a target
+  // can move smoothly through the step as the authors' per-substep IK target does.
+  virtual void apply_action(const mjModel*, mjData*, const Robot&, const float*, int /*substep*/,
+                            int /*substeps*/) const {}
+  // The reward of one env step; a task with a running term (the cube's lift progress) updates it
+  // in `memo`. The default is reward().
+  virtual float step_reward(const mjModel* m, const mjData* d, const Robot& robot,
+                            EpisodeMemo& memo) const {
+    return reward(m, d, robot, memo);
+  }
+  // Proprioception (proprio_dim values). The default is Meta-World's: hand position + opening
+  // (+ hand quaternion for 8-D).
+  virtual void proprio(const mjModel* m, const mjData* d, const Robot& robot, float* p) const;
+  // Per-env looks the model cannot hold (the table texture, the distractors' colours), applied
+  // to the scene after mjv_updateScene; nothing for Meta-World tasks.
+  virtual void decorate_scene(const mjModel*, const mjData*, mjvScene*) const {}
   // True if every object of the layout lies in its narrow box (x and y).
   virtual bool in_narrow(const Layout& layout) const;
   // Writes the layout into the state (mocap poses of fixtures, free-joint poses of loose objects).
@@ -126,12 +185,17 @@ class Task {
 
 std::unique_ptr<Task> make_task(const std::string& name);
 std::vector<std::string> task_names();
+// The Meta-World-like tasks (Control::MetaWorld; DrQ-v2's suite), without the cube suite.
+std::vector<std::string> meta_world_task_names();
 
 // Loads the task's MJCF from the asset directory (HANDS_ASSETS overrides the built-in path).
 mjModel* load_model(const TaskInfo& info);
+// load_model(task.info()) followed by task.prepare_model().
+mjModel* load_model(const Task& task);
 std::string asset_dir();
 
 // The fixed evaluation layouts: layout i is drawn with seed i (i = 0..count-1).
-std::vector<Layout> fixed_layouts(const Task& task, Split split, int count = 20);
+std::vector<Layout> fixed_layouts(const Task& task, Split split, int count = 20,
+                                  const std::string& shift = "");
 
 }  // namespace hands::envs

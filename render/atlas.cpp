@@ -250,6 +250,7 @@ void Atlas::build_static_layer(Worker& w) {
   for (int t = w.first; t < w.end; ++t) {
     if (w.layer_of[t - w.first] < 0) continue;
     mjv_updateScene(model_.get(), datas_[t / c], &w.option, &w.perturb, &w.cams[t % c], mjCAT_ALL, &w.scene);
+    if (cfg_.decorate) cfg_.decorate(datas_[t / c], &w.scene);
     render_tile(w, t, kStaticOnly);
     glFlush();
   }
@@ -280,6 +281,7 @@ void Atlas::draw_share(Worker& w) {
     auto t0 = Clock::now();
     if (!cfg_.share_scene || cam == 0 || t == w.first) {
       mjv_updateScene(model_.get(), datas_[e], &w.option, &w.perturb, &w.cams[cam], mjCAT_ALL, &w.scene);
+      if (cfg_.decorate) cfg_.decorate(datas_[e], &w.scene);
     } else {
       mjv_updateCamera(model_.get(), datas_[e], &w.cams[cam], &w.scene);
     }

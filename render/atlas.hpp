@@ -3,6 +3,7 @@
 // into the observation array.
 #pragma once
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -33,6 +34,10 @@ struct AtlasConfig {
   // layer, then per step draw only the moving geoms and composite by depth while de-tiling.
   // Used only with kWindow, all lights static and no transparent geom (else ignored).
   bool static_layer = true;
+  // Per-env looks the model cannot hold (envs::Task::decorate_scene: the cube suite's table
+  // texture and distractor colours), applied to the scene after every mjv_updateScene. It may
+  // change only geoms of moving bodies (the static layer is drawn once for all envs and steps).
+  std::function<void(const mjData*, mjvScene*)> decorate;
 };
 
 // Seconds spent per stage, summed over draw() calls. scene/render/finish are summed over contexts

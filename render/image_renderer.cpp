@@ -30,6 +30,7 @@ void ImageRenderer::render(uint8_t* out, mjData* data, int camera) {
   cam.type = mjCAMERA_FIXED;
   cam.fixedcamid = camera;
   mjv_updateScene(model_.get(), data, &option_, &perturb_, &cam, mjCAT_ALL, &scene_);
+  if (decorate_) decorate_(data, &scene_);
   const mjrRect viewport{0, 0, width_, height_};
   if (cull_) {
     render_culled(viewport, &scene_, gl_->mjr(), model_.get(), visible_.data());

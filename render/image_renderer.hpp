@@ -3,6 +3,7 @@
 // and the tests' reference for what one camera alone looks like.
 #pragma once
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <vector>
 
@@ -23,6 +24,8 @@ class ImageRenderer {
 
   // out: (3, H, W) uint8, top row first.
   void render(uint8_t* out, mjData* data, int camera);
+  // As AtlasConfig::decorate: applied to the scene after mjv_updateScene.
+  void set_decorate(std::function<void(const mjData*, mjvScene*)> f) { decorate_ = std::move(f); }
 
  private:
   int width_;
@@ -35,6 +38,7 @@ class ImageRenderer {
   mjvPerturb perturb_;
   std::vector<mjvGeom> visible_;  // (maxgeom) culling scratch
   std::vector<uint8_t> rgb_;  // (H, W, 3), bottom row first
+  std::function<void(const mjData*, mjvScene*)> decorate_;
 };
 
 }  // namespace hands::render

@@ -1,5 +1,7 @@
 // `hands tasks`: every task with its observability, objects and train/test boxes.
 #include <cstdio>
+#include <string>
+#include <vector>
 
 #include "envs/task.hpp"
 #include "tools/commands.hpp"
@@ -23,12 +25,27 @@ int run(const Args&) {
                 t.episode_steps);
     std::printf("  hand init %s, hand box %s - %s\n", vec(t.hand_init).c_str(),
                 vec(t.hand_low).c_str(), vec(t.hand_high).c_str());
-    for (const auto& o : t.objects) {
-      std::printf("  %-8s train %s - %s\n  %-8s test  %s - %s minus train\n", o.name.c_str(),
-                  vec(o.narrow.lo).c_str(), vec(o.narrow.hi).c_str(), "", vec(o.wide.lo).c_str(),
-                  vec(o.wide.hi).c_str());
+    const std::vector<std::string> shifts = task->shifts();
+    if (shifts.empty()) {
+      for (const auto& o : t.objects) {
+        std::printf("  %-8s train %s - %s\n  %-8s test  %s - %s minus train\n", o.name.c_str(),
+                    vec(o.narrow.lo).c_str(), vec(o.narrow.hi).c_str(), "", vec(o.wide.lo).c_str(),
+                    vec(o.wide.hi).c_str());
+      }
+      if (!t.notes.empty()) std::printf("  note: %s\n", t.notes.c_str());
+      continue;
     }
-    if (!t.notes.empty()) std::printf("  note: %s\n", t.notes.c_str());
+    // The cube suite: the same boxes for every distribution; the shifts change the table, the
+    // distractors and the textures. One line per family: its train and test distributions.
+    for (const auto& o : t.objects) {
+      std::printf("  %-11s %s - %s\n", o.name.c_str(), vec(o.narrow.lo).c_str(), vec(o.narrow.hi).c_str());
+    }
+    for (const char* family : {"height", "distractors", "textures"}) {
+      const std::vector<envs::Distribution> d = task->eval_distributions(family);
+      std::string tests;
+      for (size_t i = 1; i < d.size(); ++i) tests += (i > 1 ? ", " : "") + d[i].name;
+      std::printf("  shift=%-11s train %s; test %s\n", family, d.front().name.c_str(), tests.c_str());
+    }
   }
   return 0;
 }

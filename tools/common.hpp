@@ -12,6 +12,8 @@ namespace hands::tools {
 
 ArgSpec task_key();
 ArgSpec split_key();
+// The task's named distribution (the cube suite's shifts: `hands tasks` lists them).
+ArgSpec shift_key();
 ArgSpec threads_key();
 ArgSpec cameras_key(const std::string& def);
 
@@ -27,5 +29,15 @@ struct Viewed {
   render::AtlasConfig atlas;
 };
 Viewed make_viewed(const Args& args);
+
+// Atlas settings that draw the batch's per-env looks (Task::decorate_scene). The batch (its task
+// and model) must outlive the atlas.
+void decorate_for(render::AtlasConfig& rc, const envs::Batch& batch);
+
+// The distributions a (split, shift) pair on the command line names: Meta-World's split; for the
+// cube suite a named distribution, a family's train (split=train) or all of its test
+// distributions (split=test), or every distribution (shift=all).
+std::vector<envs::Distribution> resolve_distributions(const envs::Task& task, envs::Split split,
+                                                      const std::string& shift);
 
 }  // namespace hands::tools

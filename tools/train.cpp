@@ -113,7 +113,10 @@ int64_t replay_steps(const Args& a) {
   const int64_t given = a.get_int("replay_capacity");
   if (given > 0) return given;
   const std::string& task = a.get_string("task");
-  return (task == "handle-press-side" || task == "button-press" || task == "reach-hard") ? 100000 : 400000;
+  // The cube suite: the authors' DrQ buffer of 1e5 (CUBE.md section 7).
+  return (task == "handle-press-side" || task == "button-press" || task == "reach-hard" || task == "cube-grasp")
+             ? 100000
+             : 400000;
 }
 
 class Trainer {
@@ -138,7 +141,11 @@ class Trainer {
   int64_t halt_at_ = 0;
   bool halt_in_eval_ = false;
   std::unique_ptr<ThreadLimit> threads_;
-  std::unique_ptr<envs::Batch> batch_, eval_train_, eval_test_;
+  std::unique_ptr<envs::Batch> batch_;
+  // One batch of fixed layouts per evaluation distribution: Meta-World's train and test; the cube
+  // suite's train and each test distribution of the run's shift family.
+  std::vector<envs::Distribution> eval_dists_;
+  std::vector<std::unique_ptr<envs::Batch>> eval_batches_;
   std::unique_ptr<render::Atlas> atlas_, eval_atlas_;
   std::unique_ptr<learn::Replay> replay_;
   std::unique_ptr<learn::Agent> agent_;
@@ -201,6 +208,7 @@ Args train_args() {
       ArgSpec::boolean("halt_in_eval", false,
                        "with halt_at: stop halfway through the evaluation due at that frame instead"),
       split_key(),
+      shift_key(),
       threads_key(),
   };
   return Args("train",
@@ -266,6 +274,15 @@ Trainer::Trainer(const Args& given) : args_(given) {
   bc.seed = seed;
   bc.split = parse_split(a);
   bc.episode_steps = static_cast<int>(a.get_int("episode_steps"));
+  {
+    const std::unique_ptr<envs::Task> probe = envs::make_task(task);
+    eval_dists_ = probe->eval_distributions(a.get_string("shift"));
+    // The cube suite trains on its family's train distribution (the split key does not apply).
+    if (!probe->shifts().empty()) {
+      bc.split = eval_dists_.front().split;
+      bc.shift = eval_dists_.front().shift;
+    }
+  }
   batch_ = std::make_unique<envs::Batch>(bc);
   a_dim_ = batch_->action_dim();
   p_dim_ = batch_->proprio_dim();
@@ -277,19 +294,21 @@ Trainer::Trainer(const Args& given) : args_(given) {
   }
   render::AtlasConfig rc;
   rc.width = rc.height = size_;
+  decorate_for(rc, *batch_);
   if (!cams.empty()) atlas_ = std::make_unique<render::Atlas>(batch_->model(), n_, cams, rc);
 
-  // Evaluation: the fixed layouts of both splits in one atlas.
+  // Evaluation: the fixed layouts of every distribution in one atlas.
   const int ev = static_cast<int>(a.get_int("eval_episodes"));
+  const int n_eval = ev * static_cast<int>(eval_dists_.size());
   envs::BatchConfig ec = bc;
   ec.num_envs = ev;
-  ec.split = envs::Split::Train;
-  ec.fixed_layouts = envs::fixed_layouts(batch_->task(), envs::Split::Train, ev);
-  eval_train_ = std::make_unique<envs::Batch>(ec);
-  ec.split = envs::Split::Test;
-  ec.fixed_layouts = envs::fixed_layouts(batch_->task(), envs::Split::Test, ev);
-  eval_test_ = std::make_unique<envs::Batch>(ec);
-  if (!cams.empty()) eval_atlas_ = std::make_unique<render::Atlas>(batch_->model(), 2 * ev, cams, rc);
+  for (const envs::Distribution& dist : eval_dists_) {
+    ec.split = dist.split;
+    ec.shift = dist.shift;
+    ec.fixed_layouts = envs::fixed_layouts(batch_->task(), dist.split, ev, dist.shift);
+    eval_batches_.push_back(std::make_unique<envs::Batch>(ec));
+  }
+  if (!cams.empty()) eval_atlas_ = std::make_unique<render::Atlas>(batch_->model(), n_eval, cams, rc);
 
   learn::AgentConfig ac;
   ac.spec = spec;
@@ -303,7 +322,7 @@ Trainer::Trainer(const Args& given) : args_(given) {
   ac.lr = a.get_float("lr");
   ac.std_steps = a.get_int("std_steps");
   ac.precision = kernels::parse_precision(a.get_string("precision").c_str());
-  ac.max_act_batch = std::max(n_, 2 * ev);
+  ac.max_act_batch = std::max(n_, n_eval);
   ac.seed = seed;
   agent_ = std::make_unique<learn::Agent>(ac);
   if (!a.get_string("init").empty() && a.get_string("resume").empty()) {
@@ -339,7 +358,7 @@ Trainer::Trainer(const Args& given) : args_(given) {
   act_rng_.reseed(seed, 0x41435400ull);
   sample_rng_.reseed(seed, 0x53414d50ull);
   ep_reward_.assign(n_, 0.0);
-  actions_.resize(static_cast<size_t>(std::max(n_, 2 * ev)) * a_dim_);
+  actions_.resize(static_cast<size_t>(std::max(n_, n_eval)) * a_dim_);
   pstack_.resize(static_cast<size_t>(n_) * stack_ * p_dim_);
   ptrs_.resize(static_cast<size_t>(n_) * cams.size() * stack_);
   no_frames_.assign(16, 0);
@@ -351,15 +370,19 @@ Trainer::Trainer(const Args& given) : args_(given) {
   const std::vector<std::string> eval_cols = {"frame", "step", "episode", "train_success",
                                               "test_success", "train_reward", "test_reward"};
   // One row per evaluation episode: which fixed layout (split 0 = train, 1 = test), whether it
-  // succeeded, its return and the first agent step (from 1) at which it succeeded (-1: never).
+  // succeeded, its return, the first agent step (from 1) at which it succeeded (-1: never) and
+  // its distribution (the line of distributions.txt, from 0; Meta-World: 0 train, 1 test).
   const std::vector<std::string> episode_cols = {"frame", "split", "layout", "success", "reward",
-                                                 "first_success_step"};
+                                                 "first_success_step", "distribution"};
   if (resuming) {
     load_checkpoint();
   } else {
     // A fresh run: never mix with an older run's logs.
     for (const char* f : {"train.csv", "eval.csv", "eval_episodes.csv", "checkpoint.bin"}) fs::remove(fs::path(dir_) / f);
     write_file_atomic((fs::path(dir_) / "config.txt").string(), args_.resolved());
+    std::string names;
+    for (const envs::Distribution& dist : eval_dists_) names += dist.name + "\n";
+    write_file_atomic((fs::path(dir_) / "distributions.txt").string(), names);
     // The first observations of every env.
     if (atlas_) atlas_->draw(batch_->data());
     replay_->add(atlas_ ? atlas_->obs() : no_frames_.data(), batch_->proprio(), actions_.data(),
@@ -407,53 +430,67 @@ void Trainer::act(float* actions) {
 // on a busy node) and redoes the whole evaluation when it resumes, with the same results, since
 // it depends only on the agent's parameters and the evaluation count.
 bool Trainer::evaluate() {
-  const int ev = eval_train_->size(), c = agent_->num_cameras();
-  eval_train_->reset_all();
-  eval_test_->reset_all();
-  std::vector<mjData*> datas(eval_train_->data(), eval_train_->data() + ev);
-  datas.insert(datas.end(), eval_test_->data(), eval_test_->data() + ev);
-  FrameStacks stacks(2 * ev, c, stack_, p_dim_, size_, size_);
+  const int ev = eval_batches_.front()->size(), c = agent_->num_cameras();
+  const int nd = static_cast<int>(eval_batches_.size()), ne = nd * ev;
+  std::vector<mjData*> datas;
+  for (auto& b : eval_batches_) {
+    b->reset_all();
+    datas.insert(datas.end(), b->data(), b->data() + ev);
+  }
+  FrameStacks stacks(ne, c, stack_, p_dim_, size_, size_);
   const size_t obs_env = static_cast<size_t>(c) * 3 * size_ * size_;
   auto observe = [&](bool first) {
     if (eval_atlas_) eval_atlas_->draw(datas.data());
-    for (int e = 0; e < 2 * ev; ++e) {
-      const envs::Batch& b = e < ev ? *eval_train_ : *eval_test_;
-      const int i = e < ev ? e : e - ev;
+    for (int e = 0; e < ne; ++e) {
+      const envs::Batch& b = *eval_batches_[e / ev];
+      const int i = e % ev;
       const uint8_t* obs = eval_atlas_ ? eval_atlas_->obs() + e * obs_env : no_frames_.data();
       stacks.push(e, obs, b.proprio() + static_cast<size_t>(i) * p_dim_, first);
     }
   };
   observe(true);
-  std::vector<double> reward(2 * ev, 0.0);
-  std::vector<int> first_success(2 * ev, -1);
-  const int steps = eval_train_->config().episode_steps;
+  std::vector<double> reward(ne, 0.0);
+  std::vector<int> first_success(ne, -1);
+  // One episode per layout: an episode that ended early (the cube suite ends at success) is not
+  // followed into the next one its batch starts.
+  std::vector<uint8_t> over(ne, 0), won(ne, 0);
+  const int steps = eval_batches_.front()->config().episode_steps;
   const bool halt_here = halt_in_eval_ && halt_at_ > 0 && loop_.agent_steps * kActionRepeat >= halt_at_;
   for (int t = 0; t < steps; ++t) {
     if (g_signal != 0 || (halt_here && t == steps / 2)) return false;
-    agent_->act(actions_.data(), stacks.ptrs.data(), stacks.proprio.data(), 2 * ev,
+    agent_->act(actions_.data(), stacks.ptrs.data(), stacks.proprio.data(), ne,
                 loop_.agent_steps, true, (uint64_t{1} << 40) + uint64_t(loop_.evals) * 100000 + t);
-    eval_train_->step(actions_.data());
-    eval_test_->step(actions_.data() + static_cast<size_t>(ev) * a_dim_);
+    for (int k = 0; k < nd; ++k) eval_batches_[k]->step(actions_.data() + static_cast<size_t>(k) * ev * a_dim_);
     observe(false);
-    for (int e = 0; e < 2 * ev; ++e) {
-      const envs::Batch& b = e < ev ? *eval_train_ : *eval_test_;
+    for (int e = 0; e < ne; ++e) {
+      if (over[e]) continue;
+      const envs::Batch& b = *eval_batches_[e / ev];
       reward[e] += b.reward()[e % ev];
       if (first_success[e] < 0 && b.success()[e % ev]) first_success[e] = t + 1;
+      won[e] = b.episode_success()[e % ev];
+      over[e] = b.done()[e % ev];
     }
   }
-  double succ[2] = {0, 0}, rew[2] = {0, 0};
-  for (int e = 0; e < 2 * ev; ++e) {
-    const envs::Batch& b = e < ev ? *eval_train_ : *eval_test_;
-    succ[e >= ev] += b.episode_success()[e % ev];
-    rew[e >= ev] += reward[e];
-    episodes_csv_->row({double(loop_.agent_steps * kActionRepeat), double(e >= ev), double(e % ev),
-                        double(b.episode_success()[e % ev]), reward[e], double(first_success[e])});
+  // Train is distribution 0; eval.csv's test columns average every test distribution (Meta-World
+  // has one), eval_episodes.csv has each episode with its distribution.
+  std::vector<double> succ(nd, 0), rew(nd, 0);
+  for (int e = 0; e < ne; ++e) {
+    const int k = e / ev;
+    succ[k] += won[e];
+    rew[k] += reward[e];
+    episodes_csv_->row({double(loop_.agent_steps * kActionRepeat), double(k > 0), double(e % ev),
+                        double(won[e]), reward[e], double(first_success[e]), double(k)});
+  }
+  double test_succ = 0, test_rew = 0;
+  for (int k = 1; k < nd; ++k) {
+    test_succ += succ[k] / ev / (nd - 1);
+    test_rew += rew[k] / ev / (nd - 1);
   }
   loop_.last_train_eval = succ[0] / ev;
-  loop_.last_test_success = succ[1] / ev;
+  loop_.last_test_success = test_succ;
   loop_.evals += 1;
   eval_csv_->row({double(loop_.agent_steps * kActionRepeat), double(loop_.agent_steps),
-                  double(loop_.episodes), succ[0] / ev, succ[1] / ev, rew[0] / ev, rew[1] / ev});
+                  double(loop_.episodes), succ[0] / ev, test_succ, rew[0] / ev, test_rew});
   plot_curves(dir_, args_.get_string("task") + " " + args_.get_string("agent") + " seed " +
                         std::to_string(args_.get_int("seed")));
   return true;

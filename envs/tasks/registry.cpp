@@ -18,6 +18,7 @@ const std::vector<std::pair<std::string, Maker>>& registry() {
       {"peg-insert-side-hard", make_peg_insert_side_hard},
       {"peg-insert-side-rot-gripper", make_peg_insert_side_rot_gripper},
       {"peg-insert-side-rot-peg", make_peg_insert_side_rot_peg},
+      {"cube-grasp", make_cube_grasp},
   };
   return kTasks;
 }
@@ -30,6 +31,14 @@ std::unique_ptr<Task> make_task(const std::string& name) {
   std::string all;
   for (const auto& [n, make] : registry()) all += (all.empty() ? "" : ", ") + n;
   throw ArgError("task", "unknown task '" + name + "' (known: " + all + ")");
+}
+
+std::vector<std::string> meta_world_task_names() {
+  std::vector<std::string> out;
+  for (const auto& [n, make] : registry()) {
+    if (make()->info().control == Control::MetaWorld) out.push_back(n);
+  }
+  return out;
 }
 
 std::vector<std::string> task_names() {

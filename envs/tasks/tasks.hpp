@@ -14,5 +14,6 @@ std::unique_ptr<Task> make_peg_insert_side_rot_gripper();
 std::unique_ptr<Task> make_peg_insert_side_rot_peg();
 std::unique_ptr<Task> make_reach_hard();
 std::unique_ptr<Task> make_peg_insert_side_hard();
+std::unique_ptr<Task> make_cube_grasp();
 
 }  // namespace hands::envs

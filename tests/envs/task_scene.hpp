@@ -15,7 +15,7 @@ class TaskScene {
   static constexpr int kFrameSkip = 5;
 
   TaskScene(const std::string& task, const Layout& layout) : task_(make_task(task)) {
-    m_ = load_model(task_->info());
+    m_ = load_model(*task_);
     robot_.bind(m_);
     task_->bind(m_);
     d_ = mj_makeData(m_);

@@ -49,7 +49,7 @@ void print(const char* what, const std::vector<double>& v) {
 
 // Reference: tcp - hand = (0, 0, -0.045) at every reset (the old arm: (-0.02, 0, -0.02)).
 TEST(Arm, ToolCentrePointIsCentredFourAndAHalfCentimetresBelowTheHand) {
-  for (const std::string& task : task_names()) {
+  for (const std::string& task : meta_world_task_names()) {
     Batch batch(one_env(task));
     const mjData* d = batch.data()[0];
     const Vec3 hand = batch.robot().hand(d), tcp = batch.robot().tcp(d);

@@ -189,7 +189,7 @@ TEST_P(TopBandTest, SuccessIsTheRewardsTopBand) {
   EXPECT_LT(successes, checked);
 }
 
-INSTANTIATE_TEST_SUITE_P(AllTasks, TopBandTest, ::testing::ValuesIn(task_names()),
+INSTANTIATE_TEST_SUITE_P(AllTasks, TopBandTest, ::testing::ValuesIn(meta_world_task_names()),
                          [](const auto& param_info) {
                            std::string s = param_info.param;
                            for (char& ch : s) ch = ch == '-' ? '_' : ch;

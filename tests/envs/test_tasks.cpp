@@ -104,7 +104,7 @@ TEST_P(TaskTest, RandomPolicyRewardInRangeAndTopBandMeansSuccess) {
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(AllTasks, TaskTest, ::testing::ValuesIn(task_names()),
+INSTANTIATE_TEST_SUITE_P(AllTasks, TaskTest, ::testing::ValuesIn(meta_world_task_names()),
                          [](const auto& param_info) {
                            std::string s = param_info.param;
                            for (char& ch : s) ch = ch == '-' ? '_' : ch;

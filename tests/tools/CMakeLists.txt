@@ -7,6 +7,7 @@ add_dependencies(test_report hands)
 
 # What the agent sees: the views of the real scene, checked on pixels.
 hands_test(test_views SOURCES test_views.cpp LIBS hands::envs hands::render)
+hands_test(test_cube_views SOURCES test_cube_views.cpp LIBS hands::envs hands::render)
 
 hands_test(test_train SOURCES test_train.cpp LIBS hands_tools_lib)
 
