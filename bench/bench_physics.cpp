@@ -56,6 +56,17 @@ struct RawLoop {
 
   int step() {
     const auto& info = batch.task().info();
+    const int skip = batch.config().frame_skip;
+    if (info.control == hands::envs::Control::EndEffector) {
+      // The cube suite: the task's own end-effector control, applied before every substep.
+      float a[4];
+      for (float& v : a) v = 2.f * rng.uniform() - 1.f;
+      for (int s = 0; s < skip; ++s) {
+        batch.task().apply_action(batch.model(), d, batch.robot(), a, s, skip);
+        mj_step(batch.model(), d);
+      }
+      return skip;
+    }
     for (int k = 0; k < 3; ++k) {
       mjtNum& p = d->mocap_pos[3 * batch.robot().mocap + k];
       p = std::clamp(p + 0.01 * (2.0 * rng.uniform() - 1.0), info.hand_low[k], info.hand_high[k]);
@@ -63,7 +74,6 @@ struct RawLoop {
     const mjtNum grip = 2.0 * rng.uniform() - 1.0;
     d->ctrl[batch.robot().finger_ctrl[0]] = grip;
     d->ctrl[batch.robot().finger_ctrl[1]] = grip;
-    const int skip = batch.config().frame_skip;
     for (int s = 0; s < skip; ++s) mj_step(batch.model(), d);
     return skip;
   }
@@ -98,7 +108,7 @@ void BM_BatchPhysics(benchmark::State& state) {
   state.counters["env_steps_per_s"] =
       benchmark::Counter(static_cast<double>(env_steps), benchmark::Counter::kIsRate);
   if (g_raw_rate > 0) {
-    const double ideal = threads * g_raw_rate / c.frame_skip;
+    const double ideal = threads * g_raw_rate / batch.config().frame_skip;  // the task's
     state.counters["target"] = 0.85 * ideal;
     state.counters["vs_raw"] = rate / ideal;
     state.counters["vs_target"] = rate / (0.85 * ideal);

@@ -37,6 +37,9 @@ void BM_AgentStep(benchmark::State& state) {
                                  mj_name2id(batch.model(), mjOBJ_CAMERA, "3")};
   hands::render::AtlasConfig rc;
   rc.contexts = contexts;
+  // Per-env looks (the cube suite's textures and distractor colours); nothing for Meta-World.
+  const hands::envs::Task* task = &batch.task();
+  rc.decorate = [task, m = batch.model()](const mjData* d, mjvScene* scn) { task->decorate_scene(m, d, scn); };
   hands::render::Atlas atlas(batch.model(), n, cams, rc);
   std::vector<float> a(static_cast<size_t>(n) * batch.action_dim());
   hands::Rng rng(3, 3);
