@@ -3,6 +3,7 @@
 // into the observation array.
 #pragma once
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -39,6 +40,10 @@ struct AtlasConfig {
   // tessellation needs kWindow (every level draws into the one window buffer); with kOffscreen
   // only the planes are simplified (tested: an offscreen level would draw into its own FBO).
   LodConfig lod;
+  // Per-env looks the model cannot hold (envs::Task::decorate_scene: the cube suite's table
+  // texture and distractor colours), applied to the scene after every mjv_updateScene. It may
+  // change only geoms of moving bodies (the static layer is drawn once for all envs and steps).
+  std::function<void(const mjData*, mjvScene*)> decorate;
 };
 
 // Seconds spent per stage, summed over draw() calls. scene/render/finish are summed over contexts

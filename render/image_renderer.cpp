@@ -33,6 +33,7 @@ void ImageRenderer::render(uint8_t* out, mjData* data, int camera) {
   cam.type = mjCAMERA_FIXED;
   cam.fixedcamid = camera;
   mjv_updateScene(model_.get(), data, &option_, &perturb_, &cam, mjCAT_ALL, &scene_);
+  if (decorate_) decorate_(data, &scene_);
   const mjrRect viewport{0, 0, width_, height_};
   const int level = lod_.level_of.at(size_t(camera));
   const mjrContext* con = gl_->mjr(level);
