@@ -40,6 +40,9 @@ struct ValueNoise {
   }
 };
 
+// The fractional part, in [0, 1) also for negative x (std::fmod keeps the sign).
+double frac(double x) { return x - std::floor(x); }
+
 Rgb random_colour(Rng& rng) { return {rng.uniform_double(), rng.uniform_double(), rng.uniform_double()}; }
 
 // Texture k's colour at (u, v) in [0, 1)^2.
@@ -52,10 +55,10 @@ Rgb texel(int family, const Rgb& c1, const Rgb& c2, double scale, double angle, 
       return mix(c1, c2, 0.5 + 0.5 * std::sin(r * 2 * M_PI));
     }
     case 1:  // stripes
-      return std::fmod(ru * scale + 8, 1.0) < 0.5 ? c1 : c2;
+      return frac(ru * scale) < 0.5 ? c1 : c2;
     case 2: {  // checks
-      const int a = static_cast<int>(std::floor(ru * scale + 8)), b = static_cast<int>(std::floor(rv * scale + 8));
-      return (a + b) % 2 == 0 ? c1 : c2;
+      const long a = std::lround(std::floor(ru * scale)), b = std::lround(std::floor(rv * scale));
+      return ((a + b) % 2 + 2) % 2 == 0 ? c1 : c2;
     }
     case 3:  // noise
       return mix(c1, c2, 1.6 * noise.fractal(u * scale * 2, v * scale * 2) - 0.3);
@@ -65,7 +68,7 @@ Rgb texel(int family, const Rgb& c1, const Rgb& c2, double scale, double angle, 
       return n > 0.55 ? c1 : c2;
     }
     case 5: {  // dots on a grid
-      const double fu = std::fmod(ru * scale + 8, 1.0) - 0.5, fv = std::fmod(rv * scale + 8, 1.0) - 0.5;
+      const double fu = frac(ru * scale) - 0.5, fv = frac(rv * scale) - 0.5;
       return std::hypot(fu, fv) < 0.28 ? c1 : c2;
     }
     default:  // waves
