@@ -76,6 +76,11 @@ Quality camera_quality(const mjModel* model, int cam, int width, int height, con
 }
 
 bool planes_may_be_flat(const mjModel* model) {
+  // A scene may opt out with <custom><numeric name="hands_flat_planes" data="0"/></custom>: the
+  // cube scene does, because one cell for its floor changed the hand camera's image (46.8 dB) for
+  // a reason the light rule below does not catch.
+  const int opt = mj_name2id(model, mjOBJ_NUMERIC, "hands_flat_planes");
+  if (opt >= 0 && model->numeric_size[opt] > 0 && model->numeric_data[model->numeric_adr[opt]] == 0) return false;
   for (int i = 0; i < model->nlight; ++i) {
     if (!model->light_directional[i]) return false;
   }

@@ -84,6 +84,11 @@
     <material name="table" texture="table_tex0"/>
     <material name="leg" rgba="0.60 0.50 0.40 1"/>
   </asset>
+  <!-- The renderer's level of detail must not draw this floor as one cell (render/lod.cpp): that
+       changed the hand camera's images (PSNR 46.8 dB against full detail). -->
+  <custom>
+    <numeric name="hands_flat_planes" data="0"/>
+  </custom>
   <worldbody>
     <light name="sun" directional="true" pos="0 0 3" dir="0.4256 -0.2554 -0.8513" diffuse="0.35 0.35 0.35"
            specular="0.05 0.05 0.05" castshadow="false"/>
