@@ -469,7 +469,10 @@ void check_golden(const std::string& preset) {
       std::copy(saved.begin(), saved.end(), ps.grads());
       double g_max = 0;
       for (float v : g_want) g_max = std::max(g_max, double(std::fabs(v)));
-      g_tol = 1e-5 * g_max + 1e-9;
+      // Winograd F(4x4) (the fp32 default for conv2-4) amplifies rounding: the gradient tolerance
+      // is scaled by 5 as in the DrQ-v2 golden test (test_golden.cpp says why); a parameter whose
+      // gradient is within that tolerance of 0 may take Adam's step either way (the floor branch).
+      g_tol = (kernels::conv_algo() == kernels::ConvAlgo::winograd4 ? 5.0 : 1.0) * 1e-5 * g_max + 1e-9;
       for (size_t i = 0; i < g.size(); ++i) {
         const double e = std::fabs(double(g[i]) - g_want[i]);
         ASSERT_LE(e, g_tol) << preset << " grad " << t.name << "[" << i << "] " << g[i] << " vs " << g_want[i];
