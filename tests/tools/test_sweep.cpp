@@ -119,7 +119,7 @@ TEST(Sweep, ShippedSweepsLoad) {
   EXPECT_EQ(load_sweep(root + "rotation.toml").runs.size(), 24u);
   EXPECT_EQ(load_sweep(root + "reach-hard-small.toml").runs.size(), 4u);
   EXPECT_EQ(load_sweep(root + "tiny.toml").runs.size(), 4u);
-  EXPECT_EQ(load_sweep(root + "button-press-small.toml").runs.size(), 4u);
+  EXPECT_EQ(load_sweep(root + "button-press-small.toml").runs.size(), 10u);  // 2 agents x 5 seeds
   // Every shipped file, including ones added later, expands into runs `hands train` accepts.
   int files = 0;
   for (const auto& e : std::filesystem::directory_iterator(root)) {
