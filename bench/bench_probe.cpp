@@ -33,16 +33,14 @@
 #include <GL/gl.h>
 #include <GL/glext.h>
 #include <benchmark/benchmark.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <ctime>
-#include <filesystem>
-#include <fstream>
 #include <functional>
 #include <map>
 #include <memory>
@@ -191,15 +189,19 @@ std::string probe_xml(const std::vector<Mesh>& meshes) {
   return x.str();
 }
 
+// The probe scenes are generated text: MuJoCo's virtual file system loads them without a
+// temporary file.
 hands::render::ModelPtr load_xml_string(const std::string& xml) {
-  char path[] = "/tmp/hands_probe_XXXXXX.xml";
-  const int fd = mkstemps(path, 4);
-  if (fd < 0) throw std::runtime_error("mkstemps failed");
-  ::close(fd);
-  { std::ofstream(path) << xml; }
+  const char* name = "probe.xml";
+  auto vfs = std::make_unique<mjVFS>();  // ~2 MB of name slots: not on the stack
+  mj_defaultVFS(vfs.get());
+  if (mj_makeEmptyFileVFS(vfs.get(), name, static_cast<int>(xml.size())) != 0) {
+    throw std::runtime_error("probe scene: mj_makeEmptyFileVFS failed");
+  }
+  std::memcpy(vfs->filedata[mj_findFileVFS(vfs.get(), name)], xml.data(), xml.size());
   char err[1000] = "";
-  hands::render::ModelPtr m(mj_loadXML(path, nullptr, err, sizeof(err)));
-  std::filesystem::remove(path);
+  hands::render::ModelPtr m(mj_loadXML(name, vfs.get(), err, sizeof(err)));
+  mj_deleteVFS(vfs.get());
   if (!m) throw std::runtime_error(std::string("probe scene: ") + err);
   return m;
 }
