@@ -40,18 +40,9 @@ std::vector<std::string> reduced_reach_hard(const std::string& agent, const std:
           "checkpoint_every=0", "run_dir=" + dir};
 }
 
-// Best train-layout success over the run's evaluations; prints the evaluations.
-double best_train_success(const std::string& agent, std::vector<std::string> extra = {},
-                          const std::string& seed = "1") {
-  std::string name = agent + (seed == "1" ? "" : "_seed" + seed);
-  for (const auto& w : extra) name += "_" + w;
-  const fs::path dir = fs::temp_directory_path() / ("hands_learning_" + name);
-  fs::remove_all(dir);
-  auto words = reduced_reach_hard(agent, dir.string());
-  for (auto& w : words) {
-    if (w == "seed=1") w = "seed=" + seed;
-  }
-  words.insert(words.end(), extra.begin(), extra.end());
+// Trains `words` into `dir` and returns the best train-layout success over the run's
+// evaluations, printing them under `name`.
+double train_best_success(const std::string& name, const fs::path& dir, const std::vector<std::string>& words) {
   Args a = train_args();
   a.parse(words);
   EXPECT_EQ(train(a), 0);
@@ -64,6 +55,21 @@ double best_train_success(const std::string& agent, std::vector<std::string> ext
   }
   std::fflush(stdout);
   return best;
+}
+
+// Best train-layout success over the run's evaluations; prints the evaluations.
+double best_train_success(const std::string& agent, std::vector<std::string> extra = {},
+                          const std::string& seed = "1") {
+  std::string name = agent + (seed == "1" ? "" : "_seed" + seed);
+  for (const auto& w : extra) name += "_" + w;
+  const fs::path dir = fs::temp_directory_path() / ("hands_learning_" + name);
+  fs::remove_all(dir);
+  auto words = reduced_reach_hard(agent, dir.string());
+  for (auto& w : words) {
+    if (w == "seed=1") w = "seed=" + seed;
+  }
+  words.insert(words.end(), extra.begin(), extra.end());
+  return train_best_success(name, dir, words);
 }
 
 }  // namespace
@@ -110,18 +116,7 @@ double drq_best_train_success(const std::string& agent) {
       "frames=12500",     "seed_frames=2000",  "batch=32",          "hidden=256",
       "size=32",          "eval_every=2500",   "eval_episodes=20",  "episode_steps=30",
       "envs=4",           "replay_capacity=20000", "checkpoint_every=0", "run_dir=" + dir.string()};
-  Args a = train_args();
-  a.parse(words);
-  EXPECT_EQ(train(a), 0);
-  const auto ev = read_csv_columns((dir / "eval.csv").string());
-  double best = 0;
-  for (size_t i = 0; i < ev.at("frame").size(); ++i) {
-    std::printf("drq %s: frame %6.0f  train success %3.0f%%  test success %3.0f%%\n", agent.c_str(),
-                ev.at("frame")[i], 100 * ev.at("train_success")[i], 100 * ev.at("test_success")[i]);
-    best = std::max(best, ev.at("train_success")[i]);
-  }
-  std::fflush(stdout);
-  return best;
+  return train_best_success("drq " + agent, dir, words);
 }
 
 }  // namespace
