@@ -6,4 +6,4 @@ target_compile_definitions(test_bench_json PRIVATE
   BENCH_STEP="$<TARGET_FILE:bench_step>" BENCH_KERNELS="$<TARGET_FILE:bench_kernels>"
   BENCH_UPDATE="$<TARGET_FILE:bench_update>")
 add_dependencies(test_bench_json bench_render bench_physics bench_step bench_kernels bench_update)
-gtest_discover_tests(test_bench_json DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 LABELS perf ENVIRONMENT "${HANDS_TEST_ENV}")
+gtest_discover_tests(test_bench_json DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 LABELS perf)

@@ -7,7 +7,7 @@ hands_test(test_learn
 # The whole suite once more with the process table forced to the scalar reference (the SIMD
 # variants are compared against it explicitly inside the suite on every ISA the CPU has).
 add_test(NAME test_learn_reference_path COMMAND test_learn)
-set_tests_properties(test_learn_reference_path PROPERTIES ENVIRONMENT "HANDS_KERNELS=reference;${HANDS_TEST_ENV}"
+set_tests_properties(test_learn_reference_path PROPERTIES ENVIRONMENT HANDS_KERNELS=reference
   TIMEOUT 600)
 
 hands_test(test_replay SOURCES test_replay.cpp LIBS hands::learn)
@@ -20,12 +20,12 @@ hands_test(test_drq SOURCES test_drq.cpp LIBS hands_tools_lib)
 # since issue 13; gradient tolerance scaled as test_golden.cpp explains), and once more with the
 # direct convolutions.
 add_test(NAME test_golden_winograd COMMAND test_golden --gtest_filter=Golden.*)
-set_tests_properties(test_golden_winograd PROPERTIES ENVIRONMENT "HANDS_CONV=winograd;${HANDS_TEST_ENV}" TIMEOUT 600)
+set_tests_properties(test_golden_winograd PROPERTIES ENVIRONMENT HANDS_CONV=winograd TIMEOUT 600)
 add_test(NAME test_golden_direct COMMAND test_golden --gtest_filter=Golden.*)
-set_tests_properties(test_golden_direct PROPERTIES ENVIRONMENT "HANDS_CONV=direct;${HANDS_TEST_ENV}" TIMEOUT 600)
+set_tests_properties(test_golden_direct PROPERTIES ENVIRONMENT HANDS_CONV=direct TIMEOUT 600)
 
 # The ResNet-18 policy (issue 16): its kernels and layers, and the golden PyTorch step.
 hands_test(test_resnet SOURCES test_resnet_kernels.cpp test_resnet_net.cpp LIBS hands::learn)
 add_test(NAME test_resnet_reference_path COMMAND test_resnet)
-set_tests_properties(test_resnet_reference_path PROPERTIES ENVIRONMENT "HANDS_KERNELS=reference;${HANDS_TEST_ENV}"
+set_tests_properties(test_resnet_reference_path PROPERTIES ENVIRONMENT HANDS_KERNELS=reference
   TIMEOUT 600)

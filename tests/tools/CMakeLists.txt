@@ -16,7 +16,7 @@ hands_test(test_train SOURCES test_train.cpp LIBS hands_tools_lib)
 add_executable(test_learning test_learning.cpp)
 target_link_libraries(test_learning PRIVATE hands_tools_lib hands::core GTest::gtest_main hands_options)
 gtest_discover_tests(test_learning DISCOVERY_TIMEOUT 60
-                     PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE LABELS learning ENVIRONMENT "${HANDS_TEST_ENV}")
+                     PROPERTIES TIMEOUT 600 RUN_SERIAL TRUE LABELS learning)
 
 # Sweeps: expansion, refusals, the local backend on tiny runs (it starts the hands binary).
 hands_test(test_sweep SOURCES test_sweep.cpp LIBS hands_tools_lib)
@@ -37,4 +37,4 @@ add_executable(test_perf test_perf.cpp)
 target_link_libraries(test_perf PRIVATE hands_tools_lib hands::core GTest::gtest_main hands_options)
 target_compile_definitions(test_perf PRIVATE HANDS_BINARY="$<TARGET_FILE:hands>")
 add_dependencies(test_perf hands)
-gtest_discover_tests(test_perf DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 LABELS perf ENVIRONMENT "${HANDS_TEST_ENV}")
+gtest_discover_tests(test_perf DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 LABELS perf)
