@@ -5,7 +5,7 @@
 namespace hands::tools {
 
 Command command_train() {
-  return {"train", "train a DrQ-v2 agent (with VIB variants) or a DrQ (SAC) agent and evaluate it on train/test layouts",
+  return {"train", "train a DrQ-v2 agent (with VIB variants), a DrQ (SAC) agent or a DAgger ResNet-18 policy and evaluate it on train/test layouts",
           train_args, train};
 }
 

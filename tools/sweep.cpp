@@ -309,6 +309,8 @@ Args sweep_run_args(const SweepRun& run, const std::string& run_dir) {
   Args a = train_args();
   for (const auto& v : run.keys) a.set(v.key, v.value);
   a.set("run_dir", run_dir);
+  // learner=dagger's frames are derived (epochs), as its run's config.txt will have them.
+  if (a.get_string("learner") == "dagger") apply_learner_defaults(a);
   return a;
 }
 

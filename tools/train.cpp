@@ -25,6 +25,7 @@
 #include "render/atlas.hpp"
 #include "tools/cameras.hpp"
 #include "tools/common.hpp"
+#include "tools/dagger.hpp"
 #include "tools/interchange.hpp"
 
 namespace hands::tools {
@@ -189,10 +190,36 @@ const std::vector<std::pair<std::string, std::string>>& drq_defaults() {
 const std::vector<std::string> kDrqOnlyKeys = {"aug", "timeout_terminal", "init_temperature",
                                                "actor_every", "target_every"};
 const std::vector<std::string> kDrqV2OnlyKeys = {"std_steps", "init"};
+// learner=dagger reads these and the RL learners do not.
+const std::vector<std::string> kDaggerOnlyKeys = {"rounds", "episodes_per_round", "epochs_per_round",
+                                                  "base_width", "halt_at_rows"};
+// The RL loop's keys (replay, seed phase, update schedule, checkpoint interval) that DAgger has
+// no use for.
+const std::vector<std::string> kRlOnlyKeys = {"seed_frames", "checkpoint_every", "replay_capacity",
+                                              "update_every", "nstep", "precision", "encoder_layers"};
+
+// learner=dagger's values of the shared keys (CUBE.md section 6: Adam 1e-3, evaluation every 5
+// epochs, the paper's MLP of 32-32, Linear(512 -> 64)); batch is already 256.
+const std::vector<std::pair<std::string, std::string>>& dagger_defaults() {
+  static const std::vector<std::pair<std::string, std::string>> d = {
+      {"lr", "0.001"}, {"eval_every", "5"}, {"hidden", "32"}, {"feature_dim", "64"}};
+  return d;
+}
+
+int64_t dagger_epochs(const Args& a) { return a.get_int("rounds") * a.get_int("epochs_per_round"); }
 
 }  // namespace
 
 void apply_learner_defaults(Args& a) {
+  if (a.get_string("learner") == "dagger") {
+    for (const auto& [key, value] : dagger_defaults()) {
+      if (!a.given(key)) a.set(key, value);
+    }
+    // frames counts epochs for DAgger (eval.csv's x-axis), so that `hands report` finds its
+    // ceil(frames / eval_every) evaluations; check_train_args refuses any other given value.
+    a.set("frames", std::to_string(dagger_epochs(a)));
+    return;
+  }
   if (a.get_string("learner") != "drq") return;
   for (const auto& [key, value] : drq_defaults()) {
     if (!a.given(key)) a.set(key, value);
@@ -214,10 +241,12 @@ Args train_args() {
   auto drq = [](const std::string& key) { return drq_default_note(key); };
   std::vector<ArgSpec> keys = {
       task_key(),
-      ArgSpec::choice("learner", "drqv2", {"drqv2", "drq"},
+      ArgSpec::choice("learner", "drqv2", {"drqv2", "drq", "dagger"},
                       "drqv2: DrQ-v2 (+ VIB), the Meta-World learner; drq: DrQ (SAC + augmentation), "
                       "the cube-grasping learner, with its own defaults of batch, lr, seed_frames, "
-                      "update_every and replay_capacity (each key's help names them)"),
+                      "update_every and replay_capacity (each key's help names them); dagger: DAgger "
+                      "with a ResNet-18 against the cube suite's scripted expert (agent h+p or 3+p; "
+                      "lr 0.001, eval_every 5 epochs, hidden 32, feature_dim 64; frames counts epochs)"),
       ArgSpec::choice("agent", "h+3+p+vib3", learn::agent_preset_names(),
                       "agent preset (learner=drq: h+p, 3+p, h+3+p or p)"),
       ArgSpec::integer("seed", 1, 0, INT64_MAX, "run seed (envs, init, noise, sampling)"),
@@ -229,20 +258,26 @@ Args train_args() {
       ArgSpec::integer("seed_frames", 4000, 0, int64_t{1} << 40,
                        "frames of uniform random actions" + drq("seed_frames")),
       ArgSpec::integer("eval_every", 10000, 0, int64_t{1} << 40,
-                       "frames between evaluations (0: only at frame 0 and the end)"),
+                       "frames between evaluations (0: only at frame 0 and the end; learner=dagger: "
+                       "epochs, default 5)"),
       ArgSpec::integer("eval_episodes", 20, 1, 32, "fixed layouts per split (seeds 0..n-1)"),
       ArgSpec::integer("checkpoint_every", 50000, 0, int64_t{1} << 40,
                        "frames between checkpoints (0: only at the end and on SIGINT/SIGTERM)"),
       ArgSpec::integer("replay_capacity", 0, 0, int64_t{1} << 32,
                        "replay steps (0: the task's, 100000 or 400000; learner=drq: 100000)"),
-      ArgSpec::integer("episode_steps", 0, 0, 100000, "agent steps per episode (0: the task's 250)"),
+      ArgSpec::integer("episode_steps", 0, 0, 100000,
+                       "agent steps per episode (0: the task's 250; learner=dagger: env steps, 0: the "
+                       "task's limit, 40 for cube-grasp)"),
       ArgSpec::integer("update_every", 2, 1, 1000,
                        "agent steps per update, counted over all envs (the paper: 2)" + drq("update_every")),
       ArgSpec::real("lr", 1e-4, 1e-8, 1, "Adam learning rate" + drq("lr")),
       ArgSpec::integer("nstep", 3, 1, 100,
                        "n-step returns of the critic target (both papers: 3; the authors' DrQ code: 1)"),
-      ArgSpec::integer("feature_dim", 50, 1, 4096, "trunk output (z) size per camera"),
-      ArgSpec::integer("hidden", 1024, 1, 8192, "actor and critic hidden width"),
+      ArgSpec::integer("feature_dim", 50, 1, 4096,
+                       "trunk output (z) size per camera (learner=dagger: the Linear after the ResNet, 64)"),
+      ArgSpec::integer("hidden", 1024, 1, 8192,
+                       "actor and critic hidden width (learner=dagger: the two Tanh layers' width, "
+                       "default 32 as the paper; the authors' code: 64)"),
       ArgSpec::choice("precision", "fp32", {"fp32", "bf16"},
                       "learner arithmetic: fp32, or bf16 operands with fp32 accumulation, master "
                       "weights and Adam (needs AVX512-BF16 or AMX)"),
@@ -265,9 +300,18 @@ Args train_args() {
       ArgSpec::string("init", "",
                       "start from the parameters in this `hands export` directory (learner=drqv2)"),
       ArgSpec::integer("halt_at", 0, 0, int64_t{1} << 40,
-                       "checkpoint and stop at this frame, as a preempted job would (0: never)"),
+                       "checkpoint and stop at this frame, as a preempted job would (0: never; "
+                       "learner=dagger: after this many updates)"),
       ArgSpec::boolean("halt_in_eval", false,
                        "with halt_at: stop halfway through the evaluation due at that frame instead"),
+      ArgSpec::integer("rounds", 6, 1, 1000, "learner=dagger: DAgger rounds (beta_r = (rounds - r) / rounds)"),
+      ArgSpec::integer("episodes_per_round", 200, 1, 1000000, "learner=dagger: episodes collected per round"),
+      ArgSpec::integer("epochs_per_round", 15, 1, 100000,
+                       "learner=dagger: epochs over all rounds' data after each round's collection"),
+      ArgSpec::integer("base_width", 64, 1, 512,
+                       "learner=dagger: the ResNet-18's stage-1 channels (torchvision: 64)"),
+      ArgSpec::integer("halt_at_rows", 0, 0, int64_t{1} << 40,
+                       "learner=dagger: checkpoint and stop once the dataset holds this many rows (0: never)"),
       split_key(),
       shift_key(),
       threads_key(),
@@ -834,6 +878,16 @@ void Trainer::load_checkpoint() {
 }
 
 int train(const Args& args) {
+  // learner=dagger has its own loop (tools/dagger.cpp); a resumption finds the learner in the
+  // run's config.txt.
+  bool dagger = args.get_string("learner") == "dagger";
+  if (!args.get_string("resume").empty() && !args.given("learner")) {
+    const fs::path cfg = fs::path(args.get_string("resume")) / "config.txt";
+    if (fs::exists(cfg)) {
+      for (const std::string& line : split_lines(read_file(cfg.string()))) dagger = dagger || line == "learner=dagger";
+    }
+  }
+  if (dagger) return train_dagger(args);
   // Installed before the (seconds-long) setup, so that a stop signal arriving then is remembered
   // and honoured at the first step instead of killing the process (USR1's default action).
   g_signal = 0;
@@ -848,13 +902,35 @@ void check_train_args(const Args& a) {
   // A key the chosen learner does not read is refused rather than silently ignored (compared
   // with the default, since a resumed run's config.txt gives every key).
   const Args defaults = train_args();
-  const bool drq = a.get_string("learner") == "drq";
-  for (const std::string& key : drq ? kDrqV2OnlyKeys : kDrqOnlyKeys) {
-    if (!a.same_value(defaults, key)) {
-      throw ArgError(key, std::string("is a learner=") + (drq ? "drqv2" : "drq") + " key (this run has learner=" +
-                              a.get_string("learner") + ")");
+  const std::string& learner = a.get_string("learner");
+  const bool drq = learner == "drq";
+  auto refuse_keys = [&](const std::vector<std::string>& keys, const std::string& owner) {
+    for (const std::string& key : keys) {
+      if (!a.same_value(defaults, key)) {
+        throw ArgError(key, "is a " + owner + " key (this run has learner=" + learner + ")");
+      }
     }
+  };
+  if (learner == "dagger") {
+    refuse_keys(kDrqOnlyKeys, "learner=drq");
+    refuse_keys(kDrqV2OnlyKeys, "learner=drqv2");
+    refuse_keys(kRlOnlyKeys, "learner=drqv2/drq");
+    if (a.get_string("task") != "cube-grasp") {
+      throw ArgError("task", "learner=dagger trains against the cube suite's scripted expert: task=cube-grasp (this run has task=" +
+                                 a.get_string("task") + ")");
+    }
+    if (a.get_string("agent") != "h+p" && a.get_string("agent") != "3+p") {
+      throw ArgError("agent", "learner=dagger has one camera per policy: h+p or 3+p (this run has agent=" +
+                                  a.get_string("agent") + ")");
+    }
+    if (!a.same_value(defaults, "frames") && a.get_int("frames") != dagger_epochs(a)) {
+      throw ArgError("frames", "is derived for learner=dagger (rounds x epochs_per_round = " +
+                                   std::to_string(dagger_epochs(a)) + " epochs); set rounds and epochs_per_round instead");
+    }
+    return;
   }
+  refuse_keys(kDaggerOnlyKeys, "learner=dagger");
+  refuse_keys(drq ? kDrqV2OnlyKeys : kDrqOnlyKeys, drq ? "learner=drqv2" : "learner=drq");
   if (drq) {
     const auto names = learn::drq_preset_names();
     if (std::find(names.begin(), names.end(), a.get_string("agent")) == names.end()) {
@@ -884,6 +960,7 @@ std::string phase_eta(int64_t frames, int64_t total_frames, int64_t seed_frames,
 }
 
 uint64_t train_memory_bytes(const Args& a) {
+  if (a.get_string("learner") == "dagger") return dagger_dataset_bytes(a);
   learn::ReplayConfig rc;
   rc.capacity = replay_steps(a);
   rc.num_envs = static_cast<int>(a.get_int("envs"));

@@ -38,3 +38,8 @@ target_link_libraries(test_perf PRIVATE hands_tools_lib hands::core GTest::gtest
 target_compile_definitions(test_perf PRIVATE HANDS_BINARY="$<TARGET_FILE:hands>")
 add_dependencies(test_perf hands)
 gtest_discover_tests(test_perf DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 LABELS perf)
+
+# learner=dagger end to end at a tiny size: logs, exact resume, threads, refusals, the dataset file.
+hands_test(test_dagger SOURCES test_dagger.cpp LIBS hands_tools_lib)
+target_compile_definitions(test_dagger PRIVATE HANDS_BINARY="$<TARGET_FILE:hands>")
+add_dependencies(test_dagger hands)

@@ -120,6 +120,10 @@ TEST(Sweep, ShippedSweepsLoad) {
   EXPECT_EQ(load_sweep(root + "reach-hard-small.toml").runs.size(), 4u);
   EXPECT_EQ(load_sweep(root + "tiny.toml").runs.size(), 4u);
   EXPECT_EQ(load_sweep(root + "button-press-small.toml").runs.size(), 10u);  // 2 agents x 5 seeds
+  const Sweep dagger = load_sweep(root + "table1-dagger.toml");
+  EXPECT_EQ(dagger.runs.size(), 18u);  // 2 agents x 3 shift families x 3 seeds
+  EXPECT_EQ(sweep_run_args(dagger.runs[0], "").get_int("frames"), 90);  // epochs: 6 rounds x 15
+  EXPECT_EQ(*dagger.runs[17].find("shift"), "textures");
   // Every shipped file, including ones added later, expands into runs `hands train` accepts.
   int files = 0;
   for (const auto& e : std::filesystem::directory_iterator(root)) {
@@ -129,7 +133,7 @@ TEST(Sweep, ShippedSweepsLoad) {
     EXPECT_FALSE(sw.runs.empty()) << e.path();
     for (const auto& run : sw.runs) EXPECT_NO_THROW(sweep_run_args(run, "")) << e.path();
   }
-  EXPECT_GE(files, 5);
+  EXPECT_GE(files, 6);
 }
 
 TEST(Sweep, RefusesNamingFileLineAndKey) {
