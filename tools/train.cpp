@@ -217,6 +217,10 @@ void apply_learner_defaults(Args& a) {
     }
     // frames counts epochs for DAgger (eval.csv's x-axis), so that `hands report` finds its
     // ceil(frames / eval_every) evaluations; check_train_args refuses any other given value.
+    if (a.given("frames") && a.get_int("frames") != dagger_epochs(a) && !a.same_value(train_args(), "frames")) {
+      throw ArgError("frames", "is derived for learner=dagger (rounds x epochs_per_round = " +
+                                   std::to_string(dagger_epochs(a)) + " epochs); set rounds and epochs_per_round instead");
+    }
     a.set("frames", std::to_string(dagger_epochs(a)));
     return;
   }
