@@ -1,7 +1,8 @@
 // `hands report dir=SWEEP_DIR | runs=DIR,DIR,...`: a study's runs as the paper's table and
 // figures (FACTS.md §6, rliable's statistics, shared/docs/STUDIES.md §2):
 //   - per run, the `top` (3) highest test success rates over its evaluations, and the same for
-//     train success;
+//     train success; a run with a shift family (the cube suite) contributes the top 3 of each test
+//     distribution, pooled (Table 1's protocol), and its task:family is its stratum;
 //   - per agent, those values pooled over tasks and seeds: mean, median, IQM and a percentile
 //     stratified-bootstrap interval of the IQM (tasks are the strata);
 //   - report.md (Table 2's layout), report.csv (one row per agent and split), runs.csv (one row
@@ -139,6 +140,11 @@ struct Run {
   std::string reason;  // why a run is not done
   std::vector<double> top_test, top_train;
   bool used = false;
+  // A run with more than one test distribution (the cube suite's shift families): each test
+  // distribution's success rate per evaluation (dist_names[k], dist_test[k][i] at evals.frame[i]),
+  // from eval_episodes.csv; empty for Meta-World's single test split.
+  std::vector<std::string> dist_names;
+  std::vector<std::vector<double>> dist_test;
 };
 
 // A `hands train` run outside a sweep has no DONE marker: it finished if it wrote summary.txt
@@ -150,6 +156,70 @@ bool finished_alone(const fs::path& d, int64_t frames) {
     if (line.rfind("frames=", 0) == 0 && parse_int(line.substr(7), f)) return f >= frames;
   }
   return false;
+}
+
+std::string num(double v);
+
+// eval_episodes.csv (one row per evaluation episode with its `distribution`, the line of
+// distributions.txt) as each test distribution's success rate at each of eval.csv's frames.
+// Returns false (no per-distribution values) for a run with one test distribution and no shift
+// family (Meta-World's train/test: eval.csv's test_success is that distribution).
+bool read_distributions(const fs::path& d, Run& r, bool shifted) {
+  const fs::path names_path = d / "distributions.txt", episodes_path = d / "eval_episodes.csv";
+  if (!fs::exists(names_path)) return false;
+  std::vector<std::string> names;
+  for (const std::string& n : split(read_file(names_path.string()), '\n')) {
+    if (!n.empty()) names.push_back(n);
+  }
+  if (names.size() < 2 || (names.size() == 2 && !shifted)) return false;
+  if (!fs::exists(episodes_path)) bad_file(episodes_path.string(), "missing (distributions.txt names " +
+                                                                      std::to_string(names.size()) + " distributions)");
+  const std::vector<std::string> lines = split(read_file(episodes_path.string()), '\n');
+  int fcol = -1, scol = -1, dcol = -1;
+  size_t width = 0;
+  // (frame, distribution) -> (successes, episodes)
+  std::map<std::pair<double, int64_t>, std::pair<double, double>> cells;
+  for (size_t ln = 0; ln < lines.size(); ++ln) {
+    std::string line = lines[ln];
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (line.empty()) {
+      if (ln + 1 == lines.size()) break;
+      bad_file(episodes_path.string(), "line " + std::to_string(ln + 1) + " is empty");
+    }
+    const std::vector<std::string> c = split(line, ',');
+    if (ln == 0) {
+      for (size_t i = 0; i < c.size(); ++i) {
+        if (c[i] == "frame") fcol = int(i);
+        if (c[i] == "success") scol = int(i);
+        if (c[i] == "distribution") dcol = int(i);
+      }
+      if (fcol < 0 || scol < 0 || dcol < 0) bad_file(episodes_path.string(), "header lacks frame, success or distribution");
+      width = c.size();
+      continue;
+    }
+    double frame = 0, success = 0;
+    int64_t dist = 0;
+    if (c.size() != width || !parse_number(c[size_t(fcol)], frame) || !parse_number(c[size_t(scol)], success) ||
+        !parse_int(c[size_t(dcol)], dist) || dist < 0 || dist >= int64_t(names.size()) || success < 0 || success > 1) {
+      bad_file(episodes_path.string(), "line " + std::to_string(ln + 1) + " is not an episode row of " +
+                                           std::to_string(names.size()) + " distributions");
+    }
+    auto& cell = cells[{frame, dist}];
+    cell.first += success;
+    cell.second += 1;
+  }
+  r.dist_names.assign(names.begin() + 1, names.end());
+  r.dist_test.assign(names.size() - 1, {});
+  for (size_t k = 1; k < names.size(); ++k) {
+    for (const double frame : r.evals.frame) {
+      const auto it = cells.find({frame, int64_t(k)});
+      if (it == cells.end()) {
+        bad_file(episodes_path.string(), "no episodes of '" + names[k] + "' at frame " + num(frame) + " (eval.csv has it)");
+      }
+      r.dist_test[k - 1].push_back(it->second.first / it->second.second);
+    }
+  }
+  return true;
 }
 
 Run read_run(const std::string& dir) {
@@ -172,6 +242,9 @@ Run read_run(const std::string& dir) {
     if (!r.config.count(k)) bad_file(cfg.string(), std::string("no '") + k + "' line");
   }
   r.task = r.config["task"];
+  // A shift family is its own stratum (Table 1 pools the cube suite's three families), so a
+  // run's "task" in the report is the task and its family.
+  if (r.config.count("shift") && !r.config["shift"].empty()) r.task += ":" + r.config["shift"];
   r.agent = r.config["agent"];
   if (!parse_int(r.config["seed"], r.seed)) bad_file(cfg.string(), "seed '" + r.config["seed"] + "' is not an integer");
   if (!parse_int(r.config["frames"], r.frames) || r.frames < 1) bad_file(cfg.string(), "bad frames");
@@ -180,6 +253,7 @@ Run read_run(const std::string& dir) {
   // was earlier: ceil(frames / eval_every) evaluations (one if eval_every is 0).
   r.expected_evals = r.eval_every > 0 ? (r.frames + r.eval_every - 1) / r.eval_every : 1;
   if (fs::exists(d / "eval.csv")) r.evals = read_evals((d / "eval.csv").string());
+  read_distributions(d, r, r.config.count("shift") && !r.config["shift"].empty());
   const int64_t n = int64_t(r.evals.frame.size());
   const std::string count = std::to_string(n) + " of " + std::to_string(r.expected_evals) + " evaluations";
   if (fs::exists(d / "FAILED")) {
@@ -317,7 +391,7 @@ int run(const Args& a) {
 
   // Groups: the agent, plus every other train key that differs between runs (e.g. lr in a sweep
   // over it), so that different configurations are never pooled as one agent.
-  const std::set<std::string> not_config = {"task", "seed", "agent", "run_dir", "resume", "threads", "halt_at", "frames"};
+  const std::set<std::string> not_config = {"task", "shift", "seed", "agent", "run_dir", "resume", "threads", "halt_at", "frames"};
   std::set<std::string> varying;
   {
     std::map<std::string, std::set<std::string>> values;
@@ -333,7 +407,15 @@ int run(const Args& a) {
     r.group = r.agent;
     for (const std::string& k : varying) r.group += " " + k + "=" + (r.config.count(k) ? r.config.at(k) : "?");
     r.used = r.state == State::Done || (include_incomplete && r.state == State::Incomplete && !r.evals.frame.empty());
-    if (r.used) {
+    if (r.used && !r.dist_test.empty()) {
+      // Table 1's way: the top-k of every test distribution on its own, all of them pooled.
+      r.top_test.clear();
+      for (const std::vector<double>& v : r.dist_test) {
+        const std::vector<double> t = stats::top_k(v, top);
+        r.top_test.insert(r.top_test.end(), t.begin(), t.end());
+      }
+      r.top_train = stats::top_k(r.evals.train, top);
+    } else if (r.used) {
       r.top_test = stats::top_k(r.evals.test, top);
       r.top_train = stats::top_k(r.evals.train, top);
     }
@@ -540,7 +622,9 @@ int run(const Args& a) {
         std::to_string(n_not_started) + " not started; **" + std::to_string(n_used) + " used** below" +
         (include_incomplete ? " (include_incomplete=1: unfinished runs with evaluations count)" : "") + ".\n\n";
   md += "Protocol (FACTS.md §6, rliable): per run the " + std::to_string(top) +
-        " highest success rates over its evaluations; per agent these values are pooled over tasks and seeds, "
+        " highest success rates over its evaluations (a run with a shift family: of each test distribution on its own, "
+        "all of them pooled, as the paper's Table 1; the task and family are one stratum); per agent these values are "
+        "pooled over tasks and seeds, "
         "and the mean, median and IQM of the pooled values are given in %. IQM = scipy.stats.trim_mean(x, 0.25): "
         "int(n/4) values cut from each end, the rest averaged with equal weights. "
         "The interval is the " + std::string(level_text) + "% percentile stratified bootstrap of the IQM: " +
@@ -578,6 +662,43 @@ int run(const Args& a) {
     md += "\n";
   }
   md += "\n";
+  // Per test distribution (runs with several, the cube suite's): Table 1's values before pooling.
+  {
+    std::vector<std::pair<std::string, std::string>> cols;  // (task, distribution)
+    for (const Run& r : runs) {
+      if (!r.used) continue;
+      for (const std::string& n : r.dist_names) {
+        if (std::find(cols.begin(), cols.end(), std::make_pair(r.task, n)) == cols.end()) cols.push_back({r.task, n});
+      }
+    }
+    if (!cols.empty()) {
+      md += "## Test success per distribution (%, mean of the runs' top-" + std::to_string(top) +
+            " values of that distribution; runs in brackets)\n\n| agent |";
+      for (const auto& c : cols) md += " " + c.first + " " + c.second + " |";
+      md += "\n|---|";
+      for (size_t i = 0; i < cols.size(); ++i) md += "---|";
+      md += "\n";
+      for (const std::string& g : groups) {
+        md += "| " + g + " |";
+        for (const auto& c : cols) {
+          std::vector<double> v;
+          size_t n = 0;
+          for (const Run& r : runs) {
+            if (!r.used || r.group != g || r.task != c.first) continue;
+            for (size_t k = 0; k < r.dist_names.size(); ++k) {
+              if (r.dist_names[k] != c.second) continue;
+              const std::vector<double> t = stats::top_k(r.dist_test[k], top);
+              v.insert(v.end(), t.begin(), t.end());
+              ++n;
+            }
+          }
+          md += v.empty() ? " - |" : " " + pct(stats::mean(v)) + " (" + std::to_string(n) + ") |";
+        }
+        md += "\n";
+      }
+      md += "\n";
+    }
+  }
   if (!notes.empty()) {
     md += "## Notes\n\n";
     for (const std::string& n : notes) md += "- " + n + "\n";

@@ -291,3 +291,76 @@ TEST(Report, MissingPlotDriverIsAClearErrorNotACrash) {
   EXPECT_TRUE(has(r.output, "plplot-driver-cairo")) << r.output;
   EXPECT_FALSE(fs::exists(sweep / "report" / "report.md"));
 }
+
+namespace {
+
+// A cube-grasp run of the height family: distributions.txt (train + 4 tests), eval_episodes.csv
+// with two episodes per distribution per evaluation (successes per distribution = 2 * rate),
+// and eval.csv's test_success the mean over the tests, as `hands train` writes them.
+void write_cube_run(const fs::path& dir, const std::string& agent, int seed, const std::string& shift,
+                    const std::vector<std::vector<double>>& dist_rates) {
+  const size_t nd = dist_rates.size(), ne = dist_rates[0].size();
+  std::vector<double> test(ne, 0), train(ne, 1);
+  for (size_t i = 0; i < ne; ++i) {
+    for (size_t k = 0; k < nd; ++k) test[i] += dist_rates[k][i] / double(nd);
+  }
+  write_run(dir, "cube-grasp", agent, seed, test, train, true);
+  hands::write_file_atomic((dir / "config.txt").string(), hands::read_file((dir / "config.txt").string()) + "shift=" + shift + "\n");
+  std::string names = "train\n";
+  for (size_t k = 0; k < nd; ++k) names += "test" + std::to_string(k) + "\n";
+  hands::write_file_atomic((dir / "distributions.txt").string(), names);
+  std::string ep = "frame,split,layout,success,reward,first_success_step,distribution\n";
+  for (size_t i = 0; i < ne; ++i) {
+    const std::string f = std::to_string((i + 1) * 1000);
+    for (int l = 0; l < 2; ++l) ep += f + ",0," + std::to_string(l) + ",1,5,3,0\n";
+    for (size_t k = 0; k < nd; ++k) {
+      const int wins = int(dist_rates[k][i] * 2 + 0.5);
+      for (int l = 0; l < 2; ++l) {
+        ep += f + ",1," + std::to_string(l) + "," + (l < wins ? "1" : "0") + ",5,-1," + std::to_string(k + 1) + "\n";
+      }
+    }
+  }
+  hands::write_file_atomic((dir / "eval_episodes.csv").string(), ep);
+}
+
+}  // namespace
+
+// Table 1's protocol: with several test distributions a run contributes the top-3 of each one
+// (not of their mean), pooled; the shift family is its own stratum, not another agent.
+TEST(Report, CubeRunsPoolTheTopThreeOfEveryTestDistribution) {
+  const fs::path sweep = fs::temp_directory_path() / "hands_report_cube";
+  fs::remove_all(sweep);
+  // Per distribution top-3: {1 1 .5}, {1 0 0}, {.5 .5 .5}, {0 0 0}: 12 values summing to 5 ->
+  // mean 5/12; the top-3 of the mean curve (.375 .25 .375 .375) would give 37.5 % instead.
+  const std::vector<std::vector<double>> rates = {{0, 0.5, 1, 1}, {1, 0, 0, 0}, {0.5, 0.5, 0.5, 0.5}, {0, 0, 0, 0}};
+  write_cube_run(sweep / "runs" / "0", "h+p", 1, "height", rates);
+  // A second family of the same agent: one test distribution always 1 -> top-3 {1 1 1}.
+  write_cube_run(sweep / "runs" / "1", "h+p", 1, "distractors", {{1, 1, 1, 1}});
+  const Result r = run("report dir=" + sweep.string() + " reps=2000");
+  ASSERT_EQ(r.code, 0) << r.output;
+  const auto rows = read_rows((sweep / "report" / "report.csv").string());
+  ASSERT_EQ(rows.size(), 2u);  // one agent (h+p), train and test: the shift does not split it
+  const auto& t = rows[0].at("split") == "test" ? rows[0] : rows[1];
+  EXPECT_EQ(t.at("agent"), "h+p");
+  EXPECT_EQ(t.at("values"), "15");
+  EXPECT_EQ(t.at("tasks"), "2");
+  EXPECT_NEAR(std::stod(t.at("mean")), 8.0 / 15.0, 1e-9);  // report.csv has 10 digits
+  const auto runs = read_rows((sweep / "report" / "runs.csv").string());
+  ASSERT_EQ(runs.size(), 2u);
+  EXPECT_EQ(runs[0].at("top_test"), "1;1;0.5;1;0;0;0.5;0.5;0.5;0;0;0");
+  EXPECT_EQ(runs[0].at("task"), "cube-grasp:height");
+  const std::string md = hands::read_file((sweep / "report" / "report.md").string());
+  EXPECT_TRUE(has(md, "## Test success per distribution")) << md;
+  EXPECT_TRUE(has(md, "| h+p | 83.3 (1) | 33.3 (1) | 50.0 (1) | 0.0 (1) | 100.0 (1) |")) << md;
+
+  // An evaluation of eval.csv that eval_episodes.csv lacks is a bad file, named.
+  const fs::path ep = sweep / "runs" / "0" / "eval_episodes.csv";
+  std::string text = hands::read_file(ep.string());
+  text = text.substr(0, text.find("\n4000,"));
+  hands::write_file_atomic(ep.string(), text + "\n");
+  const Result bad = run("report dir=" + sweep.string());
+  EXPECT_EQ(bad.code, 2) << bad.output;
+  EXPECT_TRUE(has(bad.output, "eval_episodes.csv")) << bad.output;
+  EXPECT_TRUE(has(bad.output, "at frame 4000")) << bad.output;
+  fs::remove_all(sweep);
+}
