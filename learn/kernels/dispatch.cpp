@@ -37,14 +37,22 @@ const char* isa_name(Isa isa) {
 
 namespace {
 
+// Only the tables this CPU can run are filled: each fill function is compiled for its ISA, and
+// the compiler is free to use that ISA's registers even to fill the table (g++ 12 writes the
+// avx512 table with zmm stores), so calling it on a CPU without the ISA is SIGILL. An unfilled
+// table stays all-null; table_for() refuses unsupported ISAs before anyone reads one.
 struct Tables {
   Table ref{}, avx2{}, avx512{}, avx512bf16{}, amx{};
   Tables() {
     fill_reference_table(ref);
-    fill_avx2_table(avx2);
-    fill_avx512_table(avx512);
-    fill_avx512bf16_table(avx512bf16);
-    fill_amx_table(amx);
+    if (isa_supported(Isa::avx2)) fill_avx2_table(avx2);
+    if (isa_supported(Isa::avx512)) fill_avx512_table(avx512);
+    if (isa_supported(Isa::avx512bf16)) {
+      fill_avx512bf16_table(avx512bf16);
+      // The AMX table is only code until probe_amx() has asked the kernel for the tiles and
+      // checked it against avx512bf16; filling it runs no AMX instruction.
+      fill_amx_table(amx);
+    }
   }
 };
 
