@@ -640,15 +640,15 @@ void Dagger::plot() {
 std::string Dagger::progress_line() const {
   auto pct = [](double v) { return v < 0 ? std::string("-") : std::to_string(int(100 * v + 0.5)) + "%"; };
   const int64_t total_epochs = int64_t(rounds_) * epr_;
+  const int shown_round = std::min(loop_.round + 1, rounds_);
   char buf[320];
   std::string what;
   if (loop_.phase == Collect) {
-    std::snprintf(buf, sizeof(buf), "round %d/%d collecting: episodes %lld/%lld, rows %s", loop_.round + 1, rounds_,
+    std::snprintf(buf, sizeof(buf), "round %d/%d collecting: episodes %lld/%lld, rows %s", shown_round, rounds_,
                   static_cast<long long>(loop_.finished), static_cast<long long>(episodes_),
                   format_count(double(loop_.rows)).c_str());
   } else {
-    std::snprintf(buf, sizeof(buf), "round %d/%d training: epoch %lld/%lld, %s samples, loss %.3f", loop_.round + 1,
-                  rounds_, static_cast<long long>(loop_.epochs), static_cast<long long>(total_epochs),
+    std::snprintf(buf, sizeof(buf), "round %d/%d training: epoch %lld/%lld, %s samples, loss %.3f", shown_round, rounds_, static_cast<long long>(loop_.epochs), static_cast<long long>(total_epochs),
                   format_count(double(loop_.rows)).c_str(), loop_.last_loss);
   }
   what = buf;

@@ -34,8 +34,8 @@ std::string fresh_dir(const std::string& name) {
 
 std::vector<std::string> tiny(const std::string& dir) {
   return {"task=cube-grasp",      "learner=dagger",   "agent=h+p",         "shift=height",
-          "rounds=2",             "episodes_per_round=4", "epochs_per_round=2", "eval_every=1",
-          "eval_episodes=2",      "envs=3",           "batch=16",          "size=32",
+          "rounds=2",             "episodes_per_round=4", "epochs_per_round=2", "eval_every=2",
+          "eval_episodes=1",      "envs=3",           "batch=16",          "size=32",
           "base_width=4",         "hidden=8",         "feature_dim=8",     "seed=3",
           "run_dir=" + dir};
 }
@@ -72,17 +72,20 @@ TEST(Dagger, WritesLogsResumesExactlyAndIgnoresThreads) {
   ASSERT_EQ(run(w), 0);
   // eval.csv: the RL trainer's columns, one row per epoch (frame = epoch), rows and episodes.
   const auto ev = read_csv_columns((fs::path(straight) / "eval.csv").string());
-  ASSERT_EQ(ev.at("frame"), (std::vector<double>{1, 2, 3, 4}));
-  ASSERT_EQ(ev.at("episode"), (std::vector<double>{4, 4, 8, 8}));
-  const double rows0 = ev.at("step")[0], rows1 = ev.at("step")[3];
+  ASSERT_EQ(ev.at("frame"), (std::vector<double>{2, 4}));
+  ASSERT_EQ(ev.at("episode"), (std::vector<double>{4, 8}));
+  const double rows0 = ev.at("step")[0], rows1 = ev.at("step")[1];
   EXPECT_GT(rows0, 4 * 3);       // the expert needs about 12 steps per episode
   EXPECT_LE(rows0, 4 * 40);
   EXPECT_GT(rows1, rows0);
   // Round 0 is the expert's alone (beta = 1): it always succeeds.
   const auto episodes = read_csv_columns((fs::path(straight) / "eval_episodes.csv").string());
-  EXPECT_EQ(episodes.at("frame").size(), 4u * 2 * 6);  // height: train + 5 test distributions
-  EXPECT_EQ(episodes.at("distribution").back(), 5);
-  EXPECT_EQ(file(straight, "distributions.txt").substr(0, 6), "height");
+  // Every distribution of the height family (distributions.txt: train, then its tests).
+  const std::string dists = file(straight, "distributions.txt");
+  const size_t nd = size_t(std::count(dists.begin(), dists.end(), '\n'));
+  EXPECT_GE(nd, 5u);
+  EXPECT_EQ(episodes.at("frame").size(), 2u * 1 * nd);
+  EXPECT_EQ(episodes.at("distribution").back(), double(nd - 1));
   const auto tr = train_rows(straight);
   ASSERT_EQ(tr.size(), 4u);
   EXPECT_EQ(tr[0][5], rows0);
@@ -90,18 +93,22 @@ TEST(Dagger, WritesLogsResumesExactlyAndIgnoresThreads) {
   for (const auto& r : tr) EXPECT_TRUE(std::isfinite(r[2]));
   const std::string config = file(straight, "config.txt");
   EXPECT_NE(config.find("frames=4\n"), std::string::npos);
-  EXPECT_NE(config.find("eval_every=1\n"), std::string::npos);
+  EXPECT_NE(config.find("eval_every=2\n"), std::string::npos);
   EXPECT_NE(file(straight, "summary.txt").find("frames=4\n"), std::string::npos);
   EXPECT_TRUE(fs::exists(fs::path(straight) / "dataset.bin"));
 
-  // Stopped mid-collection of round 1 (threads 2), then mid-epoch 3 (threads 1), then to the end.
+  // Stopped mid-collection of round 1 (threads 2), then mid-epoch 3 (threads 1), then in the last
+  // evaluation, then to the end.
   auto h = tiny(halted);
   h.push_back("threads=2");
   h.push_back("halt_at_rows=" + std::to_string(int64_t(rows0) + 5));
   ASSERT_EQ(run(h), 143);
   const int64_t nb0 = int64_t(rows0) / 16;
   ASSERT_EQ(run({"resume=" + halted, "threads=1", "halt_at=" + std::to_string(2 * nb0 + 1)}), 143);
-  EXPECT_EQ(read_csv_columns((fs::path(halted) / "eval.csv").string()).at("frame").size(), 2u);
+  EXPECT_EQ(read_csv_columns((fs::path(halted) / "eval.csv").string()).at("frame").size(), 1u);
+  // Then halfway through the evaluation after epoch 4: abandoned, redone at the resumption.
+  ASSERT_EQ(run({"resume=" + halted, "halt_in_eval=true"}), 143);
+  EXPECT_EQ(read_csv_columns((fs::path(halted) / "eval.csv").string()).at("frame").size(), 1u);
   ASSERT_EQ(run({"resume=" + halted}), 0);
   EXPECT_EQ(file(halted, "eval.csv"), file(straight, "eval.csv"));
   EXPECT_EQ(file(halted, "eval_episodes.csv"), file(straight, "eval_episodes.csv"));
