@@ -307,7 +307,8 @@ Args train_args() {
                        "checkpoint and stop at this frame, as a preempted job would (0: never; "
                        "learner=dagger: after this many updates)"),
       ArgSpec::boolean("halt_in_eval", false,
-                       "with halt_at: stop halfway through the evaluation due at that frame instead"),
+                       "with halt_at: stop halfway through the evaluation due at that frame instead "
+                       "(learner=dagger: on its own, halfway through the next evaluation)"),
       ArgSpec::integer("rounds", 6, 1, 1000, "learner=dagger: DAgger rounds (beta_r = (rounds - r) / rounds)"),
       ArgSpec::integer("episodes_per_round", 200, 1, 1000000, "learner=dagger: episodes collected per round"),
       ArgSpec::integer("epochs_per_round", 15, 1, 100000,
