@@ -779,6 +779,23 @@ uint64_t dagger_dataset_bytes(const Args& args) {
   return DaggerDataset::file_bytes(dataset_dims(a));
 }
 
+uint64_t dagger_memory_bytes(const Args& args) {
+  Args a = args;
+  apply_learner_defaults(a);
+  // The ResNet's activations (ResNetPolicy::Acts: conv output and BN output per conv, four
+  // gradient maps of the largest size) at max(batch, the evaluation batch), plus the dataset.
+  const int64_t s = a.get_int("size"), w = a.get_int("base_width");
+  auto half = [](int64_t x) { return (x + 1) / 2; };
+  const int64_t m1 = half(s), m2 = half(m1), m3 = half(m2), m4 = half(m3), m5 = half(m4);
+  const int64_t maps = m1 * m1 * w + 4 * m2 * m2 * w + 5 * m3 * m3 * 2 * w + 5 * m4 * m4 * 4 * w + 5 * m5 * m5 * 8 * w;
+  const int64_t biggest = std::max(m1 * m1 * w, s * s * 3);
+  const int64_t per_sample = 2 * maps + 4 * biggest + 2 * m2 * m2 * w;
+  const int64_t dists = int64_t(envs::make_task(a.get_string("task"))->eval_distributions(a.get_string("shift")).size());
+  const int64_t batch = std::max(a.get_int("batch"), a.get_int("eval_episodes") * dists);
+  const uint64_t params = uint64_t(4 * 4) * 12000000ull * uint64_t(w * w) / 4096;  // p, g, m, v at 11.2M for w = 64
+  return DaggerDataset::file_bytes(dataset_dims(a)) + uint64_t(per_sample * batch) * sizeof(float) + params;
+}
+
 int train_dagger(const Args& args) {
   g_signal = 0;
   std::signal(SIGINT, on_signal);

@@ -58,6 +58,9 @@ class DaggerDataset {
 
 // The dataset file a learner=dagger run of these keys maps (bytes).
 uint64_t dagger_dataset_bytes(const Args& args);
+// That file plus the network's activations and parameters (an estimate), for a scheduler's
+// memory request.
+uint64_t dagger_memory_bytes(const Args& args);
 
 // Runs (or resumes) a learner=dagger run; the exit codes of train().
 int train_dagger(const Args& args);

@@ -965,7 +965,7 @@ std::string phase_eta(int64_t frames, int64_t total_frames, int64_t seed_frames,
 }
 
 uint64_t train_memory_bytes(const Args& a) {
-  if (a.get_string("learner") == "dagger") return dagger_dataset_bytes(a);
+  if (a.get_string("learner") == "dagger") return dagger_memory_bytes(a);
   learn::ReplayConfig rc;
   rc.capacity = replay_steps(a);
   rc.num_envs = static_cast<int>(a.get_int("envs"));

@@ -33,7 +33,8 @@ void check_train_args(const Args& args);
 // about learning's.
 std::string phase_eta(int64_t frames, int64_t total_frames, int64_t seed_frames, double fps);
 
-// The replay file a run of these keys maps (bytes), for a scheduler's memory request.
+// The replay file a run of these keys maps (bytes), for a scheduler's memory request
+// (learner=dagger: its dataset file plus an estimate of the network's memory).
 uint64_t train_memory_bytes(const Args& args);
 
 }  // namespace hands::tools

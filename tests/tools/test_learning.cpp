@@ -15,6 +15,7 @@
 // Same seed and config give the same run for any thread count, so on a given kernel set this
 // test is not flaky. Seed outcomes differ (README, "Learning test", has the per-seed table).
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cstdio>
@@ -127,6 +128,27 @@ TEST(LearningDrq, ThirdPersonAgentReachesBothGoals) {
 
 TEST(LearningDrq, BlindAgentCannotTellTheSide) {
   EXPECT_LE(drq_best_train_success("p"), 0.6) << "drq p (no images) should stay <= 60% train success";
+}
+
+// ---- DAgger (learner=dagger, cube-grasp) -----------------------------------------------------
+//
+// The paper's six rounds and beta schedule at a reduced size: 20 episodes per round, 15 epochs
+// per round (90 in all), 32 x 32 hand-camera images, a ResNet-18 of base width 8, batch 32,
+// lr 2e-3, evaluation every 15 epochs on 10 fixed layouts of the height family's train
+// distribution (and its tests), stochastic actions. Measured 2026-12-19 (seed 1, AVX2 kernels,
+// load average ~7 on the 2 cores): eval train success 0 0 30 50 20 80 %, test 0 8 38 43 53 70 %,
+// 2 min 33 s wall. Criterion: the best train evaluation >= 50 %.
+
+TEST(LearningDagger, HandCameraPolicyGraspsTheCube) {
+  const fs::path dir = fs::temp_directory_path() / ("hands_learning_dagger_h+p_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  const std::vector<std::string> words = {
+      "task=cube-grasp",      "learner=dagger",      "agent=h+p",          "shift=height",
+      "seed=1",               "size=32",             "base_width=8",       "rounds=6",
+      "episodes_per_round=20", "epochs_per_round=15", "batch=32",          "lr=0.002",
+      "eval_every=15",        "eval_episodes=10",    "envs=4",             "run_dir=" + dir.string()};
+  EXPECT_GE(train_best_success("dagger h+p", dir, words), 0.5) << "dagger h+p should reach >= 50% train success";
+  fs::remove_all(dir);
 }
 
 }  // namespace hands::tools
