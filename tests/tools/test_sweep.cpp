@@ -124,6 +124,7 @@ TEST(Sweep, ShippedSweepsLoad) {
   EXPECT_EQ(dagger.runs.size(), 18u);  // 2 agents x 3 shift families x 3 seeds
   EXPECT_EQ(sweep_run_args(dagger.runs[0], "").get_int("frames"), 90);  // epochs: 6 rounds x 15
   EXPECT_EQ(*dagger.runs[17].find("shift"), "textures");
+  EXPECT_EQ(load_sweep(root + "table1-dagger-small.toml").runs.size(), 6u);  // 2 agents x 3 families
   // Every shipped file, including ones added later, expands into runs `hands train` accepts.
   int files = 0;
   for (const auto& e : std::filesystem::directory_iterator(root)) {
@@ -133,7 +134,7 @@ TEST(Sweep, ShippedSweepsLoad) {
     EXPECT_FALSE(sw.runs.empty()) << e.path();
     for (const auto& run : sw.runs) EXPECT_NO_THROW(sweep_run_args(run, "")) << e.path();
   }
-  EXPECT_GE(files, 6);
+  EXPECT_GE(files, 7);
 }
 
 TEST(Sweep, RefusesNamingFileLineAndKey) {
