@@ -326,6 +326,9 @@ Args train_args() {
               "(SAC) agent on one task and evaluates it on 20 fixed train and 20 fixed test layouts\n"
               "at frame 0 and every eval_every frames. learner=drq changes the defaults of batch,\n"
               "lr, seed_frames, update_every and replay_capacity to DrQ's (given keys win).\n"
+              "learner=dagger (task=cube-grasp, agent h+p or 3+p) runs DAgger with a ResNet-18\n"
+              "instead: rounds of expert/policy rollouts into a memory-mapped dataset, epochs of\n"
+              "behaviour cloning, evaluation every eval_every epochs (frames counts epochs).\n"
               "Writes config.txt, train.csv, eval.csv and checkpoint.bin in the run directory.",
               keys);
 }
