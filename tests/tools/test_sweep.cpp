@@ -120,6 +120,7 @@ TEST(Sweep, ShippedSweepsLoad) {
   EXPECT_EQ(load_sweep(root + "reach-hard-small.toml").runs.size(), 4u);
   EXPECT_EQ(load_sweep(root + "tiny.toml").runs.size(), 4u);
   EXPECT_EQ(load_sweep(root + "button-press-small.toml").runs.size(), 10u);  // 2 agents x 5 seeds
+  EXPECT_EQ(load_sweep(root + "table1-drq.toml").runs.size(), 36u);  // 2 agents x 2 aug x 3 families x 3 seeds
   // Every shipped file, including ones added later, expands into runs `hands train` accepts.
   int files = 0;
   for (const auto& e : std::filesystem::directory_iterator(root)) {
