@@ -331,7 +331,7 @@ void export_batch(learn::Agent& agent, const std::string& dir, int64_t step, int
   put("batch.p_next", in.p_next, {B, pc});
   put("batch.action", in.action, {B, A});
   put("batch.reward", in.reward, {B});
-  put("batch.discount", in.discount, {});
+  put("batch.discount", in.discount, {B});
   kernels::normal_fill(eps.data(), static_cast<size_t>(B * A), c.seed, learn::Agent::stream(learn::Agent::kTargetNoise, 0, update_index), 0);
   put("noise.target", eps.data(), {B, A});
   kernels::normal_fill(eps.data(), static_cast<size_t>(B * A), c.seed, learn::Agent::stream(learn::Agent::kActorNoise, 0, update_index), 0);
@@ -377,7 +377,12 @@ BatchIndex import_batch(learn::Agent& agent, const std::string& dir) {
   get("batch.p_next", in.p_next, {B, pc});
   get("batch.action", in.action, {B, A});
   get("batch.reward", in.reward, {B});
-  get("batch.discount", in.discount, {});
+  // Per sample since the replay has terminals; an export made before holds one scalar for all.
+  if (read_npy(path_in(dir, "batch.discount.npy")).shape.empty()) {
+    std::fill(in.discount, in.discount + B, read_f32(dir, "batch.discount", {})[0]);
+  } else {
+    get("batch.discount", in.discount, {B});
+  }
   return out;
 }
 

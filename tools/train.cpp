@@ -678,7 +678,7 @@ int Trainer::run() {
     batch_->step(actions_.data());
     if (atlas_) atlas_->draw(batch_->data());
     replay_->add(atlas_ ? atlas_->obs() : no_frames_.data(), batch_->proprio(), actions_.data(),
-                 batch_->reward(), batch_->first());
+                 batch_->reward(), batch_->first(), batch_->terminal());
     loop_.iteration += 1;
     for (int e = 0; e < n_; ++e) {
       if (batch_->first()[e]) continue;  // a reset: no step was taken

@@ -260,7 +260,7 @@ void DrqAgent::gather(const Replay& replay, Rng& rng, int64_t update_index) {
   for (auto& cam : cams_) {
     for (int which = 0; which < 2; ++which) {
       for (int i = 0; i < B; ++i) {
-        const int64_t seq = which == 0 ? b.idx[sz(i)].seq : replay.next_seq(b.idx[sz(i)].seq);
+        const int64_t seq = which == 0 ? b.idx[sz(i)].seq : replay.next_seq(b.idx[sz(i)].env, b.idx[sz(i)].seq);
         for (int f = 0; f < Fs; ++f) {
           b.frames[sz(i) * sz(Fs) + sz(f)] = replay.stack_frame(b.idx[sz(i)].env, seq, cam->index, f);
         }
@@ -280,7 +280,7 @@ void DrqAgent::gather(const Replay& replay, Rng& rng, int64_t update_index) {
   }
   for (int i = 0; i < B; ++i) {
     const auto [env, seq] = b.idx[sz(i)];
-    const int64_t next = replay.next_seq(seq);
+    const int64_t next = replay.next_seq(env, seq);
     for (int f = 0; f < Fs; ++f) {
       std::memcpy(&b.p_obs[(sz(i) * sz(Fs) + sz(f)) * sz(P)], replay.stack_proprio(env, seq, f), sizeof(float) * sz(P));
       std::memcpy(&b.p_next[(sz(i) * sz(Fs) + sz(f)) * sz(P)], replay.stack_proprio(env, next, f), sizeof(float) * sz(P));
@@ -288,7 +288,7 @@ void DrqAgent::gather(const Replay& replay, Rng& rng, int64_t update_index) {
     std::memcpy(&b.action[sz(i) * sz(A)], replay.action(env, seq), sizeof(float) * sz(A));
     b.reward[sz(i)] = replay.nstep_reward(env, seq);
     const bool last = config_.timeout_terminal && next - replay.episode_first(env, next) >= config_.episode_steps;
-    b.discount[sz(i)] = last ? 0.f : replay.bootstrap_discount();
+    b.discount[sz(i)] = last ? 0.f : replay.discount(env, seq);  // 0 at a terminal (success)
   }
   kn::normal_fill(b.eps_target.data(), b.eps_target.size(), config_.seed, stream(kTargetNoise, 0, update_index), 0);
   kn::normal_fill(b.eps_actor.data(), b.eps_actor.size(), config_.seed, stream(kActorNoise, 0, update_index), 0);

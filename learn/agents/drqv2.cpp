@@ -98,7 +98,7 @@ struct Agent::Batch {
   std::vector<int> shifts;                // (B, 2)
   std::vector<float> p_obs, p_next;       // (B, F * P)
   std::vector<float> action, reward;      // (B, A), (B)
-  float discount = 0;
+  std::vector<float> discount;            // (B) bootstrap discount: g^nstep, 0 at a terminal
   std::vector<float> repr, repr_next;     // (B, R)
   std::vector<float> z;                   // (C, B, F) per-camera features of obs
   std::vector<float> z_next;              // (C, B, F)
@@ -194,6 +194,7 @@ Agent::Agent(const AgentConfig& config) : config_(config) {
   b.p_next.resize(b.p_obs.size());
   b.action.resize(static_cast<size_t>(B) * A);
   b.reward.resize(B);
+  b.discount.resize(B);
   b.repr.resize(static_cast<size_t>(B) * repr_dim_);
   b.repr_next.resize(b.repr.size());
   b.z.resize(static_cast<size_t>(std::max(C, 1)) * B * F);
@@ -253,7 +254,7 @@ const Trunk& Agent::trunk(int cam) const { return *cams_.at(cam)->trunk; }
 
 Agent::BatchInputs Agent::batch_inputs() {
   Batch& b = *batch_;
-  BatchInputs in{{}, {}, b.p_obs.data(), b.p_next.data(), b.action.data(), b.reward.data(), &b.discount};
+  BatchInputs in{{}, {}, b.p_obs.data(), b.p_next.data(), b.action.data(), b.reward.data(), b.discount.data()};
   for (auto& cam : cams_) {
     in.obs.push_back(cam->obs_u8.data());
     in.next.push_back(cam->next_u8.data());
@@ -334,7 +335,7 @@ void Agent::gather(const Replay& replay, Rng& rng, int64_t update_index) {
   for (auto& cam : cams_) {
     for (int which = 0; which < 2; ++which) {
       for (int i = 0; i < B; ++i) {
-        const int64_t seq = which == 0 ? b.idx[i].seq : replay.next_seq(b.idx[i].seq);
+        const int64_t seq = which == 0 ? b.idx[i].seq : replay.next_seq(b.idx[i].env, b.idx[i].seq);
         for (int f = 0; f < Fs; ++f) {
           b.frames[static_cast<size_t>(i) * Fs + f] = replay.stack_frame(b.idx[i].env, seq, cam->index, f);
         }
@@ -350,12 +351,12 @@ void Agent::gather(const Replay& replay, Rng& rng, int64_t update_index) {
     for (int f = 0; f < Fs; ++f) {
       std::memcpy(&b.p_obs[(static_cast<size_t>(i) * Fs + f) * P], replay.stack_proprio(env, seq, f), sizeof(float) * P);
       std::memcpy(&b.p_next[(static_cast<size_t>(i) * Fs + f) * P],
-                  replay.stack_proprio(env, replay.next_seq(seq), f), sizeof(float) * P);
+                  replay.stack_proprio(env, replay.next_seq(env, seq), f), sizeof(float) * P);
     }
     std::memcpy(&b.action[static_cast<size_t>(i) * A], replay.action(env, seq), sizeof(float) * A);
     b.reward[i] = replay.nstep_reward(env, seq);
+    b.discount[i] = replay.discount(env, seq);  // 0 at a terminal (the cube suite's success)
   }
-  b.discount = replay.bootstrap_discount();
 }
 
 UpdateMetrics Agent::update(const Replay& replay, Rng& rng, int64_t step, int64_t update_index) {
@@ -417,7 +418,7 @@ void Agent::critic_target(int64_t step, int64_t update_index, UpdateMetrics& m) 
   kn::min_forward(b.qmin.data(), b.q1.data(), b.q2.data(), B);
   double target_sum = 0;
   for (int i = 0; i < B; ++i) {
-    b.y[i] = b.reward[i] + b.discount * b.qmin[i];
+    b.y[i] = b.reward[i] + b.discount[i] * b.qmin[i];
     target_sum += b.y[i];
   }
   m.target_mean = target_sum / B;

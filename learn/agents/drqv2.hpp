@@ -122,7 +122,7 @@ class Agent {
     std::vector<uint8_t*> obs, next;  // per camera: (B, H, W, 3 F) augmented stacks
     float *p_obs, *p_next;            // (B, F * P)
     float *action, *reward;           // (B, A), (B)
-    float* discount;                  // the bootstrap discount
+    float* discount;                  // (B) bootstrap discount (g^nstep, 0 at a terminal)
   };
   BatchInputs batch_inputs();
   enum Purpose : uint64_t {

@@ -22,7 +22,7 @@ namespace hands::learn {
 namespace {
 
 constexpr uint64_t kMagic = 0x59414c5045524448ull;  // "HDREPLAY"
-constexpr uint32_t kVersion = 1;
+constexpr uint32_t kVersion = 2;  // 2: a terminal flag per step
 constexpr size_t kHeaderBytes = 4096;
 constexpr size_t kAlign = 64;
 
@@ -58,7 +58,9 @@ size_t slot_bytes_of(const ReplayConfig& c) {
 struct Replay::Step {
   int64_t episode_first;  // seq of the episode's first step
   float reward;           // reward that followed this step's action
-  int32_t has_action;
+  uint8_t has_action;
+  uint8_t terminal;       // this observation ended its episode (the task's termination)
+  uint16_t pad;
 };
 static_assert(sizeof(int64_t) + 2 * sizeof(float) == 16);
 
@@ -97,8 +99,10 @@ Replay::Replay(const ReplayConfig& config, const std::string& path, bool reopen)
         ::pread(fd_, &have, sizeof(have), 0) != static_cast<ssize_t>(sizeof(have)) ||
         std::memcmp(&have, &want, sizeof(have)) != 0) {
       ::close(fd_);
-      throw Error(path_ + ": replay file does not match this run's configuration (truncated or "
-                          "made for other sizes)");
+      throw Error(path_ + ": replay file does not match this run's configuration (truncated, made "
+                          "for other sizes, or by an older hands with replay format " +
+                  std::to_string(have.magic == kMagic ? have.version : 0) + ", this one writes " +
+                  std::to_string(kVersion) + ")");
     }
   } else {
     if (::ftruncate(fd_, 0) != 0) throw Error(path_ + ": cannot truncate: " + std::strerror(errno));
@@ -162,13 +166,27 @@ const float* Replay::stack_proprio(int env, int64_t seq, int k) const {
   return proprio(env, stack_seq(env, seq, k));
 }
 
+bool Replay::terminal(int env, int64_t seq) const { return step(env, seq)->terminal != 0; }
+
+int64_t Replay::next_seq(int env, int64_t seq) const {
+  for (int k = 1; k < config_.nstep; ++k) {
+    if (step(env, seq + k)->terminal) return seq + k;
+  }
+  return seq + config_.nstep;
+}
+
 float Replay::nstep_reward(int env, int64_t seq) const {
+  const int64_t next = next_seq(env, seq);
   float r = 0, g = 1;
-  for (int i = 0; i < config_.nstep; ++i) {
-    r += g * step(env, seq + i)->reward;
+  for (int64_t i = seq; i < next; ++i) {
+    r += g * step(env, i)->reward;
     g *= config_.discount;
   }
   return r;
+}
+
+float Replay::discount(int env, int64_t seq) const {
+  return step(env, next_seq(env, seq))->terminal ? 0.f : bootstrap_;
 }
 
 int64_t Replay::episode_first(int env, int64_t seq) const { return step(env, seq)->episode_first; }
@@ -176,10 +194,15 @@ int64_t Replay::episode_first(int env, int64_t seq) const { return step(env, seq
 int64_t Replay::stored_begin(int env) const { return std::max<int64_t>(0, written_[env] - ring_); }
 
 bool Replay::sampleable(int env, int64_t seq) const {
-  const int64_t next = seq + config_.nstep;
-  if (seq < stored_begin(env) || next >= written_[env]) return false;
+  if (seq < stored_begin(env) || seq >= written_[env]) return false;
   const int64_t first = step(env, seq)->episode_first;
-  if (step(env, next)->episode_first != first) return false;
+  // The n-step future within the episode, or up to a terminal observation inside it (a terminal
+  // step itself has no action, so it never starts a transition: its next step is another episode).
+  for (int k = 1; k <= config_.nstep; ++k) {
+    const int64_t s = seq + k;
+    if (s >= written_[env] || step(env, s)->episode_first != first) return false;
+    if (step(env, s)->terminal) break;
+  }
   return std::max(seq - (config_.frame_stack - 1), first) >= stored_begin(env);
 }
 
@@ -190,7 +213,7 @@ int64_t Replay::size() const {
 }
 
 void Replay::add(const uint8_t* frames, const float* proprio_in, const float* prev_actions,
-                 const float* rewards, const uint8_t* first) {
+                 const float* rewards, const uint8_t* first, const uint8_t* terminal) {
   const int c = config_.cameras, p_dim = config_.proprio_dim, a_dim = config_.action_dim;
   for (int e = 0; e < config_.num_envs; ++e) {
     if (!first[e] && written_[e] == 0) {
@@ -212,6 +235,8 @@ void Replay::add(const uint8_t* frames, const float* proprio_in, const float* pr
     s->episode_first = episode_start_[e];
     s->reward = 0;
     s->has_action = 0;
+    s->terminal = !first[e] && terminal && terminal[e] ? 1 : 0;
+    s->pad = 0;
     std::memcpy(floats(e, seq), proprio_in + static_cast<size_t>(e) * p_dim,
                 sizeof(float) * p_dim);
     std::memcpy(slot(e, seq) + meta_bytes(config_), frames + static_cast<size_t>(e) * c * frame_bytes_,

@@ -5,7 +5,10 @@
 // the reward that followed. Frames are stored once: a stack of `frame_stack` frames is rebuilt by
 // index (the episode's first frame repeated before its start), never copied. A transition sampled
 // at step t is (o_t, a_t, r_t + g r_t+1 + g^2 r_t+2, o_t+3) within one episode; time limits never
-// end an episode's bootstrapping (Meta-World has no terminal states).
+// end an episode's bootstrapping (Meta-World has no terminal states). A terminal observation (an
+// episode the task ended, e.g. the cube suite's success) ends the n-step window early: from
+// step t with a terminal at t + k (k <= n), the transition is (o_t, a_t, r_t + ... + g^(k-1)
+// r_t+k-1, o_t+k) with discount 0, so the last actions before a success are sampled too.
 //
 // The file (header + rings) lives in the run directory, so a restarted run finds its data; the
 // cursors (how much each ring holds) are part of the trainer's checkpoint (state()/restore()).
@@ -54,12 +57,14 @@ class Replay {
 
   // Records one agent step of the whole batch. For env e: if first[e], a new episode starts with
   // this observation; otherwise prev_actions[e] and rewards[e] complete the env's last time step
-  // and the observation is appended after it.
+  // and the observation is appended after it; terminal[e] (optional) marks that observation as
+  // terminal (envs::Batch::terminal(): the task ended the episode, not the time limit).
   void add(const uint8_t* frames,        // (N, C, 3, H, W)
            const float* proprio,         // (N, P)
            const float* prev_actions,    // (N, A)
            const float* rewards,         // (N)
-           const uint8_t* first);        // (N)
+           const uint8_t* first,         // (N)
+           const uint8_t* terminal = nullptr);  // (N)
 
   // Transitions that can be sampled now (over all envs).
   int64_t size() const;
@@ -74,13 +79,17 @@ class Replay {
   // The proprioception at stack position k of step `seq`, clamped like stack_frame.
   const float* stack_proprio(int env, int64_t seq, int k) const;          // (P)
   const float* action(int env, int64_t seq) const;                        // (A)
-  // r_t + g r_t+1 + ... over nstep rewards, and the bootstrap discount g^nstep.
+  // r_t + g r_t+1 + ... over the transition's rewards (nstep, fewer before a terminal), and its
+  // bootstrap discount: g^nstep, or 0 when next_seq is a terminal observation.
   float nstep_reward(int env, int64_t seq) const;
-  float bootstrap_discount() const { return bootstrap_; }
+  float discount(int env, int64_t seq) const;
+  float bootstrap_discount() const { return bootstrap_; }  // g^nstep
+  bool terminal(int env, int64_t seq) const;  // the observation of step seq is terminal
   // The seq of the first step of the episode step `seq` belongs to (seq - episode_first is the
   // agent step within the episode).
   int64_t episode_first(int env, int64_t seq) const;
-  int64_t next_seq(int64_t seq) const { return seq + config_.nstep; }
+  // The transition's next observation: seq + nstep, or the terminal step before it.
+  int64_t next_seq(int env, int64_t seq) const;
 
   // Cursors, for checkpoints: per env, steps written so far and the current episode's start.
   struct State {

@@ -277,7 +277,7 @@ TEST(Drq, AugmentationAndTerminalsInTheBatch) {
     replay->sample(rng2, cfg.batch, idx.data());
     int terminal = 0;
     for (int i = 0; i < cfg.batch; ++i) {
-      const int64_t next = replay->next_seq(idx[size_t(i)].seq);
+      const int64_t next = replay->next_seq(idx[size_t(i)].env, idx[size_t(i)].seq);
       const bool last = next - replay->episode_first(idx[size_t(i)].env, next) >= 10;
       EXPECT_EQ(in.discount[i], last ? 0.f : replay->bootstrap_discount()) << i;
       terminal += last;

@@ -85,13 +85,62 @@ TEST(Replay, StacksNStepAndEpisodeBoundaries) {
         const int want_t = std::max(0, t - (2 - k));  // first frame repeated before the start
         EXPECT_EQ(replay.stack_frame(x.env, x.seq, cam, k)[5], uint8_t(10 * x.env + want_t + 100 * cam));
       }
-      EXPECT_EQ(replay.stack_frame(x.env, replay.next_seq(x.seq), cam, 2)[0],
+      EXPECT_EQ(replay.stack_frame(x.env, replay.next_seq(x.env, x.seq), cam, 2)[0],
                 uint8_t(10 * x.env + t + 3 + 100 * cam));
     }
   }
   // Two episodes of 11 steps per env, 8 sampleable steps each (t + 3 <= 10): all drawn.
   EXPECT_EQ(seen.size(), 2u * 2u * 8u);
   EXPECT_FLOAT_EQ(replay.bootstrap_discount(), c.discount * c.discount * c.discount);
+  // Time limits are not terminal: every sampled transition bootstraps.
+  for (const auto& x : s) EXPECT_FLOAT_EQ(replay.discount(x.env, x.seq), replay.bootstrap_discount());
+}
+
+// Episodes the task ends (the cube suite's success): the n-step window stops at the terminal
+// observation with discount 0, so the last actions before it are sampled too, and the terminal
+// observation itself (no action) never starts a transition.
+TEST(Replay, TerminalObservationsEndTheNStepWindow) {
+  ReplayConfig c = small();
+  c.num_envs = 1;
+  Replay replay(c, temp_path("hands_replay_terminal.bin"));
+  Feed feed(c);
+  // Episodes of 7 observations (t = 0..6), the last one terminal, then one time-limited episode.
+  std::vector<uint8_t> terminal(1, 0);
+  for (int t = 0; t < 21; ++t) {
+    feed.fill(t, 6);
+    terminal[0] = t < 14 && t % 7 == 6;
+    replay.add(feed.frames.data(), feed.proprio.data(), feed.actions.data(), feed.rewards.data(),
+               feed.first.data(), terminal.data());
+  }
+  const float g = c.discount;
+  std::map<int64_t, int> seen;
+  Rng rng(3, 3);
+  std::vector<ReplaySample> s(2000);
+  replay.sample(rng, 2000, s.data());
+  for (const auto& x : s) {
+    const int t = static_cast<int>(x.seq % 7);
+    ++seen[x.seq];
+    ASSERT_LT(t, 6) << x.seq;  // never the terminal (or time-limit) step itself
+    const bool terminal_episode = x.seq < 14;
+    if (!terminal_episode) {
+      ASSERT_LE(t + 3, 6) << x.seq;
+      EXPECT_EQ(replay.next_seq(x.env, x.seq), x.seq + 3);
+      EXPECT_FLOAT_EQ(replay.discount(x.env, x.seq), g * g * g);
+      continue;
+    }
+    const int k = std::min(3, 6 - t);  // steps to the window's end
+    EXPECT_EQ(replay.next_seq(x.env, x.seq), x.seq + k) << x.seq;
+    float want = 0, gk = 1;
+    for (int i = 0; i < k; ++i) want += gk * float(t + 1 + i), gk *= g;
+    EXPECT_FLOAT_EQ(replay.nstep_reward(x.env, x.seq), want) << x.seq;
+    EXPECT_FLOAT_EQ(replay.discount(x.env, x.seq), t + 3 >= 6 ? 0.f : g * g * g) << x.seq;
+    EXPECT_EQ(replay.stack_frame(x.env, replay.next_seq(x.env, x.seq), 0, 2)[0], uint8_t(t + k));
+  }
+  // Terminal episodes: all 6 steps with an action (t = 0..5); the time-limited one: t = 0..3.
+  EXPECT_EQ(seen.size(), 2u * 6u + 4u);
+  EXPECT_TRUE(replay.terminal(0, 6));
+  EXPECT_FALSE(replay.terminal(0, 5));
+  EXPECT_FALSE(replay.terminal(0, 20));
 }
 
 TEST(Replay, RingOverwritesOldestAndReopens) {
