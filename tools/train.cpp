@@ -188,7 +188,7 @@ const std::vector<std::pair<std::string, std::string>>& drq_defaults() {
 // Keys only one learner reads; giving one with the other learner is an error.
 const std::vector<std::string> kDrqOnlyKeys = {"aug", "timeout_terminal", "init_temperature",
                                                "actor_every", "target_every"};
-const std::vector<std::string> kDrqV2OnlyKeys = {"std_steps", "init"};
+const std::vector<std::string> kDrqV2OnlyKeys = {"std_steps", "init", "beta3", "beta_h"};
 
 }  // namespace
 
@@ -249,6 +249,12 @@ Args train_args() {
       ArgSpec::integer("encoder_layers", 4, 1, 8, "conv layers per encoder"),
       ArgSpec::integer("std_steps", 500000, 1, int64_t{1} << 40,
                        "agent steps of the exploration std schedule 1.0 -> 0.1 (learner=drqv2)"),
+      ArgSpec::real("beta3", -1, -1, 1e6,
+                    "VIB weight on the third-person stream (-1: the task's, Table 8: 10, 500 soccer and "
+                    "peg-insert-side-hard; 3'+3+p+vib3: 1); agents with a VIB on camera 3 (learner=drqv2)"),
+      ArgSpec::real("beta_h", -1, -1, 1e6,
+                    "VIB weight on the hand stream of h+3+p+vibh+vib3 (-1: the task's, 0.1 or 0.001) "
+                    "(learner=drqv2)"),
       ArgSpec::choice("aug", "shift", {"shift", "none"},
                       "learner=drq: random shifts of +-4 px (K = M = 2), or none (the paper's "
                       "no-augmentation ablation)"),
@@ -354,7 +360,11 @@ Trainer::Trainer(const Args& given) : args_(given) {
   a_dim_ = batch_->action_dim();
   p_dim_ = batch_->proprio_dim();
 
-  const learn::AgentSpec spec = learn::agent_preset(agent_name, learn::task_regularisers(task));
+  learn::TaskRegularisers reg = learn::task_regularisers(task);
+  // beta3 / beta_h override the task's Table 8 weights (e.g. a reduced study's own tuning).
+  if (a.get_float("beta3") >= 0) reg.beta3 = reg.beta3_alt = static_cast<float>(a.get_float("beta3"));
+  if (a.get_float("beta_h") >= 0) reg.beta_h = static_cast<float>(a.get_float("beta_h"));
+  const learn::AgentSpec spec = learn::agent_preset(agent_name, reg);
   const std::vector<std::string> cam_names = drq ? learn::drq_preset(agent_name).cameras : spec.cameras;
   std::vector<int> cams;
   for (const auto& c : cam_names) {
@@ -860,6 +870,10 @@ void check_train_args(const Args& a) {
     if (std::find(names.begin(), names.end(), a.get_string("agent")) == names.end()) {
       learn::drq_preset(a.get_string("agent"));  // throws the ArgError naming the presets
     }
+  }
+  for (const char* key : {"beta3", "beta_h"}) {
+    const double v = a.get_float(key);
+    if (v < 0 && v != -1) throw ArgError(key, "must be >= 0, or -1 for the task's weight");
   }
   if (a.get_string("precision") == "bf16" && !kernels::bf16_supported(kernels::table())) {
     throw ArgError("precision", std::string("bf16 needs AVX512-BF16 or AMX; the ") +
