@@ -362,6 +362,12 @@ TEST(TrainDrq, RefusesKeysOfTheOtherLearner) {
   v2 = tiny(dir);
   v2.push_back("init_temperature=0.5");
   expect_refused(v2, "init_temperature");
+  w = tiny_drq(dir);
+  w.push_back("beta3=1");
+  expect_refused(w, "beta3");
+  v2 = tiny(dir);
+  v2.push_back("beta_h=-0.5");  // -1 (the task's) or >= 0
+  expect_refused(v2, "beta_h");
 }
 
 }  // namespace hands::tools
