@@ -478,7 +478,9 @@ bool Dagger::collect() {
     // Every visited state of a recorded episode, labelled with the clean expert action.
     for (int e = 0; e < n_; ++e) {
       if (!recording_[e]) continue;
-      if (loop_.rows >= data_->dims().capacity) throw Error("DAgger dataset overflow (a bug: rows are bounded by the episodes' length)");
+      if (loop_.rows >= data_->dims().capacity) {
+        throw Error("DAgger dataset overflow (a bug: rows are bounded by the episodes' length)");
+      }
       std::memcpy(data_->image(loop_.rows), img_batch_.data() + e * tile, tile);
       float* f = data_->floats(loop_.rows);
       std::memcpy(f, prop_batch_.data() + e * 6, sizeof(float) * 6);
@@ -648,7 +650,8 @@ std::string Dagger::progress_line() const {
                   static_cast<long long>(loop_.finished), static_cast<long long>(episodes_),
                   format_count(double(loop_.rows)).c_str());
   } else {
-    std::snprintf(buf, sizeof(buf), "round %d/%d training: epoch %lld/%lld, %s samples, loss %.3f", shown_round, rounds_, static_cast<long long>(loop_.epochs), static_cast<long long>(total_epochs),
+    std::snprintf(buf, sizeof(buf), "round %d/%d training: epoch %lld/%lld, %s samples, loss %.3f", shown_round,
+                  rounds_, static_cast<long long>(loop_.epochs), static_cast<long long>(total_epochs),
                   format_count(double(loop_.rows)).c_str(), loop_.last_loss);
   }
   what = buf;
