@@ -392,9 +392,9 @@ Dagger::Dagger(const Args& given) : args_(given) {
     try {
       fs::create_directories(dir_);
       const DaggerDataset::Dims dd = dataset_dims(a);
+      data_ = std::make_unique<DaggerDataset>(data_path, dd, false);
       std::printf("dataset: %lld rows x %dx%d = %s memory-mapped in %s\n", static_cast<long long>(dd.capacity),
                   size_, size_, gib(double(DaggerDataset::file_bytes(dd))).c_str(), dir_.c_str());
-      data_ = std::make_unique<DaggerDataset>(data_path, dd, false);
     } catch (...) {
       data_.reset();
       if (made_dir) fs::remove_all(dir_);
