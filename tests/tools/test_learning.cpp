@@ -102,8 +102,9 @@ TEST(Learning, BlindAgentCannotTellTheSideInBf16) {
 //
 // The same reduced reach-hard with DrQ's own settings where they fit the reduction (lr 1e-3,
 // one update per agent step, temperature from 0.1) at batch 32 and 12 500 frames, so that a case
-// stays within ~5 minutes on 2 cores. The cube-grasping task of the paper's DrQ result (issue 14)
-// is not in this tree yet; on reach-hard the hand camera never sees the goal, so the agent that
+// stays within ~5 minutes on 2 cores. Not on cube grasping: there DrQ stays at 0-5 % for tens of
+// thousands of frames at any size a CI case affords (README); on reach-hard the hand camera never
+// sees the goal, so the agent that
 // can see it is 3+p (h+p cannot), and p is the blind one. Own run directories
 // (hands_learning_drq_*), apart from the DrQ-v2 cases'.
 
