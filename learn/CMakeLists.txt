@@ -23,9 +23,11 @@ add_library(hands_learn
   nn/resnet.cpp
   nn/squashed_gaussian.cpp
   replay/replay.cpp
+  replay/demos.cpp
   agents/drqv2.cpp
   agents/learner.cpp
   agents/drq.cpp
+  agents/dac.cpp
 )
 add_library(hands::learn ALIAS hands_learn)
 target_link_libraries(hands_learn PUBLIC hands::core Eigen3::Eigen TBB::tbb PRIVATE hands_options)

@@ -1,5 +1,5 @@
 add_library(hands_tools_lib STATIC cameras.cpp common.cpp commands.cpp cmd_run.cpp cmd_render.cpp
-  cmd_tasks.cpp cmd_expert.cpp cmd_train.cpp train.cpp cmd_export.cpp cmd_plot.cpp cmd_report.cpp interchange.cpp
+  cmd_tasks.cpp cmd_expert.cpp cmd_demos.cpp cmd_train.cpp train.cpp cmd_export.cpp cmd_plot.cpp cmd_report.cpp interchange.cpp
   sweep.cpp cmd_sweep.cpp cmd_perf.cpp perf_suite.cpp perf_stats.cpp)
 target_include_directories(hands_tools_lib PUBLIC ${PROJECT_SOURCE_DIR})
 # Sweep files are TOML (Debian libtomlplusplus-dev).

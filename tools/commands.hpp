@@ -23,6 +23,7 @@ Command command_run();
 Command command_render();
 Command command_tasks();
 Command command_expert();
+Command command_demos();
 Command command_export();
 Command command_plot();
 Command command_report();

@@ -18,9 +18,11 @@
 #include "core/rng.hpp"
 #include "core/threads.hpp"
 #include "envs/batch.hpp"
+#include "learn/agents/dac.hpp"
 #include "learn/agents/drq.hpp"
 #include "learn/agents/drqv2.hpp"
 #include "learn/agents/learner.hpp"
+#include "learn/replay/demos.hpp"
 #include "learn/replay/replay.hpp"
 #include "render/atlas.hpp"
 #include "tools/cameras.hpp"
@@ -39,7 +41,9 @@ void on_signal(int sig) { g_signal = sig; }
 // The exit code of a run stopped by `sig` after its checkpoint (the shell's 128 + signal).
 int stop_code(int sig) { return 128 + sig; }
 
-constexpr int kActionRepeat = 2;
+// Env steps per agent step: 2 (DrQ-v2's and the authors' DrQ), learner=dac 1 (the paper's
+// Table 6). Frames count env steps.
+int action_repeat_of(const Args& a) { return a.get_string("learner") == "dac" ? 1 : 2; }
 
 // The non-empty lines of a config text ("key=value" per line).
 std::vector<std::string> split_lines(const std::string& text) {
@@ -116,6 +120,7 @@ int64_t replay_steps(const Args& a) {
   const int64_t given = a.get_int("replay_capacity");
   if (given > 0) return given;
   if (a.get_string("learner") == "drq") return 100000;  // DrQ's (CUBE.md section 7)
+  if (a.get_string("learner") == "dac") return 15000;   // the paper's Table 6
   const std::string& task = a.get_string("task");
   // The cube suite: the authors' DrQ buffer of 1e5 (CUBE.md section 7).
   return (task == "handle-press-side" || task == "button-press" || task == "reach-hard" || task == "cube-grasp")
@@ -141,6 +146,8 @@ class Trainer {
   std::string dir_;
   envs::Split split_ = envs::Split::Train;
   int n_ = 0, a_dim_ = 0, p_dim_ = 0, stack_ = 3, size_ = 84;
+  int repeat_ = 2;  // env steps per agent step: action_repeat_of(args)
+  std::unique_ptr<learn::Demos> demos_;  // learner=dac: the expert's demonstrations
   int64_t total_frames_ = 0, seed_steps_ = 0, update_every_ = 2, eval_every_ = 0, ckpt_every_ = 0;
   int64_t halt_at_ = 0;
   bool halt_in_eval_ = false;
@@ -185,16 +192,34 @@ const std::vector<std::pair<std::string, std::string>>& drq_defaults() {
   return d;
 }
 
-// Keys only one learner reads; giving one with the other learner is an error.
-const std::vector<std::string> kDrqOnlyKeys = {"aug", "timeout_terminal", "init_temperature",
-                                               "actor_every", "target_every"};
-const std::vector<std::string> kDrqV2OnlyKeys = {"std_steps", "init"};
+// learner=dac's (the paper's Table 6: batch 512, Adam 1e-3, 200 seed steps at action repeat 1,
+// feature 64, actor and critic 256; TD3's 1-step target, one update per step).
+const std::vector<std::pair<std::string, std::string>>& dac_defaults() {
+  static const std::vector<std::pair<std::string, std::string>> d = {
+      {"batch", "512"}, {"lr", "0.001"}, {"seed_frames", "200"}, {"update_every", "1"},
+      {"nstep", "1"}, {"feature_dim", "64"}, {"hidden", "256"}};
+  return d;
+}
+
+// Which learners read a key that not every learner reads; giving it with another is an error.
+const std::vector<std::pair<std::string, std::vector<std::string>>>& learner_keys() {
+  static const std::vector<std::pair<std::string, std::vector<std::string>>> k = {
+      {"std_steps", {"drqv2"}},       {"init", {"drqv2"}},
+      {"timeout_terminal", {"drq"}},  {"init_temperature", {"drq"}},
+      {"aug", {"drq", "dac"}},        {"actor_every", {"drq", "dac"}},
+      {"target_every", {"drq", "dac"}}, {"demos", {"dac"}},
+      {"expl_std", {"dac"}},          {"target_noise", {"dac"}},
+      {"target_clip", {"dac"}},       {"gp_weight", {"dac"}},
+      {"absorbing", {"dac"}},         {"disc_hidden", {"dac"}}};
+  return k;
+}
 
 }  // namespace
 
 void apply_learner_defaults(Args& a) {
-  if (a.get_string("learner") != "drq") return;
-  for (const auto& [key, value] : drq_defaults()) {
+  const std::string learner = a.get_string("learner");
+  if (learner == "drqv2") return;
+  for (const auto& [key, value] : learner == "drq" ? drq_defaults() : dac_defaults()) {
     if (!a.given(key)) a.set(key, value);
   }
 }
@@ -202,10 +227,30 @@ void apply_learner_defaults(Args& a) {
 namespace {
 
 std::string drq_default_note(const std::string& key) {
+  std::string out;
   for (const auto& [k, v] : drq_defaults()) {
-    if (k == key) return "; learner=drq: " + v;
+    if (k == key) out += "; learner=drq: " + v;
   }
-  return "";
+  for (const auto& [k, v] : dac_defaults()) {
+    if (k == key) out += "; learner=dac: " + v;
+  }
+  return out;
+}
+
+std::vector<std::string> all_agent_names() {
+  std::vector<std::string> out = learn::agent_preset_names();
+  for (const std::string& n : learn::dac_preset_names()) {
+    if (std::find(out.begin(), out.end(), n) == out.end()) out.push_back(n);
+  }
+  return out;
+}
+
+// The cameras of the run's agent preset, whichever learner's.
+std::vector<std::string> agent_cameras(const Args& a) {
+  const std::string learner = a.get_string("learner"), name = a.get_string("agent");
+  if (learner == "drq") return learn::drq_preset(name).cameras;
+  if (learner == "dac") return learn::dac_preset(name).cameras;
+  return learn::agent_preset(name, learn::task_regularisers(a.get_string("task"))).cameras;
 }
 
 }  // namespace
@@ -214,12 +259,14 @@ Args train_args() {
   auto drq = [](const std::string& key) { return drq_default_note(key); };
   std::vector<ArgSpec> keys = {
       task_key(),
-      ArgSpec::choice("learner", "drqv2", {"drqv2", "drq"},
+      ArgSpec::choice("learner", "drqv2", {"drqv2", "drq", "dac"},
                       "drqv2: DrQ-v2 (+ VIB), the Meta-World learner; drq: DrQ (SAC + augmentation), "
-                      "the cube-grasping learner, with its own defaults of batch, lr, seed_frames, "
-                      "update_every and replay_capacity (each key's help names them)"),
-      ArgSpec::choice("agent", "h+3+p+vib3", learn::agent_preset_names(),
-                      "agent preset (learner=drq: h+p, 3+p, h+3+p or p)"),
+                      "the cube-grasping learner; dac: DAC (adversarial imitation of demos=FILE with "
+                      "a TD3-like learner, action repeat 1); drq and dac have their own defaults of "
+                      "batch, lr, seed_frames, update_every and replay_capacity (each key's help "
+                      "names them)"),
+      ArgSpec::choice("agent", "h+3+p+vib3", all_agent_names(),
+                      "agent preset (learner=drq: h+p, 3+p, h+3+p or p; learner=dac: h, 3 or h+3)"),
       ArgSpec::integer("seed", 1, 0, INT64_MAX, "run seed (envs, init, noise, sampling)"),
       ArgSpec::integer("frames", 6000, 1, int64_t{1} << 40,
                        "env frames to train for (agent steps x 2); the paper: frames=2000000"),
@@ -234,15 +281,17 @@ Args train_args() {
       ArgSpec::integer("checkpoint_every", 50000, 0, int64_t{1} << 40,
                        "frames between checkpoints (0: only at the end and on SIGINT/SIGTERM)"),
       ArgSpec::integer("replay_capacity", 0, 0, int64_t{1} << 32,
-                       "replay steps (0: the task's, 100000 or 400000; learner=drq: 100000)"),
+                       "replay steps (0: the task's, 100000 or 400000; learner=drq: 100000; "
+                       "learner=dac: 15000)"),
       ArgSpec::integer("episode_steps", 0, 0, 100000, "agent steps per episode (0: the task's 250)"),
       ArgSpec::integer("update_every", 2, 1, 1000,
                        "agent steps per update, counted over all envs (the paper: 2)" + drq("update_every")),
       ArgSpec::real("lr", 1e-4, 1e-8, 1, "Adam learning rate" + drq("lr")),
       ArgSpec::integer("nstep", 3, 1, 100,
-                       "n-step returns of the critic target (both papers: 3; the authors' DrQ code: 1)"),
-      ArgSpec::integer("feature_dim", 50, 1, 4096, "trunk output (z) size per camera"),
-      ArgSpec::integer("hidden", 1024, 1, 8192, "actor and critic hidden width"),
+                       "n-step returns of the critic target (both papers: 3; the authors' DrQ code: 1)" +
+                           drq("nstep")),
+      ArgSpec::integer("feature_dim", 50, 1, 4096, "trunk output (z) size per camera" + drq("feature_dim")),
+      ArgSpec::integer("hidden", 1024, 1, 8192, "actor and critic hidden width" + drq("hidden")),
       ArgSpec::choice("precision", "fp32", {"fp32", "bf16"},
                       "learner arithmetic: fp32, or bf16 operands with fp32 accumulation, master "
                       "weights and Adam (needs AVX512-BF16 or AMX)"),
@@ -250,14 +299,28 @@ Args train_args() {
       ArgSpec::integer("std_steps", 500000, 1, int64_t{1} << 40,
                        "agent steps of the exploration std schedule 1.0 -> 0.1 (learner=drqv2)"),
       ArgSpec::choice("aug", "shift", {"shift", "none"},
-                      "learner=drq: random shifts of +-4 px (K = M = 2), or none (the paper's "
+                      "learner=drq and dac: random shifts of +-4 px (K = M = 2), or none (the paper's "
                       "no-augmentation ablation)"),
       ArgSpec::boolean("timeout_terminal", false,
                        "learner=drq: no bootstrap from an episode's last observation, as the authors' "
                        "DrQ code stores its time limits (false: the paper's, always bootstrap)"),
       ArgSpec::real("init_temperature", 0.1, 1e-6, 100, "learner=drq: the SAC temperature's start"),
-      ArgSpec::integer("actor_every", 2, 1, 1000, "learner=drq: updates per actor and temperature step"),
-      ArgSpec::integer("target_every", 2, 1, 1000, "learner=drq: updates per soft target update"),
+      ArgSpec::integer("actor_every", 2, 1, 1000,
+                       "learner=drq: updates per actor and temperature step; learner=dac: per actor "
+                       "step (TD3's delay)"),
+      ArgSpec::integer("target_every", 2, 1, 1000, "learner=drq and dac: updates per soft target update"),
+      ArgSpec::string("demos", "", "learner=dac: the `hands demos` file to imitate"),
+      ArgSpec::real("expl_std", 0.1, 0, 10,
+                    "learner=dac: std of the Gaussian exploration noise on the deterministic action "
+                    "(TD3's 0.1; the paper does not say)"),
+      ArgSpec::real("target_noise", 0.2, 0, 10, "learner=dac: TD3 target policy smoothing std"),
+      ArgSpec::real("target_clip", 0.5, 0, 10, "learner=dac: TD3 target policy smoothing clip"),
+      ArgSpec::real("gp_weight", 10, 0, 1e6,
+                    "learner=dac: gradient penalty weight on interpolated discriminator inputs "
+                    "(DAC's 10; 0: none)"),
+      ArgSpec::boolean("absorbing", true,
+                       "learner=dac: DAC's absorbing state after a terminal (success) transition"),
+      ArgSpec::integer("disc_hidden", 128, 1, 8192, "learner=dac: discriminator hidden width (the paper's 128)"),
       ArgSpec::string("run_dir", "",
                       "run directory (default runs/<task>/<agent>/seed<seed>; learner=drq: "
                       "runs/<task>/drq-<agent>/seed<seed>)"),
@@ -314,6 +377,8 @@ Trainer::Trainer(const Args& given) : args_(given) {
   apply_learner_defaults(args_);
   const Args& a = args_;
   const bool drq = a.get_string("learner") == "drq";
+  const bool dac = a.get_string("learner") == "dac";
+  repeat_ = action_repeat_of(a);
   threads_ = std::make_unique<ThreadLimit>(static_cast<int>(a.get_int("threads")));
   const std::string task = a.get_string("task"), agent_name = a.get_string("agent");
   // Checked before anything is written.
@@ -321,13 +386,13 @@ Trainer::Trainer(const Args& given) : args_(given) {
   if (dir_.empty()) {
     dir_ = a.get_string("run_dir");
     if (dir_.empty()) {
-      dir_ = "runs/" + task + "/" + (drq ? "drq-" : "") + agent_name + "/seed" + std::to_string(a.get_int("seed"));
+      dir_ = "runs/" + task + "/" + (drq ? "drq-" : dac ? "dac-" : "") + agent_name + "/seed" + std::to_string(a.get_int("seed"));
     }
   }
   n_ = static_cast<int>(a.get_int("envs"));
   size_ = static_cast<int>(a.get_int("size"));
   total_frames_ = a.get_int("frames");
-  seed_steps_ = a.get_int("seed_frames") / kActionRepeat;
+  seed_steps_ = a.get_int("seed_frames") / repeat_;
   update_every_ = a.get_int("update_every");
   eval_every_ = a.get_int("eval_every");
   ckpt_every_ = a.get_int("checkpoint_every");
@@ -341,6 +406,11 @@ Trainer::Trainer(const Args& given) : args_(given) {
   bc.seed = seed;
   bc.split = parse_split(a);
   bc.episode_steps = static_cast<int>(a.get_int("episode_steps"));
+  bc.action_repeat = repeat_;
+  if (bc.episode_steps == 0 && repeat_ != 2) {
+    // The time limit is in env steps: the task's episode at repeat 2, as many env steps here.
+    bc.episode_steps = envs::make_task(task)->info().episode_steps * 2 / repeat_;
+  }
   {
     const std::unique_ptr<envs::Task> probe = envs::make_task(task);
     eval_dists_ = probe->eval_distributions(a.get_string("shift"));
@@ -354,8 +424,7 @@ Trainer::Trainer(const Args& given) : args_(given) {
   a_dim_ = batch_->action_dim();
   p_dim_ = batch_->proprio_dim();
 
-  const learn::AgentSpec spec = learn::agent_preset(agent_name, learn::task_regularisers(task));
-  const std::vector<std::string> cam_names = drq ? learn::drq_preset(agent_name).cameras : spec.cameras;
+  const std::vector<std::string> cam_names = agent_cameras(a);
   std::vector<int> cams;
   for (const auto& c : cam_names) {
     cams.push_back(parse_cameras(batch_->model(), "agent", c).front());
@@ -378,7 +447,44 @@ Trainer::Trainer(const Args& given) : args_(given) {
   }
   if (!cams.empty()) eval_atlas_ = std::make_unique<render::Atlas>(batch_->model(), n_eval, cams, rc);
 
-  if (drq) {
+  if (dac) {
+    const std::string path = a.get_string("demos");
+    if (a.get_int("nstep") != 1) throw ArgError("nstep", "learner=dac's TD3 target is 1-step (nstep=1)");
+    try {
+      demos_ = std::make_unique<learn::Demos>(learn::load_demos(path));
+    } catch (const ArgError&) {
+      throw;
+    } catch (const Error& e) {
+      throw ArgError("demos", e.what());
+    }
+    learn::check_demos(*demos_, path, task, cam_names, size_, size_, stack_, a_dim_, repeat_);
+    std::printf("demos: %s, %d episodes (%lld transitions) recorded on %s, training on %s\n", path.c_str(),
+                demos_->episodes(), static_cast<long long>(demos_->transitions()), demos_->shift.c_str(),
+                eval_dists_.front().name.c_str());
+    learn::DacConfig dc = learn::dac_preset(agent_name);
+    dc.height = dc.width = size_;
+    dc.frame_stack = stack_;
+    dc.action_dim = a_dim_;
+    dc.feature_dim = static_cast<int>(a.get_int("feature_dim"));
+    dc.actor_hidden = dc.critic_hidden = static_cast<int>(a.get_int("hidden"));
+    dc.disc_hidden = static_cast<int>(a.get_int("disc_hidden"));
+    dc.encoder_layers = static_cast<int>(a.get_int("encoder_layers"));
+    dc.batch = static_cast<int>(a.get_int("batch"));
+    dc.lr = a.get_float("lr");
+    dc.expl_std = static_cast<float>(a.get_float("expl_std"));
+    dc.target_noise = static_cast<float>(a.get_float("target_noise"));
+    dc.target_clip = static_cast<float>(a.get_float("target_clip"));
+    dc.gp_weight = static_cast<float>(a.get_float("gp_weight"));
+    dc.absorbing = a.get_bool("absorbing");
+    dc.actor_every = static_cast<int>(a.get_int("actor_every"));
+    dc.target_every = static_cast<int>(a.get_int("target_every"));
+    dc.augment = a.get_string("aug") == "shift";
+    dc.episode_steps = batch_->config().episode_steps;
+    dc.precision = kernels::parse_precision(a.get_string("precision").c_str());
+    dc.max_act_batch = std::max(n_, n_eval);
+    dc.seed = seed;
+    agent_ = std::make_unique<learn::DacAgent>(dc, *demos_);
+  } else if (drq) {
     learn::DrqConfig dc = learn::drq_preset(agent_name);
     dc.height = dc.width = size_;
     dc.proprio_dim = p_dim_;
@@ -400,7 +506,7 @@ Trainer::Trainer(const Args& given) : args_(given) {
     agent_ = std::make_unique<learn::DrqAgent>(dc);
   } else {
     learn::AgentConfig ac;
-    ac.spec = spec;
+    ac.spec = learn::agent_preset(agent_name, learn::task_regularisers(task));
     ac.height = ac.width = size_;
     ac.proprio_dim = p_dim_;
     ac.action_dim = a_dim_;
@@ -547,7 +653,7 @@ bool Trainer::evaluate() {
   // followed into the next one its batch starts.
   std::vector<uint8_t> over(ne, 0), won(ne, 0);
   const int steps = eval_batches_.front()->config().episode_steps;
-  const bool halt_here = halt_in_eval_ && halt_at_ > 0 && loop_.agent_steps * kActionRepeat >= halt_at_;
+  const bool halt_here = halt_in_eval_ && halt_at_ > 0 && loop_.agent_steps * repeat_ >= halt_at_;
   for (int t = 0; t < steps; ++t) {
     if (g_signal != 0 || (halt_here && t == steps / 2)) return false;
     agent_->act(actions_.data(), stacks.ptrs.data(), stacks.proprio.data(), ne,
@@ -570,7 +676,7 @@ bool Trainer::evaluate() {
     const int k = e / ev;
     succ[k] += won[e];
     rew[k] += reward[e];
-    episodes_csv_->row({double(loop_.agent_steps * kActionRepeat), double(k > 0), double(e % ev),
+    episodes_csv_->row({double(loop_.agent_steps * repeat_), double(k > 0), double(e % ev),
                         double(won[e]), reward[e], double(first_success[e]), double(k)});
   }
   double test_succ = 0, test_rew = 0;
@@ -579,10 +685,10 @@ bool Trainer::evaluate() {
     test_rew += rew[k] / ev / (nd - 1);
   }
   loop_.last_train_eval = succ[0] / ev;
-  loop_.last_eval_frame = loop_.agent_steps * kActionRepeat;
+  loop_.last_eval_frame = loop_.agent_steps * repeat_;
   loop_.last_test_success = test_succ;
   loop_.evals += 1;
-  eval_csv_->row({double(loop_.agent_steps * kActionRepeat), double(loop_.agent_steps),
+  eval_csv_->row({double(loop_.agent_steps * repeat_), double(loop_.agent_steps),
                   double(loop_.episodes), succ[0] / ev, test_succ, rew[0] / ev, test_rew});
   plot_curves(dir_, args_.get_string("task") + " " + args_.get_string("agent") + " seed " +
                         std::to_string(args_.get_int("seed")));
@@ -593,12 +699,12 @@ bool Trainer::evaluate() {
 int Trainer::stop(const char* where) {
   save_checkpoint();
   std::printf("stopped at %lld frames%s: checkpoint written, resume with hands train resume=%s\n",
-              static_cast<long long>(loop_.agent_steps * kActionRepeat), where, dir_.c_str());
+              static_cast<long long>(loop_.agent_steps * repeat_), where, dir_.c_str());
   return stop_code(g_signal != 0 ? int(g_signal) : SIGTERM);
 }
 
 std::string Trainer::progress_line(double fps, double ups) const {
-  const double frames = double(loop_.agent_steps * kActionRepeat);
+  const double frames = double(loop_.agent_steps * repeat_);
   auto pct = [](double v) { return v < 0 ? std::string("-") : std::to_string(int(100 * v + 0.5)) + "%"; };
   char buf[256];
   std::snprintf(buf, sizeof(buf),
@@ -606,7 +712,7 @@ std::string Trainer::progress_line(double fps, double ups) const {
                 format_count(frames).c_str(), format_count(double(total_frames_)).c_str(), fps, ups,
                 pct(loop_.last_train_success).c_str(), pct(loop_.last_train_eval).c_str(),
                 pct(loop_.last_test_success).c_str(),
-                phase_eta(int64_t(frames), total_frames_, seed_steps_ * kActionRepeat, fps).c_str());
+                phase_eta(int64_t(frames), total_frames_, seed_steps_ * repeat_, fps).c_str());
   return buf;
 }
 
@@ -619,7 +725,7 @@ void Trainer::log_train(double fps, double ups) {
   const double k = double(window_reward_.size());
   loop_.last_train_success = s / k;
   const auto& m = last_metrics_;
-  train_csv_->row({double(loop_.agent_steps * kActionRepeat), double(loop_.agent_steps),
+  train_csv_->row({double(loop_.agent_steps * repeat_), double(loop_.agent_steps),
                    double(loop_.episodes), r / k, s / k, fps, double(loop_.updates), ups,
                    m.critic_loss, m.actor_loss, m.q_mean, m.kl,
                    double(agent_->exploration_std(loop_.agent_steps)), loop_.elapsed, m.alpha, m.entropy});
@@ -637,7 +743,7 @@ int Trainer::run() {
   Progress progress(1.0, stderr, 60.0);
   Stopwatch clock;
   const double elapsed0 = loop_.elapsed;
-  const int64_t frames0 = loop_.agent_steps * kActionRepeat, updates0 = loop_.updates;
+  const int64_t frames0 = loop_.agent_steps * repeat_, updates0 = loop_.updates;
   // Rates of the current phase only (the seed phase runs ~100x faster than learning, so an
   // average over both would promise too early an end), over its last ~5 minutes (long enough to
   // include the evaluations' cost), sampled once a second.
@@ -649,7 +755,7 @@ int Trainer::run() {
   bool learning = loop_.agent_steps >= seed_steps_;
   auto rates = [&](double& fps, double& ups) {
     const double now = clock.seconds();
-    const Sample cur{now, loop_.agent_steps * kActionRepeat, loop_.updates};
+    const Sample cur{now, loop_.agent_steps * repeat_, loop_.updates};
     if (!learning && loop_.agent_steps >= seed_steps_) {  // the learning phase starts: new window
       learning = true;
       window.assign(1, cur);
@@ -669,11 +775,11 @@ int Trainer::run() {
     progress.update(progress_line(0, 0), true);
   }
   // A stop during an evaluation left it undone (next_eval not passed): do it first, where it was due.
-  if (loop_.agent_steps * kActionRepeat >= loop_.next_eval && loop_.agent_steps * kActionRepeat < total_frames_) {
+  if (loop_.agent_steps * repeat_ >= loop_.next_eval && loop_.agent_steps * repeat_ < total_frames_) {
     if (!evaluate()) return stop(" (in an evaluation)");
     loop_.next_eval += eval_every_ > 0 ? eval_every_ : total_frames_;
   }
-  while (loop_.agent_steps * kActionRepeat < total_frames_) {
+  while (loop_.agent_steps * repeat_ < total_frames_) {
     act(actions_.data());
     batch_->step(actions_.data());
     if (atlas_) atlas_->draw(batch_->data());
@@ -707,7 +813,7 @@ int Trainer::run() {
     double fps = 0, ups = 0;
     rates(fps, ups);
     if (!window_reward_.empty()) log_train(fps, ups);
-    const int64_t frames = loop_.agent_steps * kActionRepeat;
+    const int64_t frames = loop_.agent_steps * repeat_;
     // An abandoned evaluation (a stop signal, halt_in_eval) falls through to the checkpoint below.
     if (frames >= loop_.next_eval && evaluate()) {
       loop_.next_eval += eval_every_ > 0 ? eval_every_ : total_frames_;
@@ -726,7 +832,7 @@ int Trainer::run() {
   }
   // The last evaluation covers the final frames unless one just ran.
   // (The loop's evaluation can land past next_eval, on the last iteration too: compare frames.)
-  if (loop_.evals == 0 || loop_.last_eval_frame != loop_.agent_steps * kActionRepeat) {
+  if (loop_.evals == 0 || loop_.last_eval_frame != loop_.agent_steps * repeat_) {
     if (!evaluate()) {
       progress.finish();
       return stop(" (in the last evaluation)");
@@ -738,7 +844,7 @@ int Trainer::run() {
   progress.update(progress_line(fps, ups), true);
   progress.finish();
   const std::string summary =
-      "frames=" + std::to_string(loop_.agent_steps * kActionRepeat) + "\nupdates=" +
+      "frames=" + std::to_string(loop_.agent_steps * repeat_) + "\nupdates=" +
       std::to_string(loop_.updates) + "\nepisodes=" + std::to_string(loop_.episodes) +
       "\neval_train_success=" + std::to_string(loop_.last_train_eval) +
       "\neval_test_success=" + std::to_string(loop_.last_test_success) +
@@ -829,7 +935,7 @@ void Trainer::load_checkpoint() {
     if (!r.done()) throw Error(path + ": agent section has extra data (another agent?)");
   }
   std::printf("resumed %s at %lld frames (%lld updates)\n", dir_.c_str(),
-              static_cast<long long>(loop_.agent_steps * kActionRepeat),
+              static_cast<long long>(loop_.agent_steps * repeat_),
               static_cast<long long>(loop_.updates));
 }
 
@@ -848,17 +954,36 @@ void check_train_args(const Args& a) {
   // A key the chosen learner does not read is refused rather than silently ignored (compared
   // with the default, since a resumed run's config.txt gives every key).
   const Args defaults = train_args();
-  const bool drq = a.get_string("learner") == "drq";
-  for (const std::string& key : drq ? kDrqV2OnlyKeys : kDrqOnlyKeys) {
+  const std::string learner = a.get_string("learner");
+  const bool drq = learner == "drq", dac = learner == "dac";
+  for (const auto& [key, readers] : learner_keys()) {
+    if (std::find(readers.begin(), readers.end(), learner) != readers.end()) continue;
     if (!a.same_value(defaults, key)) {
-      throw ArgError(key, std::string("is a learner=") + (drq ? "drqv2" : "drq") + " key (this run has learner=" +
-                              a.get_string("learner") + ")");
+      std::string who;
+      for (const std::string& r : readers) who += (who.empty() ? "learner=" : " or learner=") + r;
+      throw ArgError(key, "is a " + who + " key (this run has learner=" + learner + ")");
     }
   }
   if (drq) {
     const auto names = learn::drq_preset_names();
     if (std::find(names.begin(), names.end(), a.get_string("agent")) == names.end()) {
       learn::drq_preset(a.get_string("agent"));  // throws the ArgError naming the presets
+    }
+  }
+  if (dac) {
+    const auto names = learn::dac_preset_names();
+    if (std::find(names.begin(), names.end(), a.get_string("agent")) == names.end()) {
+      learn::dac_preset(a.get_string("agent"));  // throws the ArgError naming the presets
+    }
+    if (a.get_string("demos").empty()) {
+      throw ArgError("demos", "learner=dac imitates demonstrations: give demos=FILE (record it with `hands demos`)");
+    }
+    // The file itself is read (and checked) when the run starts: a sweep is expanded, and its
+    // runs checked, before the demonstrations it names are recorded.
+  } else if (!drq && !a.same_value(defaults, "agent")) {
+    const auto names = learn::agent_preset_names();
+    if (std::find(names.begin(), names.end(), a.get_string("agent")) == names.end()) {
+      learn::agent_preset(a.get_string("agent"), {});  // throws the ArgError naming the presets
     }
   }
   if (a.get_string("precision") == "bf16" && !kernels::bf16_supported(kernels::table())) {
@@ -887,8 +1012,7 @@ uint64_t train_memory_bytes(const Args& a) {
   learn::ReplayConfig rc;
   rc.capacity = replay_steps(a);
   rc.num_envs = static_cast<int>(a.get_int("envs"));
-  rc.cameras = static_cast<int>(learn::agent_preset(a.get_string("agent"), learn::task_regularisers(a.get_string("task")))
-                                    .cameras.size());
+  rc.cameras = static_cast<int>(agent_cameras(a).size());
   rc.height = rc.width = static_cast<int>(a.get_int("size"));
   rc.proprio_dim = 16;  // upper bounds; the frames dominate
   rc.action_dim = 5;

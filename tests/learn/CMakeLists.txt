@@ -29,3 +29,7 @@ hands_test(test_resnet SOURCES test_resnet_kernels.cpp test_resnet_net.cpp LIBS 
 add_test(NAME test_resnet_reference_path COMMAND test_resnet)
 set_tests_properties(test_resnet_reference_path PROPERTIES ENVIRONMENT HANDS_KERNELS=reference
   TIMEOUT 600)
+
+# DAC (issue 17): the demonstrations file, finite differences of the discriminator (with its
+# gradient penalty), actor and critic objectives, absorbing states, determinism.
+hands_test(test_dac SOURCES test_dac.cpp LIBS hands::learn)

@@ -38,3 +38,6 @@ target_link_libraries(test_perf PRIVATE hands_tools_lib hands::core GTest::gtest
 target_compile_definitions(test_perf PRIVATE HANDS_BINARY="$<TARGET_FILE:hands>")
 add_dependencies(test_perf hands)
 gtest_discover_tests(test_perf DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 LABELS perf)
+
+# learner=dac end to end (issue 17): `hands demos`, exact resume, 1 vs 2 threads, refusals.
+hands_test(test_dac_train SOURCES test_dac_train.cpp LIBS hands_tools_lib)

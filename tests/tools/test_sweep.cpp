@@ -120,6 +120,12 @@ TEST(Sweep, ShippedSweepsLoad) {
   EXPECT_EQ(load_sweep(root + "reach-hard-small.toml").runs.size(), 4u);
   EXPECT_EQ(load_sweep(root + "tiny.toml").runs.size(), 4u);
   EXPECT_EQ(load_sweep(root + "button-press-small.toml").runs.size(), 10u);  // 2 agents x 5 seeds
+  // DAC (issue 17): 3 demo sets x 2 agents x 5 seeds; distractors: 2 x 2 x 5.
+  const Sweep dac = load_sweep(root + "dac.toml");
+  EXPECT_EQ(dac.runs.size(), 30u);
+  EXPECT_EQ(*dac.runs[0].find("demos"), "demos/cube-train-5.demos");
+  EXPECT_EQ(*dac.runs[29].find("agent"), "3");
+  EXPECT_EQ(load_sweep(root + "dac-distractors.toml").runs.size(), 20u);
   // Every shipped file, including ones added later, expands into runs `hands train` accepts.
   int files = 0;
   for (const auto& e : std::filesystem::directory_iterator(root)) {

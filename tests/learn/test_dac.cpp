@@ -1,0 +1,413 @@
+// DAC (learner=dac): the demonstrations file (round trip and every refusal), finite-difference
+// checks of the discriminator objective with its gradient penalty (the closed-form double
+// backward of learn::gradient_penalty), of the deterministic actor's and of the critic's
+// objectives; the absorbing-state sampling; determinism for 1 and 2 threads.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include "core/error.hpp"
+#include "core/files.hpp"
+#include "core/rng.hpp"
+#include "core/threads.hpp"
+#include "learn/agents/dac.hpp"
+#include "learn/replay/demos.hpp"
+#include "learn/replay/replay.hpp"
+
+namespace hands::learn {
+
+namespace {
+
+namespace fs = std::filesystem;
+
+// A directory of this process's own (tests of other trees run at the same time).
+const fs::path& tmp_dir() {
+  static const fs::path dir = [] {
+    std::string tmpl = (fs::temp_directory_path() / "hands_dac_test_XXXXXX").string();
+    if (!mkdtemp(tmpl.data())) throw Error("mkdtemp failed");
+    return fs::path(tmpl);
+  }();
+  return dir;
+}
+
+DacConfig tiny(const std::string& preset) {
+  DacConfig c = dac_preset(preset);
+  c.height = c.width = 24;
+  c.feature_dim = 6;
+  c.actor_hidden = c.critic_hidden = 16;
+  c.disc_hidden = 12;
+  c.filters = 8;
+  c.batch = 7;
+  c.max_act_batch = 4;
+  c.episode_steps = 20;
+  c.seed = 3;
+  return c;
+}
+
+// Two envs, 1-step transitions; env 0's first episode (steps 0..16) ends before the time limit
+// of 20 (a terminal one), every other episode is still running.
+std::unique_ptr<Replay> dac_replay(const DacConfig& a, const std::string& name) {
+  ReplayConfig c;
+  c.capacity = 200;
+  c.num_envs = 2;
+  c.cameras = static_cast<int>(a.cameras.size());
+  c.height = a.height;
+  c.width = a.width;
+  c.proprio_dim = 6;
+  c.action_dim = a.action_dim;
+  c.nstep = 1;
+  auto r = std::make_unique<Replay>(c, (tmp_dir() / name).string());
+  Rng rng(5, 5);
+  fill_random(*r, rng, 30, {17});
+  return r;
+}
+
+Demos tiny_demos(const DacConfig& a) {
+  Rng rng(11, 11);
+  return random_demos(rng, {"h", "3"}, 5, 6, a.height, a.width, a.action_dim);
+}
+
+// Central differences of `objective` at the `top` largest-gradient coordinates of ps; skips
+// coordinates at a ReLU kink (the two step sizes, or the one-sided differences, disagree) and
+// gradients at fp32 noise. Returns how many were compared (as test_drq.cpp).
+template <class Objective>
+int compare_with_differences(ParamStore& ps, const std::vector<float>& g, int top, Objective objective,
+                             const std::string& what, float h0 = 2e-3f) {
+  std::vector<size_t> order(ps.size());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+  const size_t k = std::min(order.size(), static_cast<size_t>(top));
+  std::partial_sort(order.begin(), order.begin() + static_cast<std::ptrdiff_t>(k), order.end(),
+                    [&](size_t a, size_t b) { return std::fabs(g[a]) > std::fabs(g[b]); });
+  int compared = 0;
+  const double base = objective();
+  for (size_t j = 0; j < k; ++j) {
+    const size_t i = order[j];
+    if (std::fabs(g[i]) < 1e-4f) continue;
+    float& p = ps.params()[i];
+    const float p0 = p;
+    double fd[2], up = 0, down = 0;
+    const float hs[2] = {h0, h0 / 2};
+    for (int h = 0; h < 2; ++h) {
+      p = p0 + hs[h];
+      up = objective();
+      p = p0 - hs[h];
+      down = objective();
+      fd[h] = (up - down) / (2.0 * hs[h]);
+    }
+    p = p0;
+    if (std::fabs(fd[0] - fd[1]) > 0.01 * std::fabs(fd[1]) + 1e-4) continue;
+    const double forward = (up - base) / hs[1], backward = (base - down) / hs[1];
+    if (std::fabs(forward - backward) > 0.01 * std::fabs(fd[1]) + 1e-3) continue;
+    EXPECT_NEAR(g[i], fd[1], 0.03 * std::fabs(fd[1]) + 2e-4) << what << " index " << i;
+    ++compared;
+  }
+  return compared;
+}
+
+void expect_error(const std::string& path, const std::string& needle) {
+  try {
+    (void)load_demos(path);
+    ADD_FAILURE() << path << " loaded; expected an error containing '" << needle << "'";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+  }
+}
+
+}  // namespace
+
+// ---- the demonstrations file --------------------------------------------------------------------
+
+TEST(Demos, RoundTrip) {
+  Rng rng(1, 2);
+  Demos d = random_demos(rng, {"h", "3"}, 4, 5, 24, 24, 4);
+  d.shift = "height-0.10";
+  d.noise = 0.1;
+  d.seed = 9;
+  const std::string path = (tmp_dir() / "round.demos").string();
+  save_demos(path, d);
+  const Demos e = load_demos(path);
+  EXPECT_EQ(e.task, d.task);
+  EXPECT_EQ(e.shift, "height-0.10");
+  EXPECT_EQ(e.cameras, d.cameras);
+  EXPECT_EQ(e.lengths, d.lengths);
+  EXPECT_EQ(e.terminal, d.terminal);
+  EXPECT_EQ(e.success, d.success);
+  EXPECT_EQ(e.frames, d.frames);
+  EXPECT_EQ(e.actions, d.actions);
+  EXPECT_EQ(e.seed, 9u);
+  EXPECT_EQ(e.noise, 0.1);
+  EXPECT_EQ(e.transitions(), d.transitions());
+  // Stacks repeat the episode's first frame before its start.
+  EXPECT_EQ(e.stack_frame(1, 0, 1, 0), e.frame(1, 0, 1));
+  EXPECT_EQ(e.stack_frame(1, 2, 1, 0), e.frame(1, 0, 1));
+  EXPECT_EQ(e.stack_frame(1, 2, 1, 2), e.frame(1, 2, 1));
+  EXPECT_EQ(std::memcmp(e.frame(2, 1, 0), d.frame(2, 1, 0), d.frame_bytes()), 0);
+  EXPECT_FALSE(fs::exists(path + ".tmp"));
+}
+
+TEST(Demos, RefusesBadFiles) {
+  Rng rng(1, 2);
+  const Demos d = random_demos(rng, {"h", "3"}, 3, 4, 24, 24, 4);
+  const std::string good = (tmp_dir() / "good.demos").string();
+  save_demos(good, d);
+  const std::string bytes = read_file(good);
+  auto variant = [&](const std::string& name, const std::string& content) {
+    const std::string p = (tmp_dir() / name).string();
+    std::ofstream(p, std::ios::binary) << content;
+    return p;
+  };
+  expect_error((tmp_dir() / "missing.demos").string(), "no such demonstrations file");
+  expect_error(variant("magic.demos", "NOTDEMOS" + bytes.substr(8)), "bad magic");
+  std::string v = bytes;
+  v[8] = 7;  // the version's low byte
+  expect_error(variant("version.demos", v), "version 7");
+  expect_error(variant("short.demos", bytes.substr(0, bytes.size() - 100)), "truncated");
+  expect_error(variant("header.demos", bytes.substr(0, 12)), "truncated");
+  std::string c = bytes;
+  c[bytes.size() / 2] ^= 0x40;
+  expect_error(variant("corrupt.demos", c), "checksum mismatch");
+  expect_error(variant("long.demos", bytes + "xx"), "bytes after the checksum");
+}
+
+TEST(Demos, CheckNamesEachMismatch) {
+  Rng rng(1, 2);
+  const Demos d = random_demos(rng, {"h", "3"}, 3, 4, 24, 24, 4);
+  auto refused = [&](const std::string& task, const std::vector<std::string>& cams, int size, int stack, int a,
+                     int repeat, const std::string& needle) {
+    try {
+      check_demos(d, "f.demos", task, cams, size, size, stack, a, repeat);
+      ADD_FAILURE() << "accepted; expected '" << needle << "'";
+    } catch (const ArgError& e) {
+      EXPECT_EQ(e.key(), "demos");
+      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+    }
+  };
+  EXPECT_NO_THROW(check_demos(d, "f.demos", "cube-grasp", {"3"}, 24, 24, 3, 4, 1));
+  refused("button-press", {"h"}, 24, 3, 4, 1, "holds cube-grasp demonstrations");
+  refused("cube-grasp", {"3p"}, 24, 3, 4, 1, "no camera '3p'");
+  refused("cube-grasp", {"h"}, 84, 3, 4, 1, "24x24 images");
+  refused("cube-grasp", {"h"}, 24, 2, 4, 1, "frame stack 3");
+  refused("cube-grasp", {"h"}, 24, 3, 5, 1, "4-d actions");
+  refused("cube-grasp", {"h"}, 24, 3, 4, 2, "action repeat 1");
+}
+
+// ---- the discriminator --------------------------------------------------------------------------
+
+// The penalty alone and the whole objective (BCE + penalty), in every weight and bias of a small
+// MLP, against central differences; and the input gradient the penalty is built on against
+// differences in x.
+TEST(DacDiscriminator, PenaltyAndLossGradientsMatchDifferences) {
+  const int in = 7, H = 9, n = 6;
+  ParamStore ps;
+  Mlp mlp(ps, in, H, 1);
+  ps.finalize();
+  mlp.init(ps, 4, 1);
+  Mlp::Acts acts(mlp, 2 * n), gp_acts(mlp, n);
+  Rng rng(3, 4);
+  std::vector<float> xe(n * in), xp(n * in), xm(n * in);
+  for (auto* v : {&xe, &xp}) {
+    for (float& x : *v) x = 2.f * rng.uniform() - 1.f;
+  }
+  for (size_t i = 0; i < xm.size(); ++i) {
+    const float u = (i / in) % 2 ? 0.3f : 0.8f;
+    xm[i] = u * xe[i] + (1 - u) * xp[i];
+  }
+  // The input gradient g = grad_x h (the double backward's first half): (|g| - 1)^2 with lambda
+  // n at one row is (|g| - 1)^2 itself; compare |g| with differences of h in x.
+  {
+    double gn = 0;
+    ps.zero_grad();
+    gradient_penalty(mlp, ps, gp_acts, xm.data(), 1, 1.f, &gn);
+    std::vector<float> x(xm.begin(), xm.begin() + in);
+    double s = 0;
+    for (int c = 0; c < in; ++c) {
+      const float x0 = x[c];
+      x[c] = x0 + 1e-3f;
+      const double up = mlp.forward(ps, acts, x.data(), 1)[0];
+      x[c] = x0 - 1e-3f;
+      const double down = mlp.forward(ps, acts, x.data(), 1)[0];
+      x[c] = x0;
+      const double d = (up - down) / 2e-3;
+      s += d * d;
+    }
+    EXPECT_NEAR(gn, std::sqrt(s), 1e-3 * std::sqrt(s) + 1e-5);
+  }
+  std::vector<float> scratch;
+  for (int which = 0; which < 2; ++which) {
+    auto objective = [&] {
+      ps.zero_grad();
+      if (which == 0) return gradient_penalty(mlp, ps, gp_acts, xm.data(), n, 10.f);
+      return discriminator_loss_backward(mlp, ps, acts, gp_acts, xe.data(), xp.data(), xm.data(), n, 10.f, scratch).loss;
+    };
+    objective();
+    const std::vector<float> g(ps.grads(), ps.grads() + ps.size());
+    // Every bias gets no penalty gradient (the ReLU masks are constant in the weights a.e.).
+    if (which == 0) {
+      for (int l = 0; l < 3; ++l) {
+        for (int j = 0; j < mlp.layer(l).out; ++j) EXPECT_EQ(g[mlp.layer(l).b + j], 0.f);
+      }
+    }
+    const int compared = compare_with_differences(ps, g, 200, objective, which ? "loss" : "penalty");
+    EXPECT_GT(compared, 60) << (which ? "loss" : "penalty");
+  }
+}
+
+// ---- the agent ----------------------------------------------------------------------------------
+
+TEST(Dac, ActorAndCriticGradientsMatchDifferences) {
+  const DacConfig cfg = tiny("h");
+  const Demos demos = tiny_demos(cfg);
+  DacAgent agent(cfg, demos);
+  auto replay = dac_replay(cfg, "fd.bin");
+  Rng rng(7, 7);
+  agent.gather(*replay, rng, 0);
+  agent.update_from_batch(0);  // Q depends on the action afterwards
+  agent.gather(*replay, rng, 1);
+  agent.encode();
+  DacMetrics m;
+  agent.disc_loss_backward(m);
+  agent.critic_target(m);
+  auto stores = agent.stores();
+  const auto names = agent.store_names();
+  ASSERT_EQ(names[1], "actor");
+  {
+    auto objective = [&] {
+      DacMetrics mm;
+      return agent.actor_loss_backward(mm);
+    };
+    objective();
+    const std::vector<float> g(stores[1]->grads(), stores[1]->grads() + stores[1]->size());
+    EXPECT_GT(compare_with_differences(*stores[1], g, 24, objective, "actor"), 10);
+  }
+  {
+    // The critic objective in the critic and the shared encoder: the encoder's parameters change
+    // the features, so re-encode for each evaluation (the targets stay as computed).
+    auto objective = [&] {
+      DacMetrics mm;
+      agent.encode();
+      return agent.critic_loss_backward(mm);
+    };
+    objective();
+    for (size_t s : {size_t{0}, size_t{2}}) {
+      const std::vector<float> g(stores[s]->grads(), stores[s]->grads() + stores[s]->size());
+      EXPECT_GT(compare_with_differences(*stores[s], g, 16, objective, names[s]), 5) << names[s];
+    }
+  }
+  {
+    // The discriminator objective in its store, at the agent's own (detached) batch.
+    ASSERT_EQ(names[3], "discriminator");
+    auto objective = [&] {
+      DacMetrics mm;
+      return agent.disc_loss_backward(mm);
+    };
+    objective();
+    const std::vector<float> g(stores[3]->grads(), stores[3]->grads() + stores[3]->size());
+    EXPECT_GT(compare_with_differences(*stores[3], g, 24, objective, "discriminator"), 10);
+  }
+}
+
+// Terminal transitions: env 0's first episode (17 steps, time limit 20) ends by termination;
+// env 1's and env 0's second are running. The sampled policy rows hold absorbing rows at about
+// the DAC buffer's frequency (one per terminal transition: 1 / (28 + 1 + ...) here).
+TEST(Dac, AbsorbingStatesInTheBatch) {
+  DacConfig cfg = tiny("h");
+  cfg.batch = 400;
+  const Demos demos = tiny_demos(cfg);
+  DacAgent agent(cfg, demos);
+  auto replay = dac_replay(cfg, "absorbing.bin");
+  EXPECT_TRUE(agent.terminal_transition(*replay, 0, 15));
+  EXPECT_FALSE(agent.terminal_transition(*replay, 0, 14));
+  EXPECT_FALSE(agent.terminal_transition(*replay, 1, 28));  // its next obs is the newest
+  EXPECT_FALSE(agent.terminal_transition(*replay, 0, 20));
+  Rng rng(2, 2);
+  agent.gather(*replay, rng, 0);
+  agent.encode();
+  DacMetrics m;
+  agent.disc_loss_backward(m);
+  // Replay transitions: env 0 has 16 + 12, env 1 29 (57), plus 1 absorbing: 1/58 of the rows.
+  EXPECT_GT(m.absorbing_policy, 0.0);
+  EXPECT_LT(m.absorbing_policy, 0.06);
+  // Demos: 5 episodes of lengths 1 + 7e % 6 (1..5, 15 transitions), 3 terminal: 3 / 18.
+  const double n = double(demos.transitions()), k = double(demos.terminal_episodes());
+  EXPECT_NEAR(m.absorbing_expert, k / (n + k), 0.06);
+  cfg.absorbing = false;
+  DacAgent plain(cfg, demos);
+  plain.gather(*replay, rng, 0);
+  plain.encode();
+  DacMetrics p;
+  plain.disc_loss_backward(p);
+  EXPECT_EQ(p.absorbing_policy, 0.0);
+  EXPECT_EQ(p.absorbing_expert, 0.0);
+  EXPECT_EQ(plain.repr_dim(), agent.repr_dim() - 1);
+}
+
+TEST(Dac, UpdatesAreIdenticalForOneAndTwoThreads) {
+  std::vector<float> params[2];
+  std::vector<float> actions[2];
+  for (int threads = 1; threads <= 2; ++threads) {
+    ThreadLimit limit(threads);
+    DacConfig cfg = tiny("h+3");
+    cfg.batch = 9;
+    const Demos demos = tiny_demos(cfg);
+    DacAgent agent(cfg, demos);
+    auto replay = dac_replay(cfg, "threads.bin");
+    Rng rng(1, 1);
+    for (int u = 0; u < 4; ++u) agent.update(*replay, rng, 100 + u, u);
+    for (ParamStore* ps : agent.stores()) {
+      params[threads - 1].insert(params[threads - 1].end(), ps->params(), ps->params() + ps->size());
+      params[threads - 1].insert(params[threads - 1].end(), ps->adam_m(), ps->adam_m() + ps->size());
+    }
+    std::vector<const uint8_t*> frames;
+    for (int e = 0; e < 2; ++e)
+      for (int c = 0; c < 2; ++c)
+        for (int f = 0; f < 3; ++f) frames.push_back(replay->stack_frame(e, 20, c, f));
+    std::vector<float> a(8);
+    agent.act(a.data(), frames.data(), nullptr, 2, 0, false, 77);
+    actions[threads - 1] = a;
+  }
+  EXPECT_EQ(params[0], params[1]);
+  EXPECT_EQ(actions[0], actions[1]);
+}
+
+// The actor never trains the encoder; the discriminator neither (it reads detached features);
+// the critic does; targets move by tau every target_every updates.
+TEST(Dac, WhoTrainsWhat) {
+  const DacConfig cfg = tiny("h");
+  const Demos demos = tiny_demos(cfg);
+  DacAgent agent(cfg, demos);
+  auto replay = dac_replay(cfg, "who.bin");
+  Rng rng(7, 7);
+  agent.gather(*replay, rng, 0);
+  agent.encode();
+  auto stores = agent.stores();
+  DacMetrics m;
+  for (ParamStore* ps : stores) ps->zero_grad();
+  agent.disc_loss_backward(m);
+  agent.actor_loss_backward(m);
+  auto nonzero = [](ParamStore* ps) {
+    for (size_t i = 0; i < ps->size(); ++i) {
+      if (ps->grads()[i] != 0.f) return true;
+    }
+    return false;
+  };
+  EXPECT_FALSE(nonzero(stores[0]));  // encoder: neither the discriminator nor the actor
+  EXPECT_TRUE(nonzero(stores[1]));   // actor
+  EXPECT_TRUE(nonzero(stores[3]));   // discriminator
+  agent.critic_target(m);
+  agent.critic_loss_backward(m);
+  EXPECT_TRUE(nonzero(stores[0]));
+  std::vector<float> before(stores[4]->params(), stores[4]->params() + stores[4]->size());
+  agent.update_from_batch(1);  // no target step at odd updates
+  EXPECT_TRUE(std::equal(before.begin(), before.end(), stores[4]->params()));
+  agent.update_from_batch(2);
+  EXPECT_FALSE(std::equal(before.begin(), before.end(), stores[4]->params()));
+}
+
+}  // namespace hands::learn
