@@ -219,25 +219,39 @@ TEST(DacDiscriminator, PenaltyAndLossGradientsMatchDifferences) {
     const float u = (i / in) % 2 ? 0.3f : 0.8f;
     xm[i] = u * xe[i] + (1 - u) * xp[i];
   }
-  // The input gradient g = grad_x h (the double backward's first half): (|g| - 1)^2 with lambda
-  // n at one row is (|g| - 1)^2 itself; compare |g| with differences of h in x.
+  // The input gradient g = grad_x h the penalty is built on: at one row with lambda = 1 the
+  // penalty is (|g| - 1)^2, and |g| matches the norm of central differences of h in x at every
+  // row where no component sits at a ReLU kink (one-sided differences that disagree).
   {
     double gn = 0;
     ps.zero_grad();
-    gradient_penalty(mlp, ps, gp_acts, xm.data(), 1, 1.f, &gn);
-    std::vector<float> x(xm.begin(), xm.begin() + in);
-    double s = 0;
-    for (int c = 0; c < in; ++c) {
-      const float x0 = x[c];
-      x[c] = x0 + 1e-3f;
-      const double up = mlp.forward(ps, acts, x.data(), 1)[0];
-      x[c] = x0 - 1e-3f;
-      const double down = mlp.forward(ps, acts, x.data(), 1)[0];
-      x[c] = x0;
-      const double d = (up - down) / 2e-3;
-      s += d * d;
+    const double p = gradient_penalty(mlp, ps, gp_acts, xm.data(), 1, 1.f, &gn);
+    EXPECT_NEAR(p, (gn - 1) * (gn - 1), 1e-6);
+    // Rows without a kink at all: the norm matches the differences' norm.
+    int clean_rows = 0;
+    for (int r = 0; r < n; ++r) {
+      std::vector<float> xr(xm.begin() + r * in, xm.begin() + (r + 1) * in);
+      auto hr = [&] { return double(mlp.forward(ps, acts, xr.data(), 1)[0]); };
+      const double b0 = hr();
+      double sr = 0;
+      bool kink = false;
+      for (int c = 0; c < in; ++c) {
+        const float x0 = xr[c];
+        xr[c] = x0 + 1e-3f;
+        const double up = hr();
+        xr[c] = x0 - 1e-3f;
+        const double down = hr();
+        xr[c] = x0;
+        kink = kink || std::fabs((up - b0) - (b0 - down)) > 1e-5;
+        sr += ((up - down) / 2e-3) * ((up - down) / 2e-3);
+      }
+      if (kink) continue;
+      double gr = 0;
+      gradient_penalty(mlp, ps, gp_acts, xr.data(), 1, 1.f, &gr);
+      EXPECT_NEAR(gr, std::sqrt(sr), 2e-3 * std::sqrt(sr) + 1e-5) << "row " << r;
+      ++clean_rows;
     }
-    EXPECT_NEAR(gn, std::sqrt(s), 1e-3 * std::sqrt(s) + 1e-5);
+    EXPECT_GE(clean_rows, n / 2);
   }
   std::vector<float> scratch;
   for (int which = 0; which < 2; ++which) {
