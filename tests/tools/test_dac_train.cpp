@@ -80,8 +80,8 @@ std::string config_value(const std::string& dir, const std::string& key) {
 
 }  // namespace
 
-// The recorded expert: both cameras, clean actions in [-1, 1], every episode ended by success
-// (the cube suite terminates there) within the 40-step limit at action repeat 1.
+// The recorded expert: both cameras, clean actions in [-1, 1], episodes ended by success (the
+// cube suite terminates there) within the 40-step limit at action repeat 1.
 TEST(Demos, RecordsTheExpert) {
   const learn::Demos d = learn::load_demos(demos_file());
   EXPECT_EQ(d.task, "cube-grasp");
@@ -90,12 +90,20 @@ TEST(Demos, RecordsTheExpert) {
   EXPECT_EQ(d.height, 32);
   EXPECT_EQ(d.action_repeat, 1);
   EXPECT_EQ(d.episodes(), 3);
+  // With the noise the expert fails now and then (98 of 100 at seed 0): a failed episode runs to
+  // the time limit and is kept, flagged.
+  int wins = 0;
   for (int e = 0; e < 3; ++e) {
-    EXPECT_TRUE(d.success[e]) << e;
-    EXPECT_TRUE(d.terminal[e]) << e;
-    EXPECT_LT(d.lengths[e], 40) << e;
+    wins += d.success[e];
+    EXPECT_EQ(d.terminal[e], d.success[e]) << e;
+    if (d.terminal[e]) {
+      EXPECT_LT(d.lengths[e], 40) << e;
+    } else {
+      EXPECT_EQ(d.lengths[e], 40) << e;
+    }
     EXPECT_GT(d.lengths[e], 5) << e;
   }
+  EXPECT_GE(wins, 2);
   for (float a : d.actions) {
     EXPECT_GE(a, -1.f);
     EXPECT_LE(a, 1.f);
@@ -159,7 +167,7 @@ TEST(TrainDac, Refusals) {
   w[14] = "demos=";
   expect_refused(w, "demos", "give demos=FILE");
   w[14] = "demos=" + (tmp_dir() / "nothing.demos").string();
-  expect_refused(w, "demos", "no demonstrations file");
+  expect_refused(w, "demos", "no such demonstrations file");
   w = tiny_dac(dir);
   w[9] = "size=40";
   expect_refused(w, "demos", "32x32 images");
