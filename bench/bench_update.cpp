@@ -39,6 +39,7 @@
 #include "core/rng.hpp"
 #include "core/threads.hpp"
 #include "core/timer.hpp"
+#include "learn/agents/dac.hpp"
 #include "learn/agents/drq.hpp"
 #include "learn/agents/drqv2.hpp"
 #include "learn/kernels/kernels.hpp"
@@ -156,6 +157,53 @@ void BM_UpdateDrq(benchmark::State& state) {
     ++updates;
   }
   state.SetLabel(std::string("drq ") + presets[state.range(0)] + " " + hands::kernels::isa_name(hands::kernels::table().isa) +
+                 " " + hands::kernels::precision_name(cfg.precision) + " batch=" + std::to_string(cfg.batch));
+  using benchmark::Counter;
+  const double flops = agent.update_flops();
+  state.counters["updates_per_s"] = Counter(double(updates), Counter::kIsRate);
+  state.counters["GFLOPS"] = Counter(double(updates) * flops * 1e-9, Counter::kIsRate);
+  state.counters["peak_GFLOPS"] = peak;
+  state.counters["GFLOP_per_update"] = flops * 1e-9;
+  state.counters["bound_updates_per_s"] = peak / (flops * 1e-9);
+}
+
+// DAC updates/s at the paper's batch 512 (HANDS_BENCH_DAC_BATCH), 84 x 84, for h and 3 in fp32
+// and bf16, against the FLOP bound at the peak measured in the same run: B policy transitions
+// (a 1-step replay with terminal episodes, so absorbing rows occur) and B expert ones from 25
+// random demonstrations; every other update steps the actor and the targets.
+void BM_UpdateDac(benchmark::State& state) {
+  const char* presets[] = {"h", "3"};
+  const int threads = static_cast<int>(state.range(1));
+  const bool bf16 = state.range(2) != 0;
+  if (bf16 && !hands::kernels::bf16_supported(hands::kernels::table())) {
+    state.SkipWithError("the kernel table has no bf16 entries");
+    return;
+  }
+  hands::ThreadLimit limit(threads);
+  hands::learn::DacConfig cfg = hands::learn::dac_preset(presets[state.range(0)]);
+  const char* env = std::getenv("HANDS_BENCH_DAC_BATCH");
+  cfg.batch = env && *env ? std::atoi(env) : 512;
+  cfg.episode_steps = 40;
+  cfg.precision = bf16 ? hands::kernels::Precision::bf16 : hands::kernels::Precision::fp32;
+  hands::Rng drng(3, 3);
+  const hands::learn::Demos demos =
+      hands::learn::random_demos(drng, {"h", "3"}, 25, 16, cfg.height, cfg.width, cfg.action_dim);
+  hands::learn::DacAgent agent(cfg, demos);
+  hands::learn::ReplayConfig rc;
+  rc.capacity = 2 * 300;
+  rc.num_envs = 2;
+  rc.cameras = 1;
+  rc.nstep = 1;
+  auto replay = std::make_unique<hands::learn::Replay>(rc, (fs::temp_directory_path() / "hands_bench_update_dac.bin").string());
+  hands::Rng rng(1, 1);
+  hands::learn::fill_random(*replay, rng, 300, {20, 35, 100, 200});
+  const double peak = peak_gflops(threads, bf16);
+  int64_t updates = 0;
+  for (auto _ : state) {
+    agent.update(*replay, rng, 100000, updates);
+    ++updates;
+  }
+  state.SetLabel(std::string("dac ") + presets[state.range(0)] + " " + hands::kernels::isa_name(hands::kernels::table().isa) +
                  " " + hands::kernels::precision_name(cfg.precision) + " batch=" + std::to_string(cfg.batch));
   using benchmark::Counter;
   const double flops = agent.update_flops();
@@ -417,6 +465,7 @@ BENCHMARK(BM_Update)->ArgNames({"preset", "threads", "bf16"})->ArgsProduct({{0, 
 BENCHMARK(BM_UpdatePrecision)->ArgName("preset")->DenseRange(0, 2)->Iterations(6)->Unit(benchmark::kSecond)->UseRealTime();
 BENCHMARK(BM_UpdateBreakdown)->ArgNames({"preset", "bf16"})->ArgsProduct({{0, 1, 2}, {0, 1}})->Iterations(3)->Unit(benchmark::kSecond)->UseRealTime();
 BENCHMARK(BM_UpdateDrq)->ArgNames({"preset", "threads", "bf16"})->ArgsProduct({{0, 1}, {2}, {0, 1}})->Unit(benchmark::kMillisecond)->MinTime(5.0)->UseRealTime();
+BENCHMARK(BM_UpdateDac)->ArgNames({"preset", "threads", "bf16"})->ArgsProduct({{0, 1}, {2}, {0, 1}})->Unit(benchmark::kMillisecond)->MinTime(5.0)->UseRealTime();
 BENCHMARK(BM_UpdateConv)->ArgName("preset")->Arg(2)->Iterations(6)->Unit(benchmark::kSecond)->UseRealTime();
 BENCHMARK(BM_UpdateFusedRelu)->ArgNames({"preset", "bf16"})->ArgsProduct({{2}, {0, 1}})->Iterations(6)->Unit(benchmark::kSecond)->UseRealTime();
 BENCHMARK(BM_UpdateBf16Pipeline)->ArgName("preset")->Arg(2)->Iterations(6)->Unit(benchmark::kSecond)->UseRealTime();
