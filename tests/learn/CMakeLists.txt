@@ -31,5 +31,6 @@ set_tests_properties(test_resnet_reference_path PROPERTIES ENVIRONMENT HANDS_KER
   TIMEOUT 600)
 
 # DAC (issue 17): the demonstrations file, finite differences of the discriminator (with its
-# gradient penalty), actor and critic objectives, absorbing states, determinism.
+# gradient penalty), actor and critic objectives, absorbing states, determinism; the golden
+# discriminator step against tools/golden/dac_update.py (tests/data/golden/dac-disc).
 hands_test(test_dac SOURCES test_dac.cpp LIBS hands::learn)

@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -15,6 +16,7 @@
 
 #include "core/error.hpp"
 #include "core/files.hpp"
+#include "core/npy.hpp"
 #include "core/rng.hpp"
 #include "core/threads.hpp"
 #include "learn/agents/dac.hpp"
@@ -270,6 +272,62 @@ TEST(DacDiscriminator, PenaltyAndLossGradientsMatchDifferences) {
     }
     const int compared = compare_with_differences(ps, g, 200, objective, which ? "loss" : "penalty");
     EXPECT_GT(compared, 60) << (which ? "loss" : "penalty");
+  }
+}
+
+// One discriminator step (BCE + penalty, its parameter gradients, one Adam step) against the
+// independent PyTorch implementation tools/golden/dac_update.py, whose penalty gradient is
+// autograd's double backward (create_graph=True): committed case tests/data/golden/dac-disc
+// (in 69 = 64 features + flag + 4 actions, hidden 128, 64 rows of each kind; no PyTorch needed).
+TEST(DacGolden, DiscriminatorStep) {
+  const std::string dir = std::string(HANDS_SOURCE_DIR) + "/tests/data/golden/dac-disc/";
+  auto load = [&](const std::string& name) { return read_npy(dir + name + ".npy").f32(name); };
+  const std::vector<float> xe = load("x_e"), xp = load("x_p"), u = load("u");
+  const int n = static_cast<int>(u.size()), in = static_cast<int>(xe.size()) / n;
+  const int H = static_cast<int>(load("b1").size());
+  ParamStore ps;
+  Mlp mlp(ps, in, H, 1);
+  ps.finalize();
+  const char* names[6] = {"W1", "b1", "W2", "b2", "W3", "b3"};
+  auto offset = [&](int k) { return k % 2 == 0 ? mlp.layer(k / 2).w : mlp.layer(k / 2).b; };
+  for (int k = 0; k < 6; ++k) {
+    const std::vector<float> v = load(names[k]);
+    std::copy(v.begin(), v.end(), ps.param(offset(k)));
+  }
+  std::vector<float> xm(xe.size());
+  for (int i = 0; i < n; ++i) {
+    for (int c = 0; c < in; ++c) {
+      const size_t j = static_cast<size_t>(i) * in + c;
+      xm[j] = u[i] * xe[j] + (1 - u[i]) * xp[j];
+    }
+  }
+  Mlp::Acts acts(mlp, 2 * n), gp_acts(mlp, n);
+  std::vector<float> scratch;
+  ps.zero_grad();
+  const DiscLoss d = discriminator_loss_backward(mlp, ps, acts, gp_acts, xe.data(), xp.data(), xm.data(), n, 10.f, scratch);
+  const std::vector<float> losses = load("losses");
+  EXPECT_NEAR(d.loss, losses[0], 1e-5 * std::fabs(losses[0]));
+  EXPECT_NEAR(d.bce, losses[1], 1e-5 * std::fabs(losses[1]));
+  EXPECT_NEAR(d.penalty, losses[2], 1e-5 * std::fabs(losses[2]) + 1e-7);
+  EXPECT_NEAR(d.grad_norm, losses[3], 1e-5 * std::fabs(losses[3]));
+  for (int k = 0; k < 6; ++k) {
+    const std::vector<float> g = load(std::string("grad.") + names[k]);
+    float top = 0, worst = 0;
+    for (size_t i = 0; i < g.size(); ++i) {
+      top = std::max(top, std::fabs(g[i]));
+      worst = std::max(worst, std::fabs(g[i] - ps.grad(offset(k))[i]));
+    }
+    EXPECT_LE(worst, 2e-5f * top + 1e-9f) << "grad " << names[k] << " (largest " << top << ")";
+    std::printf("grad %s: largest %.3g, worst error %.3g (%.2g of the largest)\n", names[k], double(top),
+                double(worst), double(worst / std::max(top, 1e-30f)));
+  }
+  ps.adam_step({1e-3, 0.9, 0.999, 1e-8});
+  for (int k = 0; k < 6; ++k) {
+    const std::vector<float> after = load(std::string("after.") + names[k]);
+    float worst = 0;
+    for (size_t i = 0; i < after.size(); ++i) worst = std::max(worst, std::fabs(after[i] - ps.param(offset(k))[i]));
+    EXPECT_LE(worst, 2e-7f) << "after " << names[k];
+    std::printf("after %s: worst error %.3g\n", names[k], double(worst));
   }
 }
 
