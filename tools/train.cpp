@@ -269,7 +269,8 @@ Args train_args() {
                       "agent preset (learner=drq: h+p, 3+p, h+3+p or p; learner=dac: h, 3 or h+3)"),
       ArgSpec::integer("seed", 1, 0, INT64_MAX, "run seed (envs, init, noise, sampling)"),
       ArgSpec::integer("frames", 6000, 1, int64_t{1} << 40,
-                       "env frames to train for (agent steps x 2); the paper: frames=2000000"),
+                       "env frames to train for (agent steps x 2; learner=dac: agent steps, action repeat 1); "
+                       "the paper: frames=2000000"),
       ArgSpec::integer("envs", 4, 1, 256, "envs stepped together (1 = the paper's serial schedule)"),
       ArgSpec::integer("batch", 256, 1, 8192, "update batch size" + drq("batch")),
       ArgSpec::integer("size", 84, 24, 256, "image height and width"),
@@ -299,7 +300,8 @@ Args train_args() {
       ArgSpec::integer("std_steps", 500000, 1, int64_t{1} << 40,
                        "agent steps of the exploration std schedule 1.0 -> 0.1 (learner=drqv2)"),
       ArgSpec::choice("aug", "shift", {"shift", "none"},
-                      "learner=drq and dac: random shifts of +-4 px (K = M = 2), or none (the paper's "
+                      "learner=drq and dac: random shifts of +-4 px (drq: K = M = 2; dac: one each of obs, next obs "
+                      "and expert obs), or none (the paper's "
                       "no-augmentation ablation)"),
       ArgSpec::boolean("timeout_terminal", false,
                        "learner=drq: no bootstrap from an episode's last observation, as the authors' "
@@ -340,6 +342,8 @@ Args train_args() {
               "(SAC) agent on one task and evaluates it on 20 fixed train and 20 fixed test layouts\n"
               "at frame 0 and every eval_every frames. learner=drq changes the defaults of batch,\n"
               "lr, seed_frames, update_every and replay_capacity to DrQ's (given keys win).\n"
+              "learner=dac imitates the demonstrations of `hands demos` (demos=FILE) with DAC and\n"
+              "its own defaults (the paper's Table 6), at action repeat 1.\n"
               "Writes config.txt, train.csv, eval.csv and checkpoint.bin in the run directory.",
               keys);
 }
