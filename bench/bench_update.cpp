@@ -183,7 +183,6 @@ void BM_UpdateDac(benchmark::State& state) {
   hands::learn::DacConfig cfg = hands::learn::dac_preset(presets[state.range(0)]);
   const char* env = std::getenv("HANDS_BENCH_DAC_BATCH");
   cfg.batch = env && *env ? std::atoi(env) : 512;
-  cfg.episode_steps = 40;
   cfg.precision = bf16 ? hands::kernels::Precision::bf16 : hands::kernels::Precision::fp32;
   hands::Rng drng(3, 3);
   const hands::learn::Demos demos =
@@ -196,7 +195,21 @@ void BM_UpdateDac(benchmark::State& state) {
   rc.nstep = 1;
   auto replay = std::make_unique<hands::learn::Replay>(rc, (fs::temp_directory_path() / "hands_bench_update_dac.bin").string());
   hands::Rng rng(1, 1);
-  hands::learn::fill_random(*replay, rng, 300, {20, 35, 100, 200});
+  {
+    // 300 steps per env; env 0's episodes end with a terminal observation (a success) before
+    // steps 20, 35, 100 and 200, so absorbing rows occur.
+    std::vector<uint8_t> frames(size_t(2) * 3 * cfg.height * cfg.width);
+    std::vector<float> proprio(2 * rc.proprio_dim), actions(2 * size_t(rc.action_dim)), rewards(2);
+    for (int t = 0; t < 300; ++t) {
+      for (auto& v : frames) v = static_cast<uint8_t>(rng.next_u32() & 0xff);
+      for (auto& v : actions) v = 2.f * rng.uniform() - 1.f;
+      const bool restart = t == 20 || t == 35 || t == 100 || t == 200;
+      const bool end = t == 19 || t == 34 || t == 99 || t == 199;
+      const uint8_t first[2] = {uint8_t(t == 0 || restart), uint8_t(t == 0)};
+      const uint8_t terminal[2] = {uint8_t(end), 0};
+      replay->add(frames.data(), proprio.data(), actions.data(), rewards.data(), first, terminal);
+    }
+  }
   const double peak = peak_gflops(threads, bf16);
   int64_t updates = 0;
   for (auto _ : state) {

@@ -205,6 +205,7 @@ const std::vector<std::pair<std::string, std::string>>& dac_defaults() {
 const std::vector<std::pair<std::string, std::vector<std::string>>>& learner_keys() {
   static const std::vector<std::pair<std::string, std::vector<std::string>>> k = {
       {"std_steps", {"drqv2"}},       {"init", {"drqv2"}},
+      {"beta3", {"drqv2"}},           {"beta_h", {"drqv2"}},
       {"timeout_terminal", {"drq"}},  {"init_temperature", {"drq"}},
       {"aug", {"drq", "dac"}},        {"actor_every", {"drq", "dac"}},
       {"target_every", {"drq", "dac"}}, {"demos", {"dac"}},
@@ -299,6 +300,12 @@ Args train_args() {
       ArgSpec::integer("encoder_layers", 4, 1, 8, "conv layers per encoder"),
       ArgSpec::integer("std_steps", 500000, 1, int64_t{1} << 40,
                        "agent steps of the exploration std schedule 1.0 -> 0.1 (learner=drqv2)"),
+      ArgSpec::real("beta3", -1, -1, 1e6,
+                    "VIB weight on the third-person stream (-1: the task's, Table 8: 10, 500 soccer and "
+                    "peg-insert-side-hard; 3'+3+p+vib3: 1); agents with a VIB on camera 3 (learner=drqv2)"),
+      ArgSpec::real("beta_h", -1, -1, 1e6,
+                    "VIB weight on the hand stream of h+3+p+vibh+vib3 (-1: the task's, 0.1 or 0.001) "
+                    "(learner=drqv2)"),
       ArgSpec::choice("aug", "shift", {"shift", "none"},
                       "learner=drq and dac: random shifts of +-4 px (drq: K = M = 2; dac: one each of obs, next obs "
                       "and expert obs), or none (the paper's "
@@ -428,6 +435,10 @@ Trainer::Trainer(const Args& given) : args_(given) {
   a_dim_ = batch_->action_dim();
   p_dim_ = batch_->proprio_dim();
 
+  learn::TaskRegularisers reg = learn::task_regularisers(task);
+  // beta3 / beta_h override the task's Table 8 weights (e.g. a reduced study's own tuning).
+  if (a.get_float("beta3") >= 0) reg.beta3 = reg.beta3_alt = static_cast<float>(a.get_float("beta3"));
+  if (a.get_float("beta_h") >= 0) reg.beta_h = static_cast<float>(a.get_float("beta_h"));
   const std::vector<std::string> cam_names = agent_cameras(a);
   std::vector<int> cams;
   for (const auto& c : cam_names) {
@@ -483,7 +494,6 @@ Trainer::Trainer(const Args& given) : args_(given) {
     dc.actor_every = static_cast<int>(a.get_int("actor_every"));
     dc.target_every = static_cast<int>(a.get_int("target_every"));
     dc.augment = a.get_string("aug") == "shift";
-    dc.episode_steps = batch_->config().episode_steps;
     dc.precision = kernels::parse_precision(a.get_string("precision").c_str());
     dc.max_act_batch = std::max(n_, n_eval);
     dc.seed = seed;
@@ -510,7 +520,7 @@ Trainer::Trainer(const Args& given) : args_(given) {
     agent_ = std::make_unique<learn::DrqAgent>(dc);
   } else {
     learn::AgentConfig ac;
-    ac.spec = learn::agent_preset(agent_name, learn::task_regularisers(task));
+    ac.spec = learn::agent_preset(agent_name, reg);
     ac.height = ac.width = size_;
     ac.proprio_dim = p_dim_;
     ac.action_dim = a_dim_;
@@ -788,7 +798,7 @@ int Trainer::run() {
     batch_->step(actions_.data());
     if (atlas_) atlas_->draw(batch_->data());
     replay_->add(atlas_ ? atlas_->obs() : no_frames_.data(), batch_->proprio(), actions_.data(),
-                 batch_->reward(), batch_->first());
+                 batch_->reward(), batch_->first(), batch_->terminal());
     loop_.iteration += 1;
     for (int e = 0; e < n_; ++e) {
       if (batch_->first()[e]) continue;  // a reset: no step was taken
@@ -989,6 +999,10 @@ void check_train_args(const Args& a) {
     if (std::find(names.begin(), names.end(), a.get_string("agent")) == names.end()) {
       learn::agent_preset(a.get_string("agent"), {});  // throws the ArgError naming the presets
     }
+  }
+  for (const char* key : {"beta3", "beta_h"}) {
+    const double v = a.get_float(key);
+    if (v < 0 && v != -1) throw ArgError(key, "must be >= 0, or -1 for the task's weight");
   }
   if (a.get_string("precision") == "bf16" && !kernels::bf16_supported(kernels::table())) {
     throw ArgError("precision", std::string("bf16 needs AVX512-BF16 or AMX; the ") +

@@ -150,6 +150,7 @@ struct DacAgent::Batch {
   std::vector<int> shifts;                              // (B, 2)
   std::vector<ReplaySample> idx;                        // (B)
   std::vector<float> obs_abs, next_abs, exp_abs;        // (B) absorbing flags
+  std::vector<float> discount;                          // (B) of the critic target
   std::vector<float> action, exp_action;                // (B, A)
   std::vector<float> eps_target, mix;                   // (B, A), (B)
   std::vector<float> zp, ze, zn, dz;                    // (C, B, F)
@@ -168,7 +169,6 @@ DacAgent::DacAgent(const DacConfig& config, const Demos& demos) : config_(config
   const int stack = config_.frame_stack, A = config_.action_dim;
   if (C < 1) throw Error("dac: no cameras (DAC acts on images only)");
   if (C >= kActorModule || config_.encoder_layers >= kTrunk) throw Error("dac: too many cameras or encoder layers");
-  if (config_.absorbing && config_.episode_steps < 1) throw Error("dac: absorbing states need the episode length");
   if (config_.actor_every < 1 || config_.target_every < 1) throw Error("dac: actor_every, target_every >= 1");
   for (const std::string& cam : config_.cameras) {
     const int i = demos_.camera_index(cam);
@@ -253,7 +253,7 @@ DacAgent::DacAgent(const DacConfig& config, const Demos& demos) : config_(config
   b.frames.resize(B1 * sz(stack));
   b.shifts.resize(2 * B1);
   b.idx.resize(B1);
-  for (auto* v : {&b.obs_abs, &b.next_abs, &b.exp_abs, &b.mix, &b.reward, &b.y, &b.q1, &b.q2, &b.qmin, &b.dq1, &b.dq2}) {
+  for (auto* v : {&b.obs_abs, &b.next_abs, &b.exp_abs, &b.discount, &b.mix, &b.reward, &b.y, &b.q1, &b.q2, &b.qmin, &b.dq1, &b.dq2}) {
     v->resize(B1);
   }
   for (auto* v : {&b.action, &b.exp_action, &b.eps_target, &b.a, &b.da, &b.dpre}) v->resize(B1 * Ad);
@@ -314,12 +314,7 @@ void DacAgent::represent(float* repr, const float* z, const float* flag, int n) 
 }
 
 bool DacAgent::terminal_transition(const Replay& replay, int env, int64_t seq) const {
-  const int64_t next = replay.next_seq(seq);
-  // The step after next must exist and start a new episode (so next was its episode's last
-  // observation), and that episode must have ended before its time limit.
-  if (next + 1 > replay.latest(env)) return false;
-  if (replay.episode_first(env, next + 1) != next + 1) return false;
-  return next - replay.episode_first(env, next) < config_.episode_steps;
+  return replay.terminal(env, replay.next_seq(env, seq));
 }
 
 // ---- gather -------------------------------------------------------------------------------------
@@ -348,6 +343,9 @@ void DacAgent::gather(const Replay& replay, Rng& rng, int64_t update_index) {
     b.obs_abs[sz(i)] = kind == 2 ? 1.f : 0.f;
     b.next_abs[sz(i)] = kind >= 1 ? 1.f : 0.f;
     const auto [env, seq] = b.idx[sz(i)];
+    // With absorbing states every transition bootstraps (the absorbing state's value is learnt);
+    // without, a terminal next obs ends it (the replay's discount 0 there).
+    b.discount[sz(i)] = config_.absorbing ? config_.gamma : replay.discount(env, seq);
     if (kind == 2) {
       std::fill_n(&b.action[sz(i) * sz(A)], A, 0.f);
     } else {
@@ -380,7 +378,7 @@ void DacAgent::gather(const Replay& replay, Rng& rng, int64_t update_index) {
           const uint8_t* p = nullptr;
           if (which < 2) {
             const auto [env, seq] = b.idx[sz(i)];
-            p = replay.stack_frame(env, which == 0 ? seq : replay.next_seq(seq), cam->index, f);
+            p = replay.stack_frame(env, which == 0 ? seq : replay.next_seq(env, seq), cam->index, f);
           } else {
             p = demos_.stack_frame(exp_rows[sz(i)].first, exp_rows[sz(i)].second, demo_cams_[sz(cam->index)], f);
           }
@@ -517,10 +515,10 @@ void DacAgent::critic_target(DacMetrics& m) {
   std::memcpy(b.q2.data(), q2_t_->forward(critic_target_ps_, *b.q2_acts, b.x_n.data(), B), sizeof(float) * sz(B));
   kn::min_forward(b.qmin.data(), b.q1.data(), b.q2.data(), sz(B));
   double ys = 0;
-  // No termination mask: a terminal transition leads to the absorbing state, whose value is
-  // learnt (DAC); a time limit bootstraps as always.
+  // With absorbing states no termination mask: a terminal transition leads to the absorbing
+  // state, whose value is learnt (DAC); a time limit bootstraps as always.
   for (int i = 0; i < B; ++i) {
-    b.y[sz(i)] = b.reward[sz(i)] + config_.gamma * b.qmin[sz(i)];
+    b.y[sz(i)] = b.reward[sz(i)] + b.discount[sz(i)] * b.qmin[sz(i)];
     ys += b.y[sz(i)];
   }
   m.target_mean = ys / B;

@@ -56,9 +56,6 @@ struct DacConfig {
   float gp_weight = 10.f;            // DAC's lambda
   bool absorbing = true;             // DAC's absorbing states for terminal transitions
   bool augment = true;               // random shifts of +-4 px
-  // An episode shorter than this (agent steps) ended by the task's termination (the cube suite's
-  // success): its last transition leads to the absorbing state. Needed with absorbing.
-  int episode_steps = 0;
   int max_act_batch = 64;
   uint64_t seed = 1;
   kernels::Precision precision = kernels::Precision::fp32;  // the encoder's and the heads' products
@@ -138,7 +135,8 @@ class DacAgent final : public Learner {
   const Mlp& actor() const { return *actor_; }
   const Mlp& disc() const { return *disc_; }
   const Mlp& q(int head) const { return head ? *q2_ : *q1_; }
-  // Whether the transition (env, seq) -> seq + 1 of the replay ends its episode by termination.
+  // Whether the transition (env, seq) of the replay leads to a terminal observation (the task
+  // ended the episode: the cube suite's success; Replay::terminal), i.e. to the absorbing state.
   bool terminal_transition(const Replay& replay, int env, int64_t seq) const;
 
   enum Purpose : uint64_t {

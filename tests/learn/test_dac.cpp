@@ -48,13 +48,13 @@ DacConfig tiny(const std::string& preset) {
   c.filters = 8;
   c.batch = 7;
   c.max_act_batch = 4;
-  c.episode_steps = 20;
   c.seed = 3;
   return c;
 }
 
-// Two envs, 1-step transitions; env 0's first episode (steps 0..16) ends before the time limit
-// of 20 (a terminal one), every other episode is still running.
+// Two envs, 30 steps each of random frames, proprioception, actions and rewards, 1-step
+// transitions; env 0's first episode (steps 0..16) ends with a terminal observation at 16 (the
+// task ended it, as a success), its second starts at 17; env 1's runs on.
 std::unique_ptr<Replay> dac_replay(const DacConfig& a, const std::string& name) {
   ReplayConfig c;
   c.capacity = 200;
@@ -67,7 +67,17 @@ std::unique_ptr<Replay> dac_replay(const DacConfig& a, const std::string& name) 
   c.nstep = 1;
   auto r = std::make_unique<Replay>(c, (tmp_dir() / name).string());
   Rng rng(5, 5);
-  fill_random(*r, rng, 30, {17});
+  std::vector<uint8_t> frames(size_t(2) * c.cameras * 3 * c.height * c.width);
+  std::vector<float> proprio(2 * 6), actions(2 * size_t(c.action_dim)), rewards(2);
+  for (int t = 0; t < 30; ++t) {
+    for (auto& v : frames) v = static_cast<uint8_t>(rng.next_u32() & 0xff);
+    for (auto& v : proprio) v = rng.uniform() - 0.5f;
+    for (auto& v : actions) v = 2.f * rng.uniform() - 1.f;
+    for (auto& v : rewards) v = rng.uniform();
+    const uint8_t first[2] = {uint8_t(t == 0 || t == 17), uint8_t(t == 0)};
+    const uint8_t terminal[2] = {uint8_t(t == 16), 0};
+    r->add(frames.data(), proprio.data(), actions.data(), rewards.data(), first, terminal);
+  }
   return r;
 }
 
@@ -385,8 +395,8 @@ TEST(Dac, ActorAndCriticGradientsMatchDifferences) {
   }
 }
 
-// Terminal transitions: env 0's first episode (17 steps, time limit 20) ends by termination;
-// env 1's and env 0's second are running. The sampled policy rows hold absorbing rows at about
+// Terminal transitions: env 0's first episode ends with a terminal observation at step 16; env
+// 1's and env 0's second are running. The sampled policy rows hold absorbing rows at about
 // the DAC buffer's frequency (one per terminal transition: 1 / (28 + 1 + ...) here).
 TEST(Dac, AbsorbingStatesInTheBatch) {
   DacConfig cfg = tiny("h");
@@ -396,7 +406,7 @@ TEST(Dac, AbsorbingStatesInTheBatch) {
   auto replay = dac_replay(cfg, "absorbing.bin");
   EXPECT_TRUE(agent.terminal_transition(*replay, 0, 15));
   EXPECT_FALSE(agent.terminal_transition(*replay, 0, 14));
-  EXPECT_FALSE(agent.terminal_transition(*replay, 1, 28));  // its next obs is the newest
+  EXPECT_FALSE(agent.terminal_transition(*replay, 1, 28));
   EXPECT_FALSE(agent.terminal_transition(*replay, 0, 20));
   Rng rng(2, 2);
   agent.gather(*replay, rng, 0);
