@@ -43,3 +43,5 @@ gtest_discover_tests(test_perf DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 LABEL
 hands_test(test_dagger SOURCES test_dagger.cpp LIBS hands_tools_lib)
 target_compile_definitions(test_dagger PRIVATE HANDS_BINARY="$<TARGET_FILE:hands>")
 add_dependencies(test_dagger hands)
+# learner=dac end to end (issue 17): `hands demos`, exact resume, 1 vs 2 threads, refusals.
+hands_test(test_dac_train SOURCES test_dac_train.cpp LIBS hands_tools_lib)
