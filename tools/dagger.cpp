@@ -162,17 +162,6 @@ namespace {
 volatile std::sig_atomic_t g_signal = 0;
 void on_signal(int sig) { g_signal = sig; }
 
-std::vector<std::string> split_lines(const std::string& text) {
-  std::vector<std::string> out;
-  for (size_t at = 0; at < text.size();) {
-    const size_t end = text.find('\n', at);
-    const std::string line = text.substr(at, end == std::string::npos ? std::string::npos : end - at);
-    if (!line.empty()) out.push_back(line);
-    at = end == std::string::npos ? text.size() : end + 1;
-  }
-  return out;
-}
-
 // Keys a resumption may give with other values (they do not change what is computed).
 bool resumable_key(const std::string& k) {
   return k == "threads" || k == "resume" || k == "halt_at" || k == "halt_at_rows" || k == "halt_in_eval";

@@ -46,18 +46,6 @@ int stop_code(int sig) { return 128 + sig; }
 // Table 6). Frames count env steps.
 int action_repeat_of(const Args& a) { return a.get_string("learner") == "dac" ? 1 : 2; }
 
-// The non-empty lines of a config text ("key=value" per line).
-std::vector<std::string> split_lines(const std::string& text) {
-  std::vector<std::string> out;
-  for (size_t at = 0; at < text.size();) {
-    const size_t end = text.find('\n', at);
-    const std::string line = text.substr(at, end == std::string::npos ? std::string::npos : end - at);
-    if (!line.empty()) out.push_back(line);
-    at = end == std::string::npos ? text.size() : end + 1;
-  }
-  return out;
-}
-
 // Keys that may differ between a run and its resumption (they do not change what is computed).
 bool resumable_key(const std::string& k) {
   return k == "frames" || k == "threads" || k == "resume" || k == "halt_at" || k == "halt_in_eval";
@@ -237,6 +225,17 @@ const std::vector<std::pair<std::string, std::vector<std::string>>>& learner_key
 }
 
 }  // namespace
+
+std::vector<std::string> split_lines(const std::string& text) {
+  std::vector<std::string> out;
+  for (size_t at = 0; at < text.size();) {
+    const size_t end = text.find('\n', at);
+    const std::string line = text.substr(at, end == std::string::npos ? std::string::npos : end - at);
+    if (!line.empty()) out.push_back(line);
+    at = end == std::string::npos ? text.size() : end + 1;
+  }
+  return out;
+}
 
 void apply_learner_defaults(Args& a) {
   const std::string learner = a.get_string("learner");

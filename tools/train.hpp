@@ -6,6 +6,7 @@
 #pragma once
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "core/args.hpp"
 
@@ -13,6 +14,9 @@ namespace hands::tools {
 
 // The keys of `hands train`.
 Args train_args();
+
+// The non-empty lines of a text (a config.txt's "key=value" lines), for train and dagger.
+std::vector<std::string> split_lines(const std::string& text);
 
 // Runs (or resumes) a training run; returns the process exit code: 0 done, 128 + signal (130
 // SIGINT, 143 SIGTERM, 138 SIGUSR1) when stopped by a signal after writing a checkpoint (143 for
