@@ -15,6 +15,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <initializer_list>
 #include <cstdlib>
 #include <string>
 #include <vector>
@@ -132,16 +133,29 @@ void run_peak(benchmark::State& state, bool bf16) {
   state.SetLabel(std::string(kn::isa_name(isa)) + " threads=" + std::to_string(threads));
 }
 
+// (isa, threads) rows for the ISAs of `want` this CPU runs, so a peak it cannot measure is not
+// listed as an error; a CPU with none of them keeps the first ISA's rows, which say so.
+void isa_rows(benchmark::internal::Benchmark* b, std::initializer_list<kn::Isa> want) {
+  std::vector<kn::Isa> isas;
+  for (kn::Isa isa : want) {
+    if (kn::isa_supported(isa)) isas.push_back(isa);
+  }
+  if (isas.empty()) isas.push_back(*want.begin());
+  for (kn::Isa isa : isas) {
+    for (int threads : {1, 2}) b->Args({static_cast<int>(isa), threads});
+  }
+}
+
 void BM_FmaPeak(benchmark::State& state) { run_peak(state, false); }
 BENCHMARK(BM_FmaPeak)
-    ->ArgsProduct({{static_cast<int>(kn::Isa::avx2), static_cast<int>(kn::Isa::avx512)}, {1, 2}})
+    ->Apply([](benchmark::internal::Benchmark* b) { isa_rows(b, {kn::Isa::avx2, kn::Isa::avx512}); })
     ->UseManualTime()
     ->Unit(benchmark::kMillisecond)
     ->Iterations(5);
 
 void BM_Bf16Peak(benchmark::State& state) { run_peak(state, true); }
 BENCHMARK(BM_Bf16Peak)
-    ->ArgsProduct({{static_cast<int>(kn::Isa::avx512bf16), static_cast<int>(kn::Isa::amx)}, {1, 2}})
+    ->Apply([](benchmark::internal::Benchmark* b) { isa_rows(b, {kn::Isa::avx512bf16, kn::Isa::amx}); })
     ->UseManualTime()
     ->Unit(benchmark::kMillisecond)
     ->Iterations(5);
