@@ -101,7 +101,7 @@ TEST(Learning, BlindAgentCannotTellTheSideInBf16) {
 // ---- DrQ (SAC, learner=drq) ------------------------------------------------------------------
 //
 // The same reduced reach-hard with DrQ's own settings where they fit the reduction (lr 1e-3,
-// one update per agent step, temperature from 0.1) at batch 32 and 12 500 frames, so that a case
+// one update per agent step, temperature from 0.1) at batch 32 and 17 500 frames, so that a case
 // stays within ~5 minutes on 2 cores. Not on cube grasping: there DrQ stays at 0-5 % for tens of
 // thousands of frames at any size a CI case affords (README); on reach-hard the hand camera never
 // sees the goal, so the agent that
@@ -115,7 +115,7 @@ double drq_best_train_success(const std::string& agent) {
   fs::remove_all(dir);
   const std::vector<std::string> words = {
       "learner=drq",      "task=reach-hard",   "agent=" + agent,    "seed=1",
-      "frames=12500",     "seed_frames=2000",  "batch=32",          "hidden=256",
+      "frames=17500",     "seed_frames=2000",  "batch=32",          "hidden=256",
       "size=32",          "eval_every=2500",   "eval_episodes=20",  "episode_steps=30",
       "envs=4",           "replay_capacity=20000", "checkpoint_every=0", "run_dir=" + dir.string()};
   return train_best_success("drq " + agent, dir, words);
