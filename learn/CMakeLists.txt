@@ -18,6 +18,7 @@ add_library(hands_learn
   kernels/resnet_reference.cpp
   kernels/resnet_avx2.cpp
   kernels/resnet_avx512.cpp
+  kernels/resnet_avx512bf16.cpp
   nn/params.cpp
   nn/layers.cpp
   nn/resnet.cpp
@@ -46,3 +47,5 @@ set_source_files_properties(kernels/amx.cpp PROPERTIES
 set_source_files_properties(kernels/resnet_avx2.cpp PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma")
 set_source_files_properties(kernels/resnet_avx512.cpp PROPERTIES
   COMPILE_OPTIONS "-mavx512f;-mavx512vl;-mavx512bw;-mavx512dq;-mavx2;-mfma")
+set_source_files_properties(kernels/resnet_avx512bf16.cpp PROPERTIES
+  COMPILE_OPTIONS "-mavx512f;-mavx512vl;-mavx512bw;-mavx512dq;-mavx512bf16;-mavx2;-mfma")

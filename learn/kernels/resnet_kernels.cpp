@@ -27,11 +27,13 @@ constexpr int kWgradTasks = 16;
 constexpr int64_t kBnRows = 1024;       // rows per BatchNorm partial
 
 struct ResTables {
-  ResTable ref{}, avx2{}, avx512{};
+  ResTable ref{}, avx2{}, avx512{}, avx512bf16{};
   ResTables() {
     fill_res_reference(ref);
     fill_res_avx2(avx2);
     fill_res_avx512(avx512);
+    // Compiled with the bf16 flags: filled only where the CPU runs them (dispatch.cpp's rule).
+    if (isa_supported(Isa::avx512bf16)) fill_res_avx512bf16(avx512bf16);
   }
 };
 
@@ -128,6 +130,148 @@ void wgrad_padded(float* dw, const float* dout, const ConvDims& d, int batch,
   });
 }
 
+// ---- bf16 --------------------------------------------------------------------------------
+
+bool has_bf16(const ResTable& t) {
+  return t.to_bf16 && t.pack_pairs && t.conv_fwd_bf16 && t.conv_bwd_input_bf16 && t.conv_wgrad_bf16;
+}
+
+void require(const ResTable& t, const char* what) {
+  if (!has_bf16(t)) {
+    throw Error(std::string(what) + ": Precision::bf16 needs bf16 kernels, which the '" +
+                isa_name(t.isa) + "' ResNet table does not have (AVX512_BF16: the avx512bf16 table)");
+  }
+}
+
+// One input row (n = IW Cin values) as floats: the row itself, or u8 / div in `tmp`.
+const float* row_floats(const float* s, size_t n, float div, float* tmp) {
+  (void)n;
+  (void)div;
+  (void)tmp;
+  return s;
+}
+const float* row_floats(const uint8_t* s, size_t n, float div, float* tmp) {
+  for (size_t i = 0; i < n; ++i) tmp[i] = static_cast<float>(s[i]) / div;
+  return tmp;
+}
+
+// ws.pad16 (B, IHP, IWP, Cin) bf16 = bf16(in / div) zero-padded, + kResBf16Slack zeros.
+template <class S>
+void pad_input_bf16(ResConvWorkspace& ws, const S* in, const ConvDims& d, int batch, float div,
+                    const ResTable& t) {
+  const size_t img = sz(int64_t{d.ihp} * d.iwp * d.cin);
+  const size_t total = img * sz(batch) + kResBf16Slack;
+  if (ws.pad16.size() < total) ws.pad16.resize(total);
+  uint16_t* pad = ws.pad16.data();
+  std::fill(pad + img * sz(batch), pad + total, uint16_t{0});
+  const size_t row = sz(int64_t{d.iw} * d.cin);
+  tbb::parallel_for(0, batch, [&](int b) {
+    uint16_t* dst = pad + sz(b) * img;
+    float* tmp = detail::thread_scratch<4, float>(row);
+    std::memset(dst, 0, img * sizeof(uint16_t));
+    for (int y = 0; y < d.ih; ++y) {
+      const S* s = in + (sz(b) * sz(d.ih) + sz(y)) * row;
+      t.to_bf16(dst + (sz(y + d.pad) * sz(d.iwp) + sz(d.pad)) * sz(d.cin), row_floats(s, row, div, tmp), row);
+    }
+  });
+}
+
+// ws.pad32 (ceil(B / 2), IHP, IWP, Cin) pairs = (image 2i, image 2i + 1) of bf16(in / div)
+// zero-padded (a missing last image is zeros).
+template <class S>
+void pad_input_pairs(ResConvWorkspace& ws, const S* in, const ConvDims& d, int batch, float div,
+                     const ResTable& t) {
+  const int b2 = (batch + 1) / 2;
+  const size_t img = sz(int64_t{d.ihp} * d.iwp * d.cin);
+  if (ws.pad32.size() < img * sz(b2)) ws.pad32.resize(img * sz(b2));
+  uint32_t* pad = ws.pad32.data();
+  const size_t row = sz(int64_t{d.iw} * d.cin);
+  tbb::parallel_for(0, b2, [&](int i) {
+    uint32_t* dst = pad + sz(i) * img;
+    float* tmp = detail::thread_scratch<4, float>(2 * row);
+    std::memset(dst, 0, img * sizeof(uint32_t));
+    const bool two = 2 * i + 1 < batch;
+    for (int y = 0; y < d.ih; ++y) {
+      const S* lo = in + (sz(2 * i) * sz(d.ih) + sz(y)) * row;
+      const float* lf = row_floats(lo, row, div, tmp);
+      const float* hf = two ? row_floats(lo + sz(d.ih) * row, row, div, tmp + row) : nullptr;
+      t.pack_pairs(dst + (sz(y + d.pad) * sz(d.iwp) + sz(d.pad)) * sz(d.cin), lf, hf, row);
+    }
+  });
+}
+
+void forward_padded_bf16(float* out, const float* w, const ConvDims& d, int batch,
+                         ResConvWorkspace& ws, const ResTable& t) {
+  // wp (K, KP, Cout): rows 2t, 2t + 1 of each (K Cin, Cout) slab, zero beyond.
+  const int run = d.k * d.cin, kp = (run + 1) / 2;
+  const size_t cout = sz(d.cout);
+  if (ws.wp.size() < sz(d.k) * sz(kp) * cout) ws.wp.resize(sz(d.k) * sz(kp) * cout);
+  uint32_t* wp = ws.wp.data();
+  tbb::parallel_for(0, d.k * kp, [&](int r) {
+    const int ky = r / kp, tp = r % kp;
+    const float* lo = w + (sz(ky) * sz(run) + sz(2 * tp)) * cout;
+    t.pack_pairs(wp + sz(r) * cout, lo, 2 * tp + 1 < run ? lo + cout : nullptr, cout);
+  });
+  fill_offsets(ws, d, batch);
+  const int64_t q_n = int64_t{batch} * d.oh * d.ow;
+  const int64_t nq = (q_n + kPixelBlock - 1) / kPixelBlock;
+  const int nc = (d.cout + kChanBlock - 1) / kChanBlock;
+  const uint16_t* pad = ws.pad16.data();
+  const int64_t* offs = ws.offs.data();
+  tbb::parallel_for(int64_t{0}, nq * nc, [&](int64_t task) {
+    const int64_t qb = task / nc;
+    const int cb = static_cast<int>(task % nc);
+    const int64_t q0 = qb * kPixelBlock, q1 = std::min(q_n, q0 + kPixelBlock);
+    const int c0 = cb * kChanBlock, c1 = std::min(d.cout, c0 + kChanBlock);
+    t.conv_fwd_bf16(out, pad, offs, wp, d, q0, q1, c0, c1);
+  });
+}
+
+void wgrad_padded_bf16(float* dw, const float* dout, const ConvDims& d, int batch,
+                       ResConvWorkspace& ws, const ResTable& t) {
+  const int b2 = (batch + 1) / 2;
+  const int64_t px = int64_t{d.oh} * d.ow;
+  const size_t blk = sz(px) * sz(d.cout);
+  // g32 (ceil(B / 2) OH OW, Cout) pairs of dout's images.
+  if (ws.g32.size() < blk * sz(b2)) ws.g32.resize(blk * sz(b2));
+  uint32_t* g32 = ws.g32.data();
+  tbb::parallel_for(0, b2, [&](int i) {
+    const float* lo = dout + sz(2 * i) * blk;
+    t.pack_pairs(g32 + sz(i) * blk, lo, 2 * i + 1 < batch ? lo + blk : nullptr, blk);
+  });
+  fill_offsets(ws, d, b2);  // the window offsets of the pair images (uint32 units)
+  const int chunk2 = conv_wgrad_chunk(d, batch, Precision::bf16) / 2;
+  const int nchunks = (b2 + chunk2 - 1) / chunk2;
+  const size_t wsize = sz(int64_t{d.k} * d.k * d.cin * d.cout);
+  if (ws.partials.size() < wsize * sz(nchunks)) ws.partials.resize(wsize * sz(nchunks));
+  float* parts = ws.partials.data();
+  const int nc = (d.cout + kChanBlock - 1) / kChanBlock;
+  const uint32_t* pad = ws.pad32.data();
+  const int64_t* offs = ws.offs.data();
+  tbb::parallel_for(0, nchunks, [&](int c) {
+    std::memset(parts + sz(c) * wsize, 0, wsize * sizeof(float));
+  });
+  tbb::parallel_for(0, nchunks * nc, [&](int task) {
+    const int c = task / nc, cb = task % nc;
+    const int64_t q0 = int64_t{c} * chunk2 * px;
+    const int64_t q1 = std::min<int64_t>(b2, int64_t{c + 1} * chunk2) * px;
+    const int c0 = cb * kChanBlock, c1 = std::min(d.cout, c0 + kChanBlock);
+    t.conv_wgrad_bf16(parts + sz(c) * wsize, pad, offs, g32, d, q0, q1, c0, c1);
+  });
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, wsize, 4096), [&](const tbb::blocked_range<size_t>& r) {
+    for (size_t i = r.begin(); i < r.end(); ++i) {
+      float s = parts[i];
+      for (int c = 1; c < nchunks; ++c) s += parts[sz(c) * wsize + i];
+      dw[i] += s;
+    }
+  });
+}
+
+const ResTable& pick(const Table& k, Precision p, const char* what) {
+  if (p == Precision::bf16) detail::require_bf16(k, what);
+  return res_table(k);
+}
+
 }  // namespace
 
 ConvDims make_conv_dims(int ih, int iw, int cin, int cout, int k, int stride, int pad) {
@@ -148,62 +292,143 @@ const ResTable& res_table(const Table& k) {
       return t.ref;
     case Isa::avx2:
       return t.avx2;
-    default:
+    case Isa::avx512:
       return t.avx512;
+    default:
+      return t.avx512bf16;  // avx512bf16, amx (only reached on a CPU with AVX512_BF16)
   }
 }
 
-int conv_wgrad_chunk(const ConvDims& d, int batch) {
+int conv_wgrad_chunk(const ConvDims& d, int batch, Precision p) {
   const int64_t px = int64_t{d.oh} * d.ow;
   const int nc = (d.cout + kChanBlock - 1) / kChanBlock;
   const int64_t chunks = (kWgradTasks + nc - 1) / nc;
   const int64_t by_pixels = (kWgradPixels + px - 1) / px;
   const int64_t by_count = (batch + chunks - 1) / chunks;
-  return static_cast<int>(std::max<int64_t>({1, by_pixels, by_count}));
+  const int c = static_cast<int>(std::max<int64_t>({1, by_pixels, by_count}));
+  return p == Precision::bf16 ? (c + 1) / 2 * 2 : c;
 }
 
 void conv_forward(float* out, const float* in, const float* w, const ConvDims& d, int batch,
-                  ResConvWorkspace& ws, const Table& k) {
-  check(d, batch, "conv_forward");
-  pad_input(ws, in, d, batch, 1.0f);
-  forward_padded(out, w, d, batch, ws, res_table(k));
+                  ResConvWorkspace& ws, const Table& k, Precision p) {
+  conv_forward(out, in, w, d, batch, ws, pick(k, p, "conv_forward"), p);
 }
 
 void conv_forward_u8(float* out, const uint8_t* in, const float* w, const ConvDims& d, int batch,
-                     ResConvWorkspace& ws, const Table& k) {
-  check(d, batch, "conv_forward_u8");
-  pad_input(ws, in, d, batch, 255.0f);
-  forward_padded(out, w, d, batch, ws, res_table(k));
+                     ResConvWorkspace& ws, const Table& k, Precision p) {
+  conv_forward_u8(out, in, w, d, batch, ws, pick(k, p, "conv_forward_u8"), p);
 }
 
 void conv_backward_weight(float* dw, const float* in, const float* dout, const ConvDims& d,
-                          int batch, ResConvWorkspace& ws, const Table& k) {
-  check(d, batch, "conv_backward_weight");
-  pad_input(ws, in, d, batch, 1.0f);
-  wgrad_padded(dw, dout, d, batch, ws, res_table(k));
+                          int batch, ResConvWorkspace& ws, const Table& k, Precision p) {
+  conv_backward_weight(dw, in, dout, d, batch, ws, pick(k, p, "conv_backward_weight"), p);
 }
 
 void conv_backward_weight_u8(float* dw, const uint8_t* in, const float* dout, const ConvDims& d,
-                             int batch, ResConvWorkspace& ws, const Table& k) {
-  check(d, batch, "conv_backward_weight_u8");
-  pad_input(ws, in, d, batch, 255.0f);
-  wgrad_padded(dw, dout, d, batch, ws, res_table(k));
+                             int batch, ResConvWorkspace& ws, const Table& k, Precision p) {
+  conv_backward_weight_u8(dw, in, dout, d, batch, ws, pick(k, p, "conv_backward_weight_u8"), p);
 }
 
 void conv_backward_input(float* din, const float* dout, const float* w, const ConvDims& d,
-                         int batch, ResConvWorkspace& ws, const Table& k) {
+                         int batch, ResConvWorkspace& ws, const Table& k, Precision p) {
+  conv_backward_input(din, dout, w, d, batch, ws, pick(k, p, "conv_backward_input"), p);
+}
+
+void conv_forward(float* out, const float* in, const float* w, const ConvDims& d, int batch,
+                  ResConvWorkspace& ws, const ResTable& t, Precision p) {
+  check(d, batch, "conv_forward");
+  if (p == Precision::bf16) {
+    require(t, "conv_forward");
+    pad_input_bf16(ws, in, d, batch, 1.0f, t);
+    forward_padded_bf16(out, w, d, batch, ws, t);
+    return;
+  }
+  pad_input(ws, in, d, batch, 1.0f);
+  forward_padded(out, w, d, batch, ws, t);
+}
+
+void conv_forward_u8(float* out, const uint8_t* in, const float* w, const ConvDims& d, int batch,
+                     ResConvWorkspace& ws, const ResTable& t, Precision p) {
+  check(d, batch, "conv_forward_u8");
+  if (p == Precision::bf16) {
+    require(t, "conv_forward_u8");
+    pad_input_bf16(ws, in, d, batch, 255.0f, t);
+    forward_padded_bf16(out, w, d, batch, ws, t);
+    return;
+  }
+  pad_input(ws, in, d, batch, 255.0f);
+  forward_padded(out, w, d, batch, ws, t);
+}
+
+void conv_backward_weight(float* dw, const float* in, const float* dout, const ConvDims& d,
+                          int batch, ResConvWorkspace& ws, const ResTable& t, Precision p) {
+  check(d, batch, "conv_backward_weight");
+  if (p == Precision::bf16) {
+    require(t, "conv_backward_weight");
+    pad_input_pairs(ws, in, d, batch, 1.0f, t);
+    wgrad_padded_bf16(dw, dout, d, batch, ws, t);
+    return;
+  }
+  pad_input(ws, in, d, batch, 1.0f);
+  wgrad_padded(dw, dout, d, batch, ws, t);
+}
+
+void conv_backward_weight_u8(float* dw, const uint8_t* in, const float* dout, const ConvDims& d,
+                             int batch, ResConvWorkspace& ws, const ResTable& t, Precision p) {
+  check(d, batch, "conv_backward_weight_u8");
+  if (p == Precision::bf16) {
+    require(t, "conv_backward_weight_u8");
+    pad_input_pairs(ws, in, d, batch, 255.0f, t);
+    wgrad_padded_bf16(dw, dout, d, batch, ws, t);
+    return;
+  }
+  pad_input(ws, in, d, batch, 255.0f);
+  wgrad_padded(dw, dout, d, batch, ws, t);
+}
+
+void conv_backward_input(float* din, const float* dout, const float* w, const ConvDims& d,
+                         int batch, ResConvWorkspace& ws, const ResTable& t, Precision p) {
   check(d, batch, "conv_backward_input");
-  const ResTable& t = res_table(k);
+  const bool bf16 = p == Precision::bf16;
+  if (bf16) require(t, "conv_backward_input");
   fill_offsets(ws, d, batch);
   // wt (K, K, Cout, Cin): per tap, w transposed.
   const size_t taps = sz(int64_t{d.k} * d.k), nw = sz(int64_t{d.cin} * d.cout);
   if (ws.wt.size() < taps * nw) ws.wt.resize(taps * nw);
-  for (size_t tp = 0; tp < taps; ++tp) {
+  tbb::parallel_for(size_t{0}, taps, [&](size_t tp) {
     for (int ci = 0; ci < d.cin; ++ci) {
       for (int co = 0; co < d.cout; ++co) {
         ws.wt[tp * nw + sz(co) * sz(d.cin) + sz(ci)] = w[tp * nw + sz(ci) * sz(d.cout) + sz(co)];
       }
     }
+  });
+  const int cop = (d.cout + 1) / 2;
+  const int64_t q_n = int64_t{batch} * d.oh * d.ow;
+  if (bf16) {
+    // wtp (K K, COP, Cin): rows 2t, 2t + 1 of each tap's (Cout, Cin) as pairs.
+    const size_t np = taps * sz(cop) * sz(d.cin);
+    if (ws.wp.size() < np) ws.wp.resize(np);
+    tbb::parallel_for(0, static_cast<int>(taps) * cop, [&](int r) {
+      const size_t tp = sz(r / cop);
+      const int tq = r % cop;
+      const float* lo = ws.wt.data() + tp * nw + sz(2 * tq) * sz(d.cin);
+      t.pack_pairs(ws.wp.data() + sz(r) * sz(d.cin), lo, 2 * tq + 1 < d.cout ? lo + d.cin : nullptr, sz(d.cin));
+    });
+    // g16 (q, 2 COP) = bf16(dout), zero beyond Cout.
+    const size_t ldo = 2 * sz(cop);
+    if (ws.g16.size() < sz(q_n) * ldo) ws.g16.resize(sz(q_n) * ldo);
+    uint16_t* g16 = ws.g16.data();
+    const int64_t px = int64_t{d.oh} * d.ow;
+    tbb::parallel_for(0, batch, [&](int b) {
+      if (ldo == sz(d.cout)) {
+        t.to_bf16(g16 + sz(b) * sz(px) * ldo, dout + sz(b) * sz(px) * sz(d.cout), sz(px) * ldo);
+        return;
+      }
+      for (int64_t q = b * px; q < (b + 1) * px; ++q) {
+        t.to_bf16(g16 + sz(q) * ldo, dout + sz(q) * sz(d.cout), sz(d.cout));
+        g16[sz(q) * ldo + ldo - 1] = 0;
+      }
+    });
   }
   const size_t img = sz(int64_t{d.ihp} * d.iwp * d.cin);
   if (ws.pad.size() < img * sz(batch)) ws.pad.resize(img * sz(batch));
@@ -221,7 +446,11 @@ void conv_backward_input(float* din, const float* dout, const float* w, const Co
     const int64_t q0 = int64_t{c} * chunk * px;
     const int64_t q1 = std::min<int64_t>(batch, int64_t{c + 1} * chunk) * px;
     const int c0 = cb * kChanBlock, c1 = std::min(d.cin, c0 + kChanBlock);
-    t.conv_bwd_input(pad, dout, offs, wt, d, q0, q1, c0, c1);
+    if (bf16) {
+      t.conv_bwd_input_bf16(pad, ws.g16.data(), offs, ws.wp.data(), d, q0, q1, c0, c1);
+    } else {
+      t.conv_bwd_input(pad, dout, offs, wt, d, q0, q1, c0, c1);
+    }
   });
   // din = the interior of the padded gradient.
   tbb::parallel_for(0, batch, [&](int b) {

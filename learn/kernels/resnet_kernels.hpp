@@ -4,10 +4,17 @@
 // channels-last layout (B, H, W, C) as kernels.hpp.
 //
 // The convolutions and BatchNorm loops run on a per-ISA table (resnet_table.hpp) chosen from the
-// process Table's isa (reference, avx2, avx512; the avx512bf16 and amx tables use the avx512
-// entries: these layers are fp32 only). Threads split pixels, images or channels over a fixed
-// partition that depends on the shapes only, and every reduction (weight gradient, BatchNorm
-// statistics) sums fixed chunks' partials in a fixed order: bit-identical for any thread count.
+// process Table's isa (reference, avx2, avx512, avx512bf16; the amx table uses the avx512bf16
+// entries). Threads split pixels, images or channels over a fixed partition that depends on the
+// shapes only, and every reduction (weight gradient, BatchNorm statistics) sums fixed chunks'
+// partials in a fixed order: bit-identical for any thread count.
+//
+// Precision: the convolutions take a Precision (default fp32). bf16 is kernels.hpp's scheme
+// (both operands rounded to bf16, nearest even; fp32 sums; fp32 inputs, outputs, weights): the
+// padding copy of the input rounds it to bf16 (image pairs for the weight gradient), dout is
+// rounded once per call, the weights once per call. It needs a Table with bf16
+// (kernels::bf16_supported: avx512bf16, amx), else throws hands::Error. BatchNorm, pooling and
+// everything else stay fp32.
 //
 // Gradient convention as kernels.hpp: parameter gradients accumulate (+=), activation gradients
 // are written (=).
@@ -23,7 +30,8 @@ namespace hands::kernels {
 
 // Fills oh, ow, ihp, iwp; throws hands::Error for shapes the convolution cannot take.
 ConvDims make_conv_dims(int ih, int iw, int cin, int cout, int k, int stride, int pad);
-// The ResNet table for the process table `k` (its isa; avx512bf16 / amx -> avx512).
+// The ResNet table for the process table `k` (its isa; amx -> avx512bf16). The reference table's
+// bf16 entries are the scalar twins, reached only through the ResTable overloads below.
 const ResTable& res_table(const Table& k = table());
 
 // Scratch of the convolution drivers (padded images, pixel offsets, transposed weights,
@@ -32,24 +40,45 @@ const ResTable& res_table(const Table& k = table());
 struct ResConvWorkspace {
   std::vector<float> pad, wt, partials;
   std::vector<int64_t> offs;
+  // bf16: padded input (pad16, + kResBf16Slack), dout (g16), image pairs of the padded input
+  // (pad32) and of dout (g32), weight pairs (wp).
+  std::vector<uint16_t> pad16, g16;
+  std::vector<uint32_t> pad32, g32, wp;
 };
 
 // out (B, OH, OW, Cout) = conv(in (B, IH, IW, Cin), w (K, K, Cin, Cout)), zero padding.
 void conv_forward(float* out, const float* in, const float* w, const ConvDims& d, int batch,
-                  ResConvWorkspace& ws, const Table& k = table());
+                  ResConvWorkspace& ws, const Table& k = table(), Precision p = Precision::fp32);
 // The same on uint8 pixels read as x / 255 (SB3's image preprocessing).
 void conv_forward_u8(float* out, const uint8_t* in, const float* w, const ConvDims& d,
-                     int batch, ResConvWorkspace& ws, const Table& k = table());
+                     int batch, ResConvWorkspace& ws, const Table& k = table(),
+                     Precision p = Precision::fp32);
 // din (B, IH, IW, Cin) = the input gradient of dout (B, OH, OW, Cout) (overwrites).
 void conv_backward_input(float* din, const float* dout, const float* w, const ConvDims& d,
-                         int batch, ResConvWorkspace& ws, const Table& k = table());
+                         int batch, ResConvWorkspace& ws, const Table& k = table(),
+                         Precision p = Precision::fp32);
 // dw (K, K, Cin, Cout) += the weight gradient from in (B, IH, IW, Cin) and dout.
 void conv_backward_weight(float* dw, const float* in, const float* dout, const ConvDims& d,
-                          int batch, ResConvWorkspace& ws, const Table& k = table());
+                          int batch, ResConvWorkspace& ws, const Table& k = table(),
+                          Precision p = Precision::fp32);
 void conv_backward_weight_u8(float* dw, const uint8_t* in, const float* dout, const ConvDims& d,
-                             int batch, ResConvWorkspace& ws, const Table& k = table());
-// Images per weight-gradient partial for (d, batch): a function of the shapes only.
-int conv_wgrad_chunk(const ConvDims& d, int batch);
+                             int batch, ResConvWorkspace& ws, const Table& k = table(),
+                             Precision p = Precision::fp32);
+// The same five on an explicit ResNet table (tests: the scalar twins of the reference table);
+// bf16 throws hands::Error if t has no bf16 entries.
+void conv_forward(float* out, const float* in, const float* w, const ConvDims& d, int batch,
+                  ResConvWorkspace& ws, const ResTable& t, Precision p);
+void conv_forward_u8(float* out, const uint8_t* in, const float* w, const ConvDims& d,
+                     int batch, ResConvWorkspace& ws, const ResTable& t, Precision p);
+void conv_backward_input(float* din, const float* dout, const float* w, const ConvDims& d,
+                         int batch, ResConvWorkspace& ws, const ResTable& t, Precision p);
+void conv_backward_weight(float* dw, const float* in, const float* dout, const ConvDims& d,
+                          int batch, ResConvWorkspace& ws, const ResTable& t, Precision p);
+void conv_backward_weight_u8(float* dw, const uint8_t* in, const float* dout, const ConvDims& d,
+                             int batch, ResConvWorkspace& ws, const ResTable& t, Precision p);
+// Images per weight-gradient partial for (d, batch, p): a function of the shapes only (even in
+// bf16: a partial owns whole image pairs).
+int conv_wgrad_chunk(const ConvDims& d, int batch, Precision p = Precision::fp32);
 
 // ---- BatchNorm2d over rows = B H W pixels of C channels (PyTorch semantics) ----------------
 

@@ -1,8 +1,10 @@
 // Scalar reference twins of the ResNet microkernels (resnet_table.hpp): straightforward loops in
 // the same summation order per output element as the SIMD tiles (the weight gradient sums
-// pixels in order; the forward and input gradient sum taps in (ky, kx, channel) order).
+// pixels in order; the forward and input gradient sum taps in (ky, kx, channel) order), and of
+// the bf16 entries (the same operand formats, each pair summed as one VDPBF16PS lane).
 #include <cstddef>
 #include <cstdint>
+#include <cstring>
 
 #include "learn/kernels/resnet_table.hpp"
 
@@ -63,6 +65,103 @@ void conv_wgrad_ref(float* dw, const float* inp, const int64_t* offs, const floa
   }
 }
 
+// ---- bf16 twins: software rounding, one VDPBF16PS lane's order per pair --------------------
+
+// Round to nearest even on the bits; zero and subnormal inputs give a signed zero and NaNs stay
+// (quiet) NaNs, as VCVTNEPS2BF16.
+uint16_t bf16_bits(float f) {
+  uint32_t u;
+  std::memcpy(&u, &f, 4);
+  if ((u & 0x7F800000u) == 0) return static_cast<uint16_t>((u >> 16) & 0x8000u);
+  if ((u & 0x7F800000u) == 0x7F800000u && (u & 0x7FFFFFu)) return static_cast<uint16_t>((u >> 16) | 0x40u);
+  u += 0x7FFFu + ((u >> 16) & 1u);
+  return static_cast<uint16_t>(u >> 16);
+}
+
+float bf16_value(uint32_t h) {
+  const uint32_t u = (h & 0xFFFFu) << 16;
+  float f;
+  std::memcpy(&f, &u, 4);
+  return f;
+}
+
+// acc + the pair products (hi first, then lo, as the SDM's VDPBF16PS); each product of two
+// bf16 is exact in fp32, so each step rounds once.
+float dp_pair(float acc, uint32_t a, uint32_t b) {
+  acc += bf16_value(a >> 16) * bf16_value(b >> 16);
+  acc += bf16_value(a) * bf16_value(b);
+  return acc;
+}
+
+uint32_t pair_at(const uint16_t* p) { return p[0] | static_cast<uint32_t>(p[1]) << 16; }
+
+void to_bf16_ref(uint16_t* dst, const float* src, size_t n) {
+  for (size_t i = 0; i < n; ++i) dst[i] = bf16_bits(src[i]);
+}
+
+void pack_pairs_ref(uint32_t* dst, const float* lo, const float* hi, size_t n) {
+  for (size_t i = 0; i < n; ++i) {
+    dst[i] = bf16_bits(lo[i]) | static_cast<uint32_t>(hi ? bf16_bits(hi[i]) : 0u) << 16;
+  }
+}
+
+void conv_fwd_bf16_ref(float* out, const uint16_t* inp, const int64_t* offs, const uint32_t* wp,
+                       const ConvDims& d, int64_t q0, int64_t q1, int co0, int co1) {
+  const size_t cout = static_cast<size_t>(d.cout);
+  const int kp = (d.k * d.cin + 1) / 2;
+  const size_t rs = static_cast<size_t>(d.iwp) * d.cin;
+  for (int64_t q = q0; q < q1; ++q) {
+    for (int co = co0; co < co1; ++co) {
+      float acc = 0.0f;
+      for (int ky = 0; ky < d.k; ++ky) {
+        const uint16_t* x = inp + offs[q] + ky * rs;
+        const uint32_t* wk = wp + static_cast<size_t>(ky) * kp * cout + co;
+        for (int t = 0; t < kp; ++t) acc = dp_pair(acc, pair_at(x + 2 * t), wk[t * cout]);
+      }
+      out[static_cast<size_t>(q) * cout + co] = acc;
+    }
+  }
+}
+
+void conv_bwd_input_bf16_ref(float* dinp, const uint16_t* dout, const int64_t* offs,
+                             const uint32_t* wtp, const ConvDims& d, int64_t q0, int64_t q1,
+                             int ci0, int ci1) {
+  const size_t cin = static_cast<size_t>(d.cin);
+  const int cop = (d.cout + 1) / 2;
+  for (int64_t q = q0; q < q1; ++q) {
+    const uint16_t* g = dout + static_cast<size_t>(q) * 2 * cop;
+    for (int ky = 0; ky < d.k; ++ky) {
+      for (int kx = 0; kx < d.k; ++kx) {
+        float* dst = dinp + offs[q] + (static_cast<size_t>(ky) * d.iwp + kx) * cin;
+        const uint32_t* wk = wtp + (static_cast<size_t>(ky) * d.k + kx) * cop * cin;
+        for (int ci = ci0; ci < ci1; ++ci) {
+          float acc = 0.0f;
+          for (int t = 0; t < cop; ++t) acc = dp_pair(acc, pair_at(g + 2 * t), wk[t * cin + ci]);
+          dst[ci] += acc;
+        }
+      }
+    }
+  }
+}
+
+void conv_wgrad_bf16_ref(float* dw, const uint32_t* inp2, const int64_t* offs2,
+                         const uint32_t* dout2, const ConvDims& d, int64_t q0, int64_t q1,
+                         int co0, int co1) {
+  const size_t cout = static_cast<size_t>(d.cout);
+  const int run = d.k * d.cin;
+  const size_t rs = static_cast<size_t>(d.iwp) * d.cin;
+  for (int ky = 0; ky < d.k; ++ky) {
+    for (int j = 0; j < run; ++j) {
+      for (int co = co0; co < co1; ++co) {
+        float& acc = dw[(static_cast<size_t>(ky) * run + j) * cout + co];
+        for (int64_t q = q0; q < q1; ++q) {
+          acc = dp_pair(acc, inp2[offs2[q] + ky * rs + j], dout2[static_cast<size_t>(q) * cout + co]);
+        }
+      }
+    }
+  }
+}
+
 }  // namespace
 }  // namespace hands::kernels
 
@@ -81,6 +180,11 @@ void fill_res_reference(ResTable& t) {
   t.bn_apply = res_bn_apply_impl;
   t.bn_bwd_sums = res_bn_bwd_sums_impl;
   t.bn_bwd_apply = res_bn_bwd_apply_impl;
+  t.to_bf16 = to_bf16_ref;
+  t.pack_pairs = pack_pairs_ref;
+  t.conv_fwd_bf16 = conv_fwd_bf16_ref;
+  t.conv_bwd_input_bf16 = conv_bwd_input_bf16_ref;
+  t.conv_wgrad_bf16 = conv_wgrad_bf16_ref;
 }
 
 }  // namespace hands::kernels

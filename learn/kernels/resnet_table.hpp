@@ -53,10 +53,47 @@ struct ResTable {
   void (*bn_bwd_apply)(float* dx, const float* dy, const float* y, const float* x,
                        const float* mean, const float* a, const float* b, const float* c0,
                        bool relu, int64_t r0, int64_t r1, int c);
+
+  // ---- bf16 convolutions (null in the avx2 / avx512 tables) ----------------------------------
+  // bf16 as kernels.hpp: both operands of every product rounded to bfloat16 (nearest even,
+  // inputs below 2^-126 flushed to zero as VCVTNEPS2BF16 does), products summed in fp32, results
+  // fp32. Formats as isa_table.hpp (bf16 = uint16_t, pair = uint32_t of two bf16 consecutive
+  // along the reduction, low half first). The reference table's entries are the scalar twins
+  // (the same formats and the same pair order, fp32 sums as one VDPBF16PS lane); the process
+  // only runs bf16 on a Table with bf16 (kernels::bf16_supported), i.e. the avx512bf16 entries.
+  //
+  // dst (n) = bf16(src (n)); pairs dst (n) = (bf16(lo[i]), bf16(hi[i])), hi null means zeros.
+  void (*to_bf16)(uint16_t* dst, const float* src, size_t n);
+  void (*pack_pairs)(uint32_t* dst, const float* lo, const float* hi, size_t n);
+  // conv_fwd on bf16: inp bf16 (B, IHP, IWP, Cin) padded, followed by >= kResBf16Slack readable
+  // bf16; wp pairs (K, KP, Cout), KP = (K Cin + 1) / 2: wp[ky][t][co] = (w[ky][2t][co],
+  // w[ky][2t + 1][co]) of w viewed as (K, K Cin, Cout), zero beyond K Cin. Pair t of a window
+  // row reads inp at 2t, 2t + 1 of the row's run (an odd run's last pair reads one element past
+  // it, multiplied by the zero weight).
+  void (*conv_fwd_bf16)(float* out, const uint16_t* inp, const int64_t* offs, const uint32_t* wp,
+                        const ConvDims& d, int64_t q0, int64_t q1, int co0, int co1);
+  // conv_bwd_input on bf16: dout bf16 (q, ldo), ldo = 2 COP, COP = (Cout + 1) / 2, zero beyond
+  // Cout; wtp pairs (K K, COP, Cin): wtp[tap][t][ci] = (w[tap][ci][2t], w[tap][ci][2t + 1]),
+  // zero beyond Cout. dinp fp32 as conv_bwd_input (+=, the same task rule).
+  void (*conv_bwd_input_bf16)(float* dinp, const uint16_t* dout, const int64_t* offs,
+                              const uint32_t* wtp, const ConvDims& d, int64_t q0, int64_t q1,
+                              int ci0, int ci1);
+  // conv_wgrad on image pairs: inp2 pairs (ceil(B / 2), IHP, IWP, Cin) = (image 2i, image 2i + 1)
+  // per element (a missing last image is zeros); dout2 pairs (ceil(B / 2) OH OW, Cout) likewise;
+  // q numbers the pixels of the image pairs and offs2[q] is the uint32 offset of q's window in
+  // inp2 (the same formula as offs). dw += sum over q in [q0, q1) in increasing order.
+  void (*conv_wgrad_bf16)(float* dw, const uint32_t* inp2, const int64_t* offs2,
+                          const uint32_t* dout2, const ConvDims& d, int64_t q0, int64_t q1,
+                          int co0, int co1);
 };
+
+// Readable bf16 the bf16 forward's input buffer must have after its last image.
+inline constexpr size_t kResBf16Slack = 64;
 
 void fill_res_reference(ResTable& t);
 void fill_res_avx2(ResTable& t);
 void fill_res_avx512(ResTable& t);
+// The avx512 table plus its bf16 entries on VDPBF16PS (resnet_avx512bf16.cpp).
+void fill_res_avx512bf16(ResTable& t);
 
 }  // namespace hands::kernels

@@ -60,13 +60,14 @@ ResNetPolicy::ResNetPolicy(const ResNetPolicyConfig& cfg) : cfg_(cfg) {
   }
   final_c_ = c;
   final_hw_ = h * w;
-  img_ = Linear(ps_, c, cfg.feature_dim);
+  const kn::Precision p = cfg.precision;
+  img_ = Linear(ps_, c, cfg.feature_dim, p);
   int in = cfg.proprio_dim + cfg.feature_dim;
   for (int hd : cfg.hidden) {
-    mlp_.emplace_back(ps_, in, hd);
+    mlp_.emplace_back(ps_, in, hd, p);
     in = hd;
   }
-  head_ = Linear(ps_, in, cfg.action_dim);
+  head_ = Linear(ps_, in, cfg.action_dim, p);
   log_std_ = ps_.reserve(sz(cfg.action_dim));
   ps_.finalize();
   running_.assign(running_size_, 0.0f);
@@ -132,10 +133,11 @@ void ResNetPolicy::convbn_forward(Acts& a, int idx, const float* x, const uint8_
                                   const float* res, bool relu, const kn::Table& k) {
   const ConvBn& c = cbs_[sz(idx)];
   float* t = a.t[sz(idx)].data();
+  const kn::Precision p = cfg_.precision;
   if (x8) {
-    kn::conv_forward_u8(t, x8, ps_.param(c.w), c.dims, a.batch, a.ws, k);
+    kn::conv_forward_u8(t, x8, ps_.param(c.w), c.dims, a.batch, a.ws, k, p);
   } else {
-    kn::conv_forward(t, x, ps_.param(c.w), c.dims, a.batch, a.ws, k);
+    kn::conv_forward(t, x, ps_.param(c.w), c.dims, a.batch, a.ws, k, p);
   }
   const int64_t rows = int64_t{a.batch} * c.dims.oh * c.dims.ow;
   float* rm = running_.data() + c.running;
@@ -220,12 +222,13 @@ void ResNetPolicy::convbn_backward(Acts& a, int idx, const float* dy, float* dx,
   kn::batchnorm_backward(dt, dres, ps_.grad(c.gamma), ps_.grad(c.beta), dy, a.y[sz(idx)].data(),
                          a.t[sz(idx)].data(), a.mean[sz(idx)].data(), a.rstd[sz(idx)].data(),
                          ps_.param(c.gamma), relu, a.train, rows, c.dims.cout, k);
+  const kn::Precision p = cfg_.precision;
   if (x8) {
-    kn::conv_backward_weight_u8(ps_.grad(c.w), x8, dt, c.dims, a.batch, a.ws, k);
+    kn::conv_backward_weight_u8(ps_.grad(c.w), x8, dt, c.dims, a.batch, a.ws, k, p);
   } else {
-    kn::conv_backward_weight(ps_.grad(c.w), x, dt, c.dims, a.batch, a.ws, k);
+    kn::conv_backward_weight(ps_.grad(c.w), x, dt, c.dims, a.batch, a.ws, k, p);
   }
-  if (dx) kn::conv_backward_input(dx, dt, ps_.param(c.w), c.dims, a.batch, a.ws, k);
+  if (dx) kn::conv_backward_input(dx, dt, ps_.param(c.w), c.dims, a.batch, a.ws, k, p);
 }
 
 ResNetPolicy::Loss ResNetPolicy::backward(Acts& a, const float* actions, const kn::Table& k) {

@@ -35,6 +35,10 @@ struct ResNetPolicyConfig {
   std::vector<int> hidden{32, 32};  // Tanh MLP widths (the paper; the authors' code: 64, 64)
   int action_dim = 4;
   double entropy_coef = 1e-3;
+  // Of every convolution and Linear product (kernels.hpp); BatchNorm, pooling, the loss, the
+  // parameters and Adam stay fp32. bf16 needs a Table with bf16 (forward / backward throw
+  // hands::Error naming the table otherwise).
+  kernels::Precision precision = kernels::Precision::fp32;
 };
 
 // A convolution (no bias) followed by BatchNorm2d.

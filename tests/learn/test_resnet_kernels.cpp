@@ -202,6 +202,183 @@ TEST(ResConv, ThreadCountDoesNotChangeResults) {
   EXPECT_EQ(dw[0], dw[1]);
 }
 
+// ---- bf16 -----------------------------------------------------------------------------------
+//
+// The bound of tests/learn/test_bf16.cpp (README "bf16 mixed precision"): per output,
+//   |bf16 - fp32| <= (2^-7 + 2^-16 + 2 gamma_K) S + 2^-23 |fp32|,   S = sum |x| |w|,
+// K the reduction length (forward K K Cin, input gradient K K Cout, weight gradient B OH OW),
+// fp32 = the reference table's fp32 result, S = the double oracle on the absolute values. The
+// SIMD bf16 kernels are also held to their scalar twins (the reference table's bf16 entries, the
+// same rounded operands and the same per-output order): they may differ only by how VDPBF16PS
+// rounds inside a pair, at most 2 gamma_K S' (S' = S of the rounded operands <= (1 + 2^-7 +
+// 2^-16) S).
+
+double gamma_k(double k) { return k * 0x1p-24 / (1.0 - k * 0x1p-24); }
+
+std::vector<float> abs_of(std::vector<float> v) {
+  for (float& x : v) x = std::fabs(x);
+  return v;
+}
+
+// Checks got against want within c s + 2^-23 |want| + 1e-30; returns max |got - want| / (2^-7 s).
+double within(const std::vector<float>& got, const std::vector<float>& want,
+              const std::vector<double>& s, double c, const char* what) {
+  double used = 0.0;
+  for (size_t i = 0; i < want.size(); ++i) {
+    const double e = std::fabs(static_cast<double>(got[i]) - want[i]);
+    const double bound = c * s[i] + 0x1p-23 * std::fabs(want[i]) + 1e-30;
+    if (!(e <= bound)) {
+      ADD_FAILURE() << what << " [" << i << "]: " << got[i] << " vs " << want[i] << ", |diff| " << e
+                    << " > bound " << bound;
+      return used;
+    }
+    if (s[i] > 0) used = std::max(used, e / (0x1p-7 * s[i]));
+  }
+  return used;
+}
+
+bool have_bf16() { return isa_supported(Isa::avx512bf16); }
+
+// The kCases plus every distinct convolution of ResNet-18 at 84 x 84 (batch 2 or an odd 3 that
+// leaves a weight-gradient image pair with one image).
+std::vector<Case> bf16_cases() {
+  std::vector<Case> v(std::begin(kCases), std::end(kCases));
+  for (const Case& c : {Case{84, 84, 3, 64, 7, 2, 3, 1}, Case{21, 21, 64, 64, 3, 1, 1, 3},
+                        Case{21, 21, 64, 128, 3, 2, 1, 2}, Case{11, 11, 128, 128, 3, 1, 1, 2},
+                        Case{21, 21, 64, 128, 1, 2, 0, 3}, Case{11, 11, 128, 256, 3, 2, 1, 2},
+                        Case{6, 6, 256, 256, 3, 1, 1, 2}, Case{6, 6, 256, 512, 3, 2, 1, 3},
+                        Case{3, 3, 512, 512, 3, 1, 1, 2}, Case{11, 11, 128, 256, 1, 2, 0, 2},
+                        Case{6, 6, 256, 512, 1, 2, 0, 2}, Case{8, 9, 7, 5, 7, 2, 3, 3},
+                        Case{5, 6, 3, 65, 3, 2, 1, 1}, Case{4, 5, 33, 7, 3, 1, 1, 5}}) {
+    v.push_back(c);
+  }
+  return v;
+}
+
+TEST(ResConvBf16, WithinTheBoundOfFp32AndOfTheScalarTwins) {
+  if (!have_bf16()) GTEST_SKIP() << "this CPU has no AVX512_BF16: no bf16 ResNet kernels to test";
+  const ResTable& ref = res_table(table_for(Isa::reference));
+  const ResTable& simd = res_table(table_for(Isa::avx512bf16));
+  double used[3] = {0, 0, 0}, twin[3] = {0, 0, 0};
+  for (const Case& c : bf16_cases()) {
+    const ConvDims d = make_conv_dims(c.ih, c.iw, c.cin, c.cout, c.k, c.stride, c.pad);
+    char label[96];
+    std::snprintf(label, sizeof label, "%dx%d/%d pad %d, %dx%dx%d -> %d, batch %d", c.k, c.k,
+                  c.stride, c.pad, c.ih, c.iw, c.cin, c.cout, c.batch);
+    SCOPED_TRACE(label);
+    const auto x = random_vec(static_cast<size_t>(c.batch) * c.ih * c.iw * c.cin, 31);
+    const auto w = random_vec(static_cast<size_t>(c.k) * c.k * c.cin * c.cout, 32, 0.3f);
+    const auto g = random_vec(static_cast<size_t>(c.batch) * d.oh * d.ow * c.cout, 33);
+    const std::vector<double> s_fwd = oracle_fwd(abs_of(x), abs_of(w), d, c.batch);
+    std::vector<double> s_din, s_dw;
+    oracle_bwd(s_din, s_dw, abs_of(x), abs_of(w), abs_of(g), d, c.batch);
+    const double k_len[3] = {double(c.k) * c.k * c.cin, double(c.k) * c.k * c.cout,
+                             double(c.batch) * d.oh * d.ow};
+    const std::vector<double>* s[3] = {&s_fwd, &s_din, &s_dw};
+    std::vector<float> r[3][3];  // [fp32 reference, bf16 twin, bf16 simd][fwd, din, dw]
+    const ResTable* tabs[3] = {&ref, &ref, &simd};
+    for (int v = 0; v < 3; ++v) {
+      const Precision p = v == 0 ? Precision::fp32 : Precision::bf16;
+      ResConvWorkspace ws;
+      r[v][0].assign(s_fwd.size(), std::nanf(""));
+      r[v][1].assign(x.size(), std::nanf(""));
+      r[v][2].assign(w.size(), 0.25f);  // accumulates into a non-zero gradient
+      conv_forward(r[v][0].data(), x.data(), w.data(), d, c.batch, ws, *tabs[v], p);
+      conv_backward_input(r[v][1].data(), g.data(), w.data(), d, c.batch, ws, *tabs[v], p);
+      conv_backward_weight(r[v][2].data(), x.data(), g.data(), d, c.batch, ws, *tabs[v], p);
+    }
+    const char* names[3] = {"forward", "input gradient", "weight gradient"};
+    for (int o = 0; o < 3; ++o) {
+      std::vector<double> sw = *s[o];
+      if (o == 2) {
+        for (double& v : sw) v += 0.25;  // the |0.25| the result was added to
+      }
+      const double c_bound = 0x1p-7 + 0x1p-16 + 2.0 * gamma_k(k_len[o]);
+      for (int v = 1; v < 3; ++v) {
+        used[o] = std::max(used[o], within(r[v][o], r[0][o], sw, c_bound, names[o]));
+      }
+      const double c_twin = 2.0 * gamma_k(k_len[o] + 1) * (1.0 + 0x1p-7 + 0x1p-16);
+      twin[o] = std::max(twin[o], within(r[2][o], r[1][o], sw, c_twin, names[o]));
+    }
+    // bf16 is really bf16: it differs from fp32 somewhere.
+    EXPECT_NE(r[2][0], r[0][0]);
+  }
+  std::printf("bf16 ResNet convs: |bf16 - fp32| / (2^-7 S) at most %.3f (forward), %.3f (input "
+              "gradient), %.3f (weight gradient); |simd - twin| / (2^-7 S) at most %.2g %.2g %.2g\n",
+              used[0], used[1], used[2], twin[0], twin[1], twin[2]);
+}
+
+TEST(ResConvBf16, U8InputIsDividedBy255) {
+  if (!have_bf16()) GTEST_SKIP() << "this CPU has no AVX512_BF16";
+  const ConvDims d = make_conv_dims(11, 9, 3, 20, 7, 2, 3);
+  const int batch = 3;
+  const auto px = random_u8(static_cast<size_t>(batch) * 11 * 9 * 3, 34);
+  std::vector<float> xf(px.size());
+  for (size_t i = 0; i < px.size(); ++i) xf[i] = static_cast<float>(px[i]) / 255.0f;
+  const auto w = random_vec(49 * 3 * 20, 35);
+  const auto g = random_vec(static_cast<size_t>(batch) * d.oh * d.ow * 20, 36);
+  for (Isa isa : {Isa::reference, Isa::avx512bf16}) {
+    const ResTable& t = res_table(table_for(isa));
+    ResConvWorkspace ws;
+    std::vector<float> a(static_cast<size_t>(batch) * d.oh * d.ow * 20), b(a.size());
+    std::vector<float> dwa(w.size(), 0.0f), dwb(w.size(), 0.0f);
+    conv_forward(a.data(), xf.data(), w.data(), d, batch, ws, t, Precision::bf16);
+    conv_forward_u8(b.data(), px.data(), w.data(), d, batch, ws, t, Precision::bf16);
+    EXPECT_EQ(a, b) << isa_name(isa);
+    conv_backward_weight(dwa.data(), xf.data(), g.data(), d, batch, ws, t, Precision::bf16);
+    conv_backward_weight_u8(dwb.data(), px.data(), g.data(), d, batch, ws, t, Precision::bf16);
+    EXPECT_EQ(dwa, dwb) << isa_name(isa);
+  }
+}
+
+TEST(ResConvBf16, ThreadCountDoesNotChangeResults) {
+  if (!have_bf16()) GTEST_SKIP() << "this CPU has no AVX512_BF16";
+  const ConvDims d = make_conv_dims(21, 21, 16, 70, 3, 2, 1);
+  const int batch = 37;  // several partials, a ragged last one, a last image pair of one image
+  const int chunk = conv_wgrad_chunk(d, batch, Precision::bf16);
+  ASSERT_EQ(chunk % 2, 0);
+  ASSERT_GT((batch + chunk - 1) / chunk, 2);
+  const auto x = random_vec(static_cast<size_t>(batch) * 21 * 21 * 16, 37);
+  const auto w = random_vec(9 * 16 * 70, 38);
+  const auto g = random_vec(static_cast<size_t>(batch) * d.oh * d.ow * 70, 39);
+  const Table& k = table_for(Isa::avx512bf16);
+  std::vector<float> y[2], din[2], dw[2];
+  for (int t = 0; t < 2; ++t) {
+    test::Threads limit(t + 1);
+    ResConvWorkspace ws;
+    y[t].resize(g.size());
+    din[t].resize(x.size());
+    dw[t].assign(w.size(), 0.0f);
+    conv_forward(y[t].data(), x.data(), w.data(), d, batch, ws, k, Precision::bf16);
+    conv_backward_input(din[t].data(), g.data(), w.data(), d, batch, ws, k, Precision::bf16);
+    conv_backward_weight(dw[t].data(), x.data(), g.data(), d, batch, ws, k, Precision::bf16);
+  }
+  EXPECT_EQ(y[0], y[1]);
+  EXPECT_EQ(din[0], din[1]);
+  EXPECT_EQ(dw[0], dw[1]);
+}
+
+TEST(ResConvBf16, RefusedWithoutBf16Kernels) {
+  const ConvDims d = make_conv_dims(9, 9, 3, 8, 3, 1, 1);
+  std::vector<float> x(81 * 3, 0.5f), w(9 * 3 * 8, 0.1f), y(81 * 8);
+  ResConvWorkspace ws;
+  for (Isa isa : all_isas()) {
+    SCOPED_TRACE(isa_name(isa));
+    // The fp32 tables: refused by the Table overload (kernels::bf16_supported).
+    EXPECT_THROW(conv_forward(y.data(), x.data(), w.data(), d, 1, ws, table_for(isa), Precision::bf16),
+                 Error);
+    EXPECT_THROW(conv_backward_input(x.data(), y.data(), w.data(), d, 1, ws, table_for(isa),
+                                     Precision::bf16),
+                 Error);
+  }
+  // The avx2 / avx512 ResNet tables have no bf16 entries.
+  if (isa_supported(Isa::avx2)) {
+    EXPECT_THROW(conv_backward_weight(w.data(), x.data(), y.data(), d, 1, ws,
+                                      res_table(table_for(Isa::avx2)), Precision::bf16),
+                 Error);
+  }
+}
+
 // ---- BatchNorm --------------------------------------------------------------------------------
 
 TEST(ResBatchNorm, TrainForwardMatchesTheDefinition) {
