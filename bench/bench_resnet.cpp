@@ -1,8 +1,11 @@
 // The DAgger ResNet-18 policy (issue 16) at the paper's sizes: training steps/s at batch 256,
-// 84 x 84 (zero grads, forward with BatchNorm on batch statistics, backward, Adam), against the
-// rate its FLOP count allows at the FMA peak measured in the same run; each distinct
-// convolution's forward, input gradient and weight gradient with its own % of that peak (where
-// the time goes); and whether a step on 1 and on 2 threads gives bit-identical parameters.
+// 84 x 84 (zero grads, forward with BatchNorm on batch statistics, backward, Adam), in fp32 and
+// bf16, against the rate its FLOP count allows at the peak measured in the same run (FMA for
+// fp32, VDPBF16PS for bf16); fp32 and bf16 steps alternating in one process for their ratio
+// (BM_ResNetPrecision); each distinct convolution's forward, input gradient and weight gradient
+// with its own % of that peak (where the time goes), in either precision; and whether a step on
+// 1 and on 2 threads gives bit-identical parameters (fp32 and bf16). bf16 rows are skipped on a
+// kernel table without bf16.
 //
 //   bench_resnet --benchmark_repetitions=3 --benchmark_report_aggregates_only=true
 // HANDS_BENCH_BATCH=<n> changes the batch (default 256).
@@ -50,13 +53,14 @@ double cpu_seconds(clockid_t id) {
 struct Peak {
   double wall, per_cpu;
 };
-Peak peak_gflops(int threads) {
+Peak peak_gflops(int threads, bool bf16 = false) {
   const auto& k = kn::table();
+  double (*peak)(int64_t) = bf16 ? k.bf16_peak : k.fma_peak;
   std::vector<double> flops(static_cast<size_t>(threads)), cpu(static_cast<size_t>(threads));
   hands::Stopwatch w;
   tbb::parallel_for(0, threads, [&](int t) {
     const double c0 = cpu_seconds(CLOCK_THREAD_CPUTIME_ID);
-    flops[static_cast<size_t>(t)] = k.fma_peak(20'000'000);
+    flops[static_cast<size_t>(t)] = peak(bf16 ? 10'000'000 : 20'000'000);
     cpu[static_cast<size_t>(t)] = cpu_seconds(CLOCK_THREAD_CPUTIME_ID) - c0;
   }, tbb::simple_partitioner());
   const double s = w.seconds();
@@ -104,16 +108,32 @@ void train_step(ResNetPolicy& net, ResNetPolicy::Acts& acts, const Inputs& in, i
   net.params().adam_step(kn::AdamConfig{.lr = 1e-3});
 }
 
+bool skip_without_bf16(benchmark::State& state, bool bf16) {
+  if (bf16 && !kn::bf16_supported(kn::table())) {
+    state.SkipWithError("the kernel table has no bf16 entries");
+    return true;
+  }
+  return false;
+}
+
+ResNetPolicyConfig config(bool bf16) {
+  ResNetPolicyConfig cfg;
+  cfg.precision = bf16 ? kn::Precision::bf16 : kn::Precision::fp32;
+  return cfg;
+}
+
 void BM_ResNetStep(benchmark::State& state) {
   const int threads = static_cast<int>(state.range(0));
+  const bool bf16 = state.range(1) != 0;
+  if (skip_without_bf16(state, bf16)) return;
   hands::ThreadLimit limit(threads);
   const int batch = bench_batch();
-  ResNetPolicyConfig cfg;
+  const ResNetPolicyConfig cfg = config(bf16);
   ResNetPolicy net(cfg);
   ResNetPolicy::Acts acts(net, batch);
   const Inputs in = make_inputs(cfg, batch);
   train_step(net, acts, in, batch);  // warm-up: page in the activations and workspaces
-  const Peak peak = peak_gflops(threads);
+  const Peak peak = peak_gflops(threads, bf16);
   int64_t steps = 0;
   const double cpu0 = cpu_seconds(CLOCK_PROCESS_CPUTIME_ID);
   for (auto _ : state) {
@@ -123,7 +143,8 @@ void BM_ResNetStep(benchmark::State& state) {
   const double cpu = cpu_seconds(CLOCK_PROCESS_CPUTIME_ID) - cpu0;
   const double flops = step_flops(net, batch);
   using benchmark::Counter;
-  state.SetLabel(std::string("resnet18 84x84 ") + kn::isa_name(kn::table().isa) + " fp32");
+  state.SetLabel(std::string("resnet18 84x84 ") + kn::isa_name(kn::table().isa) + " " +
+                 kn::precision_name(cfg.precision));
   state.counters["samples_per_s"] = Counter(double(steps) * batch, Counter::kIsRate);
   state.counters["GFLOPS"] = Counter(double(steps) * flops * 1e-9, Counter::kIsRate);
   state.counters["peak_GFLOPS"] = peak.wall;
@@ -133,8 +154,56 @@ void BM_ResNetStep(benchmark::State& state) {
   // included) over the peak's GFLOP per CPU-second.
   state.counters["cpu_pct_of_bound"] = double(steps) * flops * 1e-9 / cpu / peak.per_cpu * 100.0;
 }
-BENCHMARK(BM_ResNetStep)->Arg(1)->Arg(2)->ArgName("threads")->Unit(benchmark::kMillisecond)
-    ->MinTime(3.0)->UseRealTime();
+BENCHMARK(BM_ResNetStep)->ArgsProduct({{1, 2}, {0, 1}})->ArgNames({"threads", "bf16"})
+    ->Unit(benchmark::kMillisecond)->MinTime(3.0)->UseRealTime();
+
+// fp32 and bf16 training steps alternating in one process (2 threads), the order swapped every
+// iteration, so both see the same machine load: bf16_over_fp32 = median of the per-iteration
+// speed ratios.
+void BM_ResNetPrecision(benchmark::State& state) {
+  if (skip_without_bf16(state, true)) return;
+  hands::ThreadLimit limit(2);
+  const int batch = bench_batch();
+  ResNetPolicy n32(config(false)), n16(config(true));
+  ResNetPolicy::Acts a32(n32, batch), a16(n16, batch);
+  const Inputs in = make_inputs(n32.config(), batch);
+  auto run = [&](bool bf16) {
+    hands::Stopwatch w;
+    if (bf16) {
+      train_step(n16, a16, in, batch);
+    } else {
+      train_step(n32, a32, in, batch);
+    }
+    return w.seconds();
+  };
+  run(false);  // warm-up
+  run(true);
+  double t32 = 0, t16 = 0;
+  int64_t n = 0;
+  std::vector<double> ratio;
+  bool bf16_first = false;
+  for (auto _ : state) {
+    double s32, s16;
+    if (bf16_first) {
+      s16 = run(true);
+      s32 = run(false);
+    } else {
+      s32 = run(false);
+      s16 = run(true);
+    }
+    bf16_first = !bf16_first;
+    t32 += s32;
+    t16 += s16;
+    ratio.push_back(s32 / s16);
+    ++n;
+  }
+  std::sort(ratio.begin(), ratio.end());
+  state.SetLabel(std::string("resnet18 84x84 ") + kn::isa_name(kn::table().isa));
+  state.counters["fp32_samples_per_s"] = double(n) * batch / t32;
+  state.counters["bf16_samples_per_s"] = double(n) * batch / t16;
+  state.counters["bf16_over_fp32"] = ratio.empty() ? 0.0 : ratio[ratio.size() / 2];
+}
+BENCHMARK(BM_ResNetPrecision)->Iterations(8)->Unit(benchmark::kSecond)->UseRealTime();
 
 // One distinct convolution of ResNet-18 at 84 x 84 (index into the list below): op 0 forward,
 // 1 input gradient, 2 weight gradient; 2 threads.
@@ -153,6 +222,9 @@ const ConvShape kShapes[] = {
 void BM_ResNetConv(benchmark::State& state) {
   const ConvShape& s = kShapes[state.range(0)];
   const int op = static_cast<int>(state.range(1));
+  const bool bf16 = state.range(2) != 0;
+  if (skip_without_bf16(state, bf16)) return;
+  const kn::Precision p = bf16 ? kn::Precision::bf16 : kn::Precision::fp32;
   hands::ThreadLimit limit(2);
   const int batch = bench_batch();
   const kn::ConvDims d = kn::make_conv_dims(s.ih, s.ih, s.cin, s.cout, s.k, s.stride, s.pad);
@@ -162,12 +234,13 @@ void BM_ResNetConv(benchmark::State& state) {
   std::vector<float> dw(w.size(), 0.0f);
   kn::ResConvWorkspace ws;
   auto run = [&] {
-    if (op == 0) kn::conv_forward(y.data(), x.data(), w.data(), d, batch, ws);
-    if (op == 1) kn::conv_backward_input(x.data(), y.data(), w.data(), d, batch, ws);
-    if (op == 2) kn::conv_backward_weight(dw.data(), x.data(), y.data(), d, batch, ws);
+    const kn::Table& k = kn::table();
+    if (op == 0) kn::conv_forward(y.data(), x.data(), w.data(), d, batch, ws, k, p);
+    if (op == 1) kn::conv_backward_input(x.data(), y.data(), w.data(), d, batch, ws, k, p);
+    if (op == 2) kn::conv_backward_weight(dw.data(), x.data(), y.data(), d, batch, ws, k, p);
   };
   run();
-  const Peak peak = peak_gflops(2);
+  const Peak peak = peak_gflops(2, bf16);
   int64_t n = 0;
   const double cpu0 = cpu_seconds(CLOCK_PROCESS_CPUTIME_ID);
   for (auto _ : state) {
@@ -177,7 +250,7 @@ void BM_ResNetConv(benchmark::State& state) {
   const double cpu = cpu_seconds(CLOCK_PROCESS_CPUTIME_ID) - cpu0;
   const double flops = 2.0 * batch * d.oh * d.ow * double(s.cout) * s.k * s.k * s.cin;
   const char* ops[] = {"forward", "input grad", "weight grad"};
-  state.SetLabel(std::string(s.name) + " " + ops[op]);
+  state.SetLabel(std::string(s.name) + " " + ops[op] + " " + kn::precision_name(p));
   using benchmark::Counter;
   state.counters["GFLOPS"] = Counter(double(n) * flops * 1e-9, Counter::kIsRate);
   state.counters["pct_of_peak"] = Counter(double(n) * flops * 1e-9 / peak.wall * 100.0, Counter::kIsRate);
@@ -186,15 +259,18 @@ void BM_ResNetConv(benchmark::State& state) {
 void conv_args(benchmark::internal::Benchmark* b) {
   for (int s = 0; s < 9; ++s)
     for (int op = 0; op < 3; ++op)
-      if (s != 0 || op != 1) b->Args({s, op});  // conv1 has no input gradient in the network
+      for (int bf16 = 0; bf16 < 2; ++bf16)
+        if (s != 0 || op != 1) b->Args({s, op, bf16});  // conv1 has no input gradient in the network
 }
 BENCHMARK(BM_ResNetConv)->Apply(conv_args)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 // A full-size step on 1 thread and on 2 threads from the same init: 1 if the parameters, the
 // running statistics and the mean are bit-identical.
 void BM_ResNetDeterminism(benchmark::State& state) {
+  const bool bf16 = state.range(0) != 0;
+  if (skip_without_bf16(state, bf16)) return;
   const int batch = bench_batch();
-  ResNetPolicyConfig cfg;
+  const ResNetPolicyConfig cfg = config(bf16);
   const Inputs in = make_inputs(cfg, batch);
   double same = 0;
   for (auto _ : state) {
@@ -212,7 +288,7 @@ void BM_ResNetDeterminism(benchmark::State& state) {
   }
   state.counters["bitwise_equal"] = same;
 }
-BENCHMARK(BM_ResNetDeterminism)->Iterations(1)->Unit(benchmark::kSecond)->UseRealTime();
+BENCHMARK(BM_ResNetDeterminism)->Arg(0)->Arg(1)->ArgName("bf16")->Iterations(1)->Unit(benchmark::kSecond)->UseRealTime();
 
 }  // namespace
 

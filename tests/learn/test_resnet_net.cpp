@@ -264,6 +264,111 @@ TEST(ResNetPolicy, SimdTablesMatchTheReferenceStep) {
   }
 }
 
+// ---- bf16 ---------------------------------------------------------------------------------------
+
+#define SKIP_WITHOUT_BF16()                                     \
+  if (!kn::isa_supported(kn::Isa::avx512bf16))                  \
+  GTEST_SKIP() << "this CPU has no AVX512_BF16: no bf16 ResNet kernels"
+
+TEST(ResNetPolicyBf16, ThreadCountDoesNotChangeATrainingStep) {
+  SKIP_WITHOUT_BF16();
+  ResNetPolicyConfig cfg = small_config();
+  cfg.height = cfg.width = 36;
+  cfg.base_width = 16;
+  cfg.precision = kn::Precision::bf16;
+  const int batch = 19;  // odd: the weight gradients' last image pair has one image
+  const Batch b = make_batch(cfg, batch, 51);
+  const kn::Table& k = kn::table_for(kn::Isa::avx512bf16);
+  StepOut one, two;
+  {
+    test::Threads limit(1);
+    one = step(cfg, b, batch, k);
+  }
+  {
+    test::Threads limit(2);
+    two = step(cfg, b, batch, k);
+  }
+  EXPECT_EQ(one.params, two.params);
+  EXPECT_EQ(one.grads, two.grads);
+  EXPECT_EQ(one.mu, two.mu);
+  EXPECT_EQ(one.running, two.running);
+}
+
+// One forward (training BatchNorm) and backward from the same init in fp32, in bf16, and in fp32
+// with every parameter moved by a relative 2^-8 r (r uniform in [-1, 1], the size of one bf16
+// rounding). At this init (random targets, head gain 0.01) the gradients are sensitive: the
+// perturbed fp32 run alone moves them by up to ~60 % (relative L2 of a tensor). So the test is
+// self-calibrated: bf16 (whose operands each move by up to 2^-8, in every product) may move each
+// tensor's gradient and the mean by at most 2x what the 2^-8 weight perturbation does, + 2 %;
+// an indexing or pairing error moves them by O(1). Measured: bf16 0.43, the perturbation 0.59
+// (worst tensor), mean 0.015 both.
+TEST(ResNetPolicyBf16, ForwardAndBackwardStayWithinTheRoundingSensitivity) {
+  SKIP_WITHOUT_BF16();
+  ResNetPolicyConfig cfg = small_config();
+  cfg.height = cfg.width = 36;
+  cfg.base_width = 16;
+  const int batch = 8;
+  const Batch b = make_batch(cfg, batch, 52);
+  const kn::Table& k = kn::table_for(kn::Isa::avx512bf16);
+  std::vector<float> grads[3], mu[3];
+  std::vector<ResNetPolicy::Tensor> tensors;
+  for (int v = 0; v < 3; ++v) {
+    ResNetPolicyConfig c = cfg;
+    c.precision = v == 1 ? kn::Precision::bf16 : kn::Precision::fp32;
+    ResNetPolicy net(c);
+    net.init(9);
+    if (v == 2) {
+      const auto r = random_vec(net.params().size(), 77);
+      for (size_t i = 0; i < net.params().size(); ++i) net.params().params()[i] *= 1.0f + 0x1p-8f * r[i];
+    }
+    ResNetPolicy::Acts acts(net, batch);
+    net.params().zero_grad();
+    net.forward(acts, b.obs.data(), b.proprio.data(), batch, true, k);
+    net.backward(acts, b.actions.data(), k);
+    grads[v].assign(net.params().grads(), net.params().grads() + net.params().size());
+    mu[v] = acts.mu;
+    tensors = net.tensors();
+  }
+  EXPECT_NE(mu[0], mu[1]);
+  // Relative L2 distance of x[v] from x[0] over [off, off + n).
+  auto dist = [](const std::vector<float>* x, int v, size_t off, size_t n) {
+    double e = 0.0, m = 0.0;
+    for (size_t i = off; i < off + n; ++i) {
+      e += (double(x[v][i]) - x[0][i]) * (double(x[v][i]) - x[0][i]);
+      m += double(x[0][i]) * x[0][i];
+    }
+    return std::sqrt(e / (m + 1e-300));
+  };
+  const double mu16 = dist(mu, 1, 0, mu[0].size()), mu_p = dist(mu, 2, 0, mu[0].size());
+  EXPECT_LE(mu16, 2.0 * mu_p + 0.02) << "mean";
+  double worst16 = 0.0, worst_p = 0.0;
+  for (const auto& t : tensors) {
+    if (t.running) continue;
+    size_t n = 1;
+    for (int64_t s : t.shape) n *= static_cast<size_t>(s);
+    const double e16 = dist(grads, 1, t.off, n), ep = dist(grads, 2, t.off, n);
+    EXPECT_LE(e16, 2.0 * ep + 0.02) << t.name << " (perturbed fp32: " << ep << ")";
+    worst16 = std::max(worst16, e16);
+    worst_p = std::max(worst_p, ep);
+  }
+  std::printf("bf16 vs fp32 step: mean off by %.3g (2^-8 weight perturbation: %.3g), gradients by at "
+              "most %.3g per tensor (perturbation: %.3g), relative L2\n",
+              mu16, mu_p, worst16, worst_p);
+}
+
+TEST(ResNetPolicyBf16, RefusedOnTablesWithoutBf16) {
+  ResNetPolicyConfig cfg = small_config();
+  cfg.precision = kn::Precision::bf16;
+  ResNetPolicy net(cfg);
+  ResNetPolicy::Acts acts(net, 2);
+  const Batch b = make_batch(cfg, 2, 53);
+  for (kn::Isa isa : {kn::Isa::reference, kn::Isa::avx2, kn::Isa::avx512}) {
+    if (!kn::isa_supported(isa)) continue;
+    EXPECT_THROW(net.forward(acts, b.obs.data(), b.proprio.data(), 2, true, kn::table_for(isa)), Error)
+        << kn::isa_name(isa);
+  }
+}
+
 // ---- golden -------------------------------------------------------------------------------------
 
 const std::string kDir = std::string(HANDS_SOURCE_DIR) + "/tests/data/golden_resnet/";
