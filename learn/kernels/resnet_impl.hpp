@@ -310,16 +310,81 @@ void res_bn_apply_impl(float* y, const float* x, const float* scale, const float
   }
 }
 
+// The per-row loops take restrict-qualified pointers (or ivdep) and hoist the relu / dres choices
+// out of them, so the compiler vectorises across channels (each channel's sums still run over
+// the rows in order: the same doubles as a scalar loop).
+template <bool Relu, bool Dres>
+void res_bn_bwd_sums_rows(double* __restrict sdz, double* __restrict sdzx, float* dres,
+                          const float* dy, const float* __restrict y, const float* __restrict x,
+                          const double* __restrict mean, int64_t r0, int64_t r1, int c) {
+  // dres may be dy itself (the network writes the residual's gradient in place): element i is
+  // read before it is written and no other element is, so there is no loop-carried dependence.
+  for (int64_t r = r0; r < r1; ++r) {
+    const size_t o = static_cast<size_t>(r) * c;
+#pragma GCC ivdep
+    for (int i = 0; i < c; ++i) {
+      float dz = dy[o + i];
+      if constexpr (Relu) {
+        // dz = y > 0 ? dz : +0 as a bit mask (a float select is "control flow" to GCC 12's
+        // vectoriser).
+        uint32_t b;
+        __builtin_memcpy(&b, &dz, 4);
+        b &= 0u - static_cast<uint32_t>(y[o + i] > 0.0f);
+        __builtin_memcpy(&dz, &b, 4);
+      }
+      if constexpr (Dres) dres[o + i] = dz;
+      sdz[i] += dz;
+      sdzx[i] += static_cast<double>(dz) * (static_cast<double>(x[o + i]) - mean[i]);
+    }
+  }
+}
+
 void res_bn_bwd_sums_impl(double* sdz, double* sdzx, float* dres, const float* dy,
                           const float* y, const float* x, const float* mean, bool relu,
                           int64_t r0, int64_t r1, int c) {
+  // mean as doubles (the exact values of the floats), in chunks of 512 channels.
+  constexpr int kC = 512;
+  double md[kC];
+  for (int c0 = 0; c0 < c; c0 += kC) {
+    const int cc = c - c0 < kC ? c - c0 : kC;
+    for (int i = 0; i < cc; ++i) md[i] = mean[c0 + i];
+    // Rows of the channel slice [c0, c0 + cc): row stride c, so offset the pointers by c0 and
+    // walk rows with the full stride.
+    for (int64_t r = r0; r < r1; ++r) {
+      const size_t o = static_cast<size_t>(r) * c + c0;
+      float* dr = dres ? dres + o : nullptr;
+      if (relu) {
+        if (dr) {
+          res_bn_bwd_sums_rows<true, true>(sdz + c0, sdzx + c0, dr, dy + o, y + o, x + o, md, 0, 1, cc);
+        } else {
+          res_bn_bwd_sums_rows<true, false>(sdz + c0, sdzx + c0, dr, dy + o, y + o, x + o, md, 0, 1, cc);
+        }
+      } else if (dr) {
+        res_bn_bwd_sums_rows<false, true>(sdz + c0, sdzx + c0, dr, dy + o, y + o, x + o, md, 0, 1, cc);
+      } else {
+        res_bn_bwd_sums_rows<false, false>(sdz + c0, sdzx + c0, dr, dy + o, y + o, x + o, md, 0, 1, cc);
+      }
+    }
+  }
+}
+
+template <bool Relu>
+void res_bn_bwd_apply_rows(float* __restrict dx, const float* __restrict dy,
+                           const float* __restrict y, const float* __restrict x,
+                           const float* __restrict mean, const float* __restrict a,
+                           const float* __restrict b, const float* __restrict c0, int64_t r0,
+                           int64_t r1, int c) {
   for (int64_t r = r0; r < r1; ++r) {
     const size_t o = static_cast<size_t>(r) * c;
     for (int i = 0; i < c; ++i) {
-      const float dz = relu && !(y[o + i] > 0.0f) ? 0.0f : dy[o + i];
-      if (dres) dres[o + i] = dz;
-      sdz[i] += dz;
-      sdzx[i] += static_cast<double>(dz) * (static_cast<double>(x[o + i]) - mean[i]);
+      float dz = dy[o + i];
+      if constexpr (Relu) {
+        uint32_t bits;  // dz = y > 0 ? dz : +0 (as res_bn_bwd_sums_rows)
+        __builtin_memcpy(&bits, &dz, 4);
+        bits &= 0u - static_cast<uint32_t>(y[o + i] > 0.0f);
+        __builtin_memcpy(&dz, &bits, 4);
+      }
+      dx[o + i] = a[i] * dz + b[i] * (x[o + i] - mean[i]) + c0[i];
     }
   }
 }
@@ -327,12 +392,10 @@ void res_bn_bwd_sums_impl(double* sdz, double* sdzx, float* dres, const float* d
 void res_bn_bwd_apply_impl(float* dx, const float* dy, const float* y, const float* x,
                            const float* mean, const float* a, const float* b, const float* c0,
                            bool relu, int64_t r0, int64_t r1, int c) {
-  for (int64_t r = r0; r < r1; ++r) {
-    const size_t o = static_cast<size_t>(r) * c;
-    for (int i = 0; i < c; ++i) {
-      const float dz = relu && !(y[o + i] > 0.0f) ? 0.0f : dy[o + i];
-      dx[o + i] = a[i] * dz + b[i] * (x[o + i] - mean[i]) + c0[i];
-    }
+  if (relu) {
+    res_bn_bwd_apply_rows<true>(dx, dy, y, x, mean, a, b, c0, r0, r1, c);
+  } else {
+    res_bn_bwd_apply_rows<false>(dx, dy, y, x, mean, a, b, c0, r0, r1, c);
   }
 }
 

@@ -576,6 +576,20 @@ void batchnorm_backward(float* dx, float* dres, float* dgamma, float* dbeta, con
 
 // ---- pooling ------------------------------------------------------------------------------
 
+namespace {
+// One window pixel xi (C) into the running max yo / arg ao (C): replace on a strictly larger
+// value or a NaN (xi != xi), branch-free so the compiler vectorises it (restrict: no aliasing).
+void maxpool_merge(float* __restrict yo, int32_t* __restrict ao, const float* __restrict xi,
+                   int32_t idx, int c) {
+  for (int i = 0; i < c; ++i) {
+    const float v = xi[i];
+    const bool take = v > yo[i] || v != v;
+    yo[i] = take ? v : yo[i];
+    ao[i] = take ? idx : ao[i];
+  }
+}
+}  // namespace
+
 void maxpool3x3s2_forward(float* y, int32_t* arg, const float* x, int batch, int h, int w, int c) {
   if (batch < 1 || h < 1 || w < 1 || c < 1) throw Error("maxpool3x3s2_forward: empty shape");
   const int oh = (h - 1) / 2 + 1, ow = (w - 1) / 2 + 1;
@@ -595,14 +609,7 @@ void maxpool3x3s2_forward(float* y, int32_t* arg, const float* x, int batch, int
         }
         for (int iy = y0; iy < std::min(h, 2 * oy + 2); ++iy) {
           for (int ix = x0; ix < std::min(w, 2 * ox + 2); ++ix) {
-            const float* xi = xb + (sz(iy) * sz(w) + sz(ix)) * sz(c);
-            const int32_t idx = iy * w + ix;
-            for (int i = 0; i < c; ++i) {
-              if (xi[i] > yo[i] || std::isnan(xi[i])) {
-                yo[i] = xi[i];
-                ao[i] = idx;
-              }
-            }
+            maxpool_merge(yo, ao, xb + (sz(iy) * sz(w) + sz(ix)) * sz(c), iy * w + ix, c);
           }
         }
       }
