@@ -358,6 +358,8 @@ Dagger::Dagger(const Args& given) : args_(given) {
   nc.base_width = int(a.get_int("base_width"));
   nc.feature_dim = int(a.get_int("feature_dim"));
   nc.hidden = {int(a.get_int("hidden")), int(a.get_int("hidden"))};
+  // bf16 on a CPU without bf16 kernels was refused by check_train_args with one clear line.
+  nc.precision = kernels::parse_precision(a.get_string("precision").c_str());
   net_ = std::make_unique<learn::ResNetPolicy>(nc);
   net_->init(seed_);
   acts_ = std::make_unique<learn::ResNetPolicy::Acts>(*net_, std::max({batch_, n_, n_eval}));

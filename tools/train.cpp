@@ -201,8 +201,9 @@ const std::vector<std::pair<std::string, std::string>>& dac_defaults() {
 }
 
 // Which learners read a key that not every learner reads; giving it with another is an error.
-// The RL loop's keys (replay, seed phase, update schedule, checkpoint interval, precision, the
-// conv encoder) are not DAgger's; DAgger's rounds and dataset keys are no RL learner's.
+// The RL loop's keys (replay, seed phase, update schedule, checkpoint interval, the conv encoder)
+// are not DAgger's; DAgger's rounds and dataset keys are no RL learner's. (precision is every
+// learner's: DAgger's ResNet runs its convolutions and Linear layers in it too.)
 const std::vector<std::pair<std::string, std::vector<std::string>>>& learner_keys() {
   static const std::vector<std::string> rl = {"drqv2", "drq", "dac"};
   static const std::vector<std::pair<std::string, std::vector<std::string>>> k = {
@@ -219,8 +220,7 @@ const std::vector<std::pair<std::string, std::vector<std::string>>>& learner_key
       {"halt_at_rows", {"dagger"}},
       {"seed_frames", rl},            {"checkpoint_every", rl},
       {"replay_capacity", rl},        {"update_every", rl},
-      {"nstep", rl},                  {"precision", rl},
-      {"encoder_layers", rl}};
+      {"nstep", rl},                  {"encoder_layers", rl}};
   return k;
 }
 
@@ -1044,6 +1044,10 @@ void check_train_args(const Args& a) {
       throw ArgError(key, "is a " + who + " key (this run has learner=" + learner + ")");
     }
   }
+  if (a.get_string("precision") == "bf16" && !kernels::bf16_supported(kernels::table())) {
+    throw ArgError("precision", std::string("bf16 needs AVX512-BF16 or AMX; the ") +
+                                    kernels::table().name + " kernels this process uses have no bf16 path");
+  }
   if (learner == "dagger") {
     if (a.get_string("task") != "cube-grasp") {
       throw ArgError("task", "learner=dagger trains against the cube suite's scripted expert: task=cube-grasp (this run has task=" +
@@ -1084,10 +1088,6 @@ void check_train_args(const Args& a) {
   for (const char* key : {"beta3", "beta_h"}) {
     const double v = a.get_float(key);
     if (v < 0 && v != -1) throw ArgError(key, "must be >= 0, or -1 for the task's weight");
-  }
-  if (a.get_string("precision") == "bf16" && !kernels::bf16_supported(kernels::table())) {
-    throw ArgError("precision", std::string("bf16 needs AVX512-BF16 or AMX; the ") +
-                                    kernels::table().name + " kernels this process uses have no bf16 path");
   }
   if (!a.get_string("init").empty() && a.get_string("resume").empty()) {
     const fs::path manifest = fs::path(a.get_string("init")) / "manifest.json";

@@ -16,6 +16,7 @@
 #include "core/csv.hpp"
 #include "core/error.hpp"
 #include "core/files.hpp"
+#include "learn/kernels/kernels.hpp"
 #include "tests/tools/hands_cli.hpp"
 #include "tools/dagger.hpp"
 #include "tools/train.hpp"
@@ -128,6 +129,46 @@ TEST(Dagger, WritesLogsResumesExactlyAndIgnoresThreads) {
   EXPECT_EQ(rep.code, 0) << rep.output;
   EXPECT_NE(read_file((fs::path(out) / "report.md").string()).find("h+p"), std::string::npos);
   for (const auto& d : {straight, halted, two, out}) fs::remove_all(d);
+}
+
+// precision=bf16 (the ResNet's convolutions and Linear layers in bf16): runs where the CPU has
+// bf16 kernels, bit-identical on 1 and 2 threads and different from fp32; refused with one clear
+// line, leaving nothing, where the kernel table has none (HANDS_KERNELS=avx512 here, or any table
+// on a CPU without AVX512_BF16).
+TEST(Dagger, Bf16RunsDeterministicallyOrIsRefused) {
+  const std::string d32 = fresh_dir("fp32"), d1 = fresh_dir("bf16_1"), d2 = fresh_dir("bf16_2");
+  const std::string refused = fresh_dir("bf16_refused");
+  if (hands::kernels::bf16_supported(hands::kernels::table())) {
+    auto w = tiny(d1);
+    w.push_back("precision=bf16");
+    w.push_back("threads=1");
+    ASSERT_EQ(run(w), 0);
+    auto w2 = tiny(d2);
+    w2.push_back("precision=bf16");
+    w2.push_back("threads=2");
+    ASSERT_EQ(run(w2), 0);
+    EXPECT_TRUE(policy(d1) == policy(d2)) << "bf16: 1 and 2 threads differ";
+    EXPECT_EQ(file(d1, "eval.csv"), file(d2, "eval.csv"));
+    EXPECT_NE(file(d1, "config.txt").find("precision=bf16\n"), std::string::npos);
+    ASSERT_EQ(run(tiny(d32)), 0);
+    EXPECT_FALSE(policy(d1) == policy(d32)) << "bf16 gave the fp32 parameters";
+    const auto r = test::run_hands("train task=cube-grasp learner=dagger agent=h+p precision=bf16 run_dir=" + refused,
+                                   "HANDS_KERNELS=avx512");
+    EXPECT_NE(r.code, 0) << r.output;
+    EXPECT_NE(r.output.find("precision"), std::string::npos) << r.output;
+    EXPECT_EQ(test::count_lines(r.output), 1) << r.output;
+  } else {
+    auto w = tiny(refused);
+    w.push_back("precision=bf16");
+    try {
+      run(w);
+      ADD_FAILURE() << "precision=bf16 accepted without bf16 kernels";
+    } catch (const ArgError& e) {
+      EXPECT_EQ(e.key(), "precision") << e.what();
+    }
+  }
+  EXPECT_FALSE(fs::exists(refused));
+  for (const auto& d : {d32, d1, d2}) fs::remove_all(d);
 }
 
 TEST(Dagger, RefusesBadKeysLeavingNothing) {
