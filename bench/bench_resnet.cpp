@@ -155,7 +155,7 @@ void BM_ResNetStep(benchmark::State& state) {
   state.counters["cpu_pct_of_bound"] = double(steps) * flops * 1e-9 / cpu / peak.per_cpu * 100.0;
 }
 BENCHMARK(BM_ResNetStep)->ArgsProduct({{1, 2}, {0, 1}})->ArgNames({"threads", "bf16"})
-    ->Unit(benchmark::kMillisecond)->MinTime(30.0)->UseRealTime();
+    ->Unit(benchmark::kMillisecond)->MinTime(3.0)->UseRealTime();
 
 // fp32 and bf16 training steps alternating in one process (2 threads), the order swapped every
 // iteration, so both see the same machine load: bf16_over_fp32 = median of the per-iteration

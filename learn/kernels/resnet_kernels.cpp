@@ -155,6 +155,20 @@ const float* row_floats(const uint8_t* s, size_t n, float div, float* tmp) {
   return tmp;
 }
 
+// Zeroes the padding of one padded image (IHP, IWP, Cin) of T: the top and bottom pad rows and
+// the left and right pad columns of the rows between (the interior is written by the caller).
+template <class T>
+void zero_border(T* img, const ConvDims& d) {
+  const size_t rowp = sz(d.iwp) * sz(d.cin), side = sz(d.pad) * sz(d.cin);
+  std::memset(img, 0, sz(d.pad) * rowp * sizeof(T));
+  std::memset(img + sz(d.pad + d.ih) * rowp, 0, sz(d.ihp - d.pad - d.ih) * rowp * sizeof(T));
+  for (int y = d.pad; y < d.pad + d.ih; ++y) {
+    T* r = img + sz(y) * rowp;
+    std::memset(r, 0, side * sizeof(T));
+    std::memset(r + side + sz(d.iw) * sz(d.cin), 0, (rowp - side - sz(d.iw) * sz(d.cin)) * sizeof(T));
+  }
+}
+
 // ws.pad16 (B, IHP, IWP, Cin) bf16 = bf16(in / div) zero-padded, + kResBf16Slack zeros.
 template <class S>
 void pad_input_bf16(ResConvWorkspace& ws, const S* in, const ConvDims& d, int batch, float div,
@@ -168,7 +182,7 @@ void pad_input_bf16(ResConvWorkspace& ws, const S* in, const ConvDims& d, int ba
   tbb::parallel_for(0, batch, [&](int b) {
     uint16_t* dst = pad + sz(b) * img;
     float* tmp = detail::thread_scratch<4, float>(row);
-    std::memset(dst, 0, img * sizeof(uint16_t));
+    zero_border(dst, d);
     for (int y = 0; y < d.ih; ++y) {
       const S* s = in + (sz(b) * sz(d.ih) + sz(y)) * row;
       t.to_bf16(dst + (sz(y + d.pad) * sz(d.iwp) + sz(d.pad)) * sz(d.cin), row_floats(s, row, div, tmp), row);
@@ -189,7 +203,7 @@ void pad_input_pairs(ResConvWorkspace& ws, const S* in, const ConvDims& d, int b
   tbb::parallel_for(0, b2, [&](int i) {
     uint32_t* dst = pad + sz(i) * img;
     float* tmp = detail::thread_scratch<4, float>(2 * row);
-    std::memset(dst, 0, img * sizeof(uint32_t));
+    zero_border(dst, d);
     const bool two = 2 * i + 1 < batch;
     for (int y = 0; y < d.ih; ++y) {
       const S* lo = in + (sz(2 * i) * sz(d.ih) + sz(y)) * row;
@@ -392,27 +406,38 @@ void conv_backward_input(float* din, const float* dout, const float* w, const Co
   const bool bf16 = p == Precision::bf16;
   if (bf16) require(t, "conv_backward_input");
   fill_offsets(ws, d, batch);
-  // wt (K, K, Cout, Cin): per tap, w transposed.
+  // fp32: wt (K, K, Cout, Cin), per tap w transposed. bf16: wtp (K K, COP, Cin) pairs
+  // (w[tap][ci][2t], w[tap][ci][2t + 1]), which are adjacent in w: round each tap's (Cin, Cout)
+  // to bf16 rows of 2 COP (zero beyond Cout), then transpose those rows' uint32 pairs.
   const size_t taps = sz(int64_t{d.k} * d.k), nw = sz(int64_t{d.cin} * d.cout);
-  if (ws.wt.size() < taps * nw) ws.wt.resize(taps * nw);
-  tbb::parallel_for(size_t{0}, taps, [&](size_t tp) {
-    for (int ci = 0; ci < d.cin; ++ci) {
-      for (int co = 0; co < d.cout; ++co) {
-        ws.wt[tp * nw + sz(co) * sz(d.cin) + sz(ci)] = w[tp * nw + sz(ci) * sz(d.cout) + sz(co)];
-      }
-    }
-  });
   const int cop = (d.cout + 1) / 2;
   const int64_t q_n = int64_t{batch} * d.oh * d.ow;
-  if (bf16) {
-    // wtp (K K, COP, Cin): rows 2t, 2t + 1 of each tap's (Cout, Cin) as pairs.
+  if (!bf16) {
+    if (ws.wt.size() < taps * nw) ws.wt.resize(taps * nw);
+    tbb::parallel_for(size_t{0}, taps, [&](size_t tp) {
+      for (int ci = 0; ci < d.cin; ++ci) {
+        for (int co = 0; co < d.cout; ++co) {
+          ws.wt[tp * nw + sz(co) * sz(d.cin) + sz(ci)] = w[tp * nw + sz(ci) * sz(d.cout) + sz(co)];
+        }
+      }
+    });
+  } else {
     const size_t np = taps * sz(cop) * sz(d.cin);
     if (ws.wp.size() < np) ws.wp.resize(np);
-    tbb::parallel_for(0, static_cast<int>(taps) * cop, [&](int r) {
-      const size_t tp = sz(r / cop);
-      const int tq = r % cop;
-      const float* lo = ws.wt.data() + tp * nw + sz(2 * tq) * sz(d.cin);
-      t.pack_pairs(ws.wp.data() + sz(r) * sz(d.cin), lo, 2 * tq + 1 < d.cout ? lo + d.cin : nullptr, sz(d.cin));
+    tbb::parallel_for(size_t{0}, taps, [&](size_t tp) {
+      uint16_t* rows = detail::thread_scratch<5, uint16_t>(sz(d.cin) * 2 * sz(cop));
+      for (int ci = 0; ci < d.cin; ++ci) {
+        uint16_t* r = rows + sz(ci) * 2 * sz(cop);
+        t.to_bf16(r, w + tp * nw + sz(ci) * sz(d.cout), sz(d.cout));
+        if (d.cout % 2) r[d.cout] = 0;
+      }
+      uint32_t* dst = ws.wp.data() + tp * sz(cop) * sz(d.cin);
+      for (int ci = 0; ci < d.cin; ++ci) {
+        const uint16_t* r = rows + sz(ci) * 2 * sz(cop);
+        for (int tq = 0; tq < cop; ++tq) {
+          dst[sz(tq) * sz(d.cin) + sz(ci)] = r[2 * tq] | static_cast<uint32_t>(r[2 * tq + 1]) << 16;
+        }
+      }
     });
     // g16 (q, 2 COP) = bf16(dout), zero beyond Cout.
     const size_t ldo = 2 * sz(cop);
