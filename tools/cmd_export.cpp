@@ -1,9 +1,12 @@
 // `hands export`: an agent's parameters and one sampled update batch as .npy files in PyTorch's
-// layout (tools/interchange.hpp), for the PyTorch reference (tools/golden/drqv2_update.py).
+// layout (tools/interchange.hpp), for the PyTorch references (tools/golden/drqv2_update.py;
+// learner=dac: tools/golden/dac_full_update.py).
 // The agent is either a trainer run's (run=DIR: its config.txt rebuilds the agent as `hands train`
 // does, checkpoint.bin's agent section fills it, the batch comes from the run's replay) or built
 // from scratch from the preset and size keys, with its batch drawn from a replay of random frames,
-// proprioception, actions and rewards.
+// proprioception, actions and rewards (learner=dac: a replay of short terminal episodes and
+// random demonstrations, so that absorbing rows appear in the batch).
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <memory>
@@ -22,18 +25,33 @@ namespace {
 
 namespace fs = std::filesystem;
 
+std::vector<std::string> preset_names() {
+  std::vector<std::string> out = learn::agent_preset_names();
+  for (const std::string& n : learn::dac_preset_names()) {
+    if (std::find(out.begin(), out.end(), n) == out.end()) out.push_back(n);
+  }
+  return out;
+}
+
 Args export_args() {
   return Args("export", "Writes an agent's parameters and one sampled update batch as .npy files.",
               {ArgSpec::string("out", "", "output directory (required)"),
                ArgSpec::string("run", "", "a `hands train` run directory to export (the keys below "
                                "up to seed are then the run's)"),
-               ArgSpec::choice("agent", "h+3+p+vib3", learn::agent_preset_names(), "agent preset"),
+               ArgSpec::choice("learner", "drqv2", {"drqv2", "dac"}, "the agent's learner"),
+               ArgSpec::choice("agent", "h+3+p+vib3", preset_names(), "agent preset (learner=dac: h, 3 or h+3)"),
                ArgSpec::string("task", "button-press", "task whose regularisation weights the preset uses"),
                ArgSpec::real("beta", -1, -1, 1e9, "override every VIB weight (-1: the preset's)"),
                ArgSpec::real("l2_alpha", -1, -1, 1e12, "override the l2 weight (-1: the preset's)"),
                ArgSpec::integer("size", 84, 8, 512, "image height and width"),
                ArgSpec::integer("feature_dim", 50, 1, 4096, "trunk features per camera"),
                ArgSpec::integer("hidden", 1024, 1, 8192, "actor and critic hidden width"),
+               ArgSpec::integer("disc_hidden", 128, 1, 8192, "learner=dac: discriminator hidden width"),
+               ArgSpec::real("target_noise", 0.2, 0, 10, "learner=dac: TD3 target policy smoothing std"),
+               ArgSpec::real("perturb", 0, 0, 10,
+                             "learner=dac: add perturb x N(0, 1) to every target parameter and 4 perturb x "
+                             "N(0, 1) to the LayerNorm gains and biases, so that targets differ from the "
+                             "online networks and the LayerNorm parameters matter"),
                ArgSpec::integer("filters", 32, 1, 512, "encoder filters"),
                ArgSpec::integer("encoder_layers", 4, 1, 8, "encoder conv layers"),
                ArgSpec::integer("batch", 256, 1, 4096, "transitions in the batch"),
@@ -135,9 +153,90 @@ RunState load_run(const std::string& dir) {
   return r;
 }
 
+// learner=dac: a DAC agent from the preset and size keys, a replay whose episodes (both envs) are
+// 4 observations long and end with a terminal one (a third of the transitions lead to the
+// absorbing state: half the sampled rows are ordinary, a quarter terminal, a quarter absorbing),
+// random demonstrations (every other episode terminal), one gathered batch.
+int run_dac(const Args& a, const std::string& out) {
+  if (!a.get_string("run").empty()) throw ArgError("run", "learner=dac exports build their agent from scratch");
+  learn::DacConfig c = learn::dac_preset(a.get_string("agent"));
+  c.height = c.width = static_cast<int>(a.get_int("size"));
+  c.feature_dim = static_cast<int>(a.get_int("feature_dim"));
+  c.actor_hidden = c.critic_hidden = static_cast<int>(a.get_int("hidden"));
+  c.disc_hidden = static_cast<int>(a.get_int("disc_hidden"));
+  c.filters = static_cast<int>(a.get_int("filters"));
+  c.encoder_layers = static_cast<int>(a.get_int("encoder_layers"));
+  c.batch = static_cast<int>(a.get_int("batch"));
+  c.action_dim = static_cast<int>(a.get_int("action_dim"));
+  c.target_noise = static_cast<float>(a.get_float("target_noise"));
+  c.max_act_batch = 1;
+  c.seed = static_cast<uint64_t>(a.get_int("seed"));
+  Rng demo_rng(c.seed, 0x44454d4full);
+  const learn::Demos demos = learn::random_demos(demo_rng, c.cameras, 6, 4, c.height, c.width, c.action_dim);
+  learn::DacAgent agent(c, demos);
+  auto stores = agent.stores();
+  const int C = agent.num_cameras();
+  {
+    const learn::Linear& out_layer = agent.actor().layer(2);
+    float* w = stores[static_cast<size_t>(C)]->param(out_layer.w);
+    for (int i = 0; i < out_layer.in * out_layer.out; ++i) w[i] *= static_cast<float>(a.get_float("actor_gain"));
+    stores.back()->copy_params_from(*stores[static_cast<size_t>(C)]);  // the target actor
+  }
+  const float perturb = static_cast<float>(a.get_float("perturb"));
+  if (perturb > 0) {
+    Rng rng(c.seed, 0x50455254ull);
+    for (int cam = 0; cam < C; ++cam) {
+      learn::ParamStore& ps = *stores[static_cast<size_t>(cam)];
+      const learn::Trunk& t = agent.trunk(cam);
+      for (int j = 0; j < t.width(); ++j) {
+        ps.param(t.gamma())[j] += 4 * perturb * rng.normal();
+        ps.param(t.beta())[j] += 4 * perturb * rng.normal();
+      }
+      stores[static_cast<size_t>(C + 3 + cam)]->copy_params_from(ps);  // its target
+    }
+    for (size_t s = static_cast<size_t>(C) + 3; s < stores.size(); ++s) {
+      for (size_t i = 0; i < stores[s]->size(); ++i) stores[s]->params()[i] += perturb * rng.normal();
+    }
+  }
+
+  fs::create_directories(out);
+  const std::string replay_path = (fs::path(out) / "replay.tmp").string();
+  {
+    learn::ReplayConfig rc;
+    rc.capacity = 200;
+    rc.num_envs = 2;
+    rc.cameras = C;
+    rc.height = c.height;
+    rc.width = c.width;
+    rc.proprio_dim = 4;
+    rc.action_dim = c.action_dim;
+    rc.nstep = 1;
+    learn::Replay replay(rc, replay_path);
+    Rng rng(c.seed, 0x45585054ull);
+    std::vector<uint8_t> frames(size_t(2) * static_cast<size_t>(C) * 3 * static_cast<size_t>(c.height * c.width));
+    std::vector<float> proprio(2 * 4), actions(2 * static_cast<size_t>(c.action_dim)), rewards(2);
+    for (int t = 0; t < 30; ++t) {
+      for (auto& v : frames) v = static_cast<uint8_t>(rng.next_u32() & 0xff);
+      for (auto& v : proprio) v = rng.uniform() - 0.5f;
+      for (auto& v : actions) v = 2.f * rng.uniform() - 1.f;
+      for (auto& v : rewards) v = rng.uniform();
+      const uint8_t first[2] = {uint8_t(t % 4 == 0), uint8_t(t % 4 == 0)};
+      const uint8_t terminal[2] = {uint8_t(t % 4 == 3), uint8_t(t % 4 == 3)};
+      replay.add(frames.data(), proprio.data(), actions.data(), rewards.data(), first, terminal);
+    }
+    Rng rng_b(c.seed, 0x42415443ull);
+    agent.gather(replay, rng_b, a.get_int("update_index"));
+    export_dac(agent, out, a.get_int("update_index"));
+  }
+  fs::remove(replay_path);
+  std::printf("wrote %s: %zu DAC tensors and one batch of %d\n", out.c_str(), dac_tensors(agent).size(), c.batch);
+  return 0;
+}
+
 int run(const Args& a) {
   const std::string out = a.get_string("out");
   if (out.empty()) throw ArgError("out", "required: the directory to write");
+  if (a.get_string("learner") == "dac") return run_dac(a, out);
   if (!a.get_string("run").empty()) {
     RunState r = load_run(a.get_string("run"));
     if (r.replay->size() < 1) throw Error(a.get_string("run") + ": the replay holds no transition yet");

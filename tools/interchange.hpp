@@ -21,6 +21,7 @@
 #include <string>
 #include <vector>
 
+#include "learn/agents/dac.hpp"
 #include "learn/agents/drq.hpp"
 #include "learn/agents/drqv2.hpp"
 
@@ -52,6 +53,30 @@ void from_torch(learn::ParamStore& ps, const TensorRef& t, const float* torch_va
 // trunk), the same under encoder_<cam>_target, actor.trunk_<cam>.{0,1}, actor.policy.{0,2,4},
 // critic.Q1/Q2.{0,2,4}, critic_target.Q1/Q2 and log_alpha (shape ()).
 std::vector<TensorRef> drq_tensors(learn::DrqAgent& agent);
+
+// The DAC agent's tensors (stores as DacAgent::stores()), for its golden test
+// (tools/golden/dac_full_update.py): encoder_<cam>.convs.<2l>, encoder_<cam>.trunk.{0,1} (the
+// shared encoder), the same under encoder_<cam>_target, actor.policy.{0,2,4} and
+// actor_target.policy..., critic.Q1/Q2.{0,2,4}, critic_target.Q1/Q2, discriminator.{0,2,4}.
+std::vector<TensorRef> dac_tensors(learn::DacAgent& agent);
+// After agent.gather(...) (with its replay and demos still alive): every DAC tensor, manifest.json
+// (format hands-dac-params-1: the DacConfig, each store's Adam step) and the batch into `dir`:
+//   batch.frames_<kind>_<cam>.npy (B, 3 Fs, H, W) uint8, the unshifted stacks, kind obs, next or
+//     expert; batch.shifts_<kind>_<cam>.npy (B, 2) int32 (dx, dy): the augmentation is
+//     replicate-pad by batch.json's pad, then crop H x W at (dy, dx);
+//   batch.obs_abs.npy, batch.next_abs.npy, batch.exp_abs.npy (B) absorbing flags (0 / 1);
+//   batch.action.npy, batch.exp_action.npy (B, A); batch.discount.npy (B);
+//   noise.target.npy (B, A) the standard normals of TD3's target policy smoothing;
+//   noise.mix.npy (B) the gradient penalty's mixing weights u;
+//   batch.json: update index (decides the delayed actor and target steps), pad, seed.
+void export_dac(learn::DacAgent& agent, const std::string& dir, int64_t update_index);
+// The DacConfig recorded in `dir`/manifest.json.
+learn::DacConfig read_dac_config(const std::string& dir);
+// The inverse of export_dac: the parameters (Adam state left alone) and the batch (the stacks cut
+// with the recorded shifts by the agent's own augmentation kernel); returns the update index.
+// Everything is read and checked before the agent changes; a missing file or a wrong shape
+// throws hands::Error naming it.
+int64_t import_dac(learn::DacAgent& agent, const std::string& dir);
 
 // Writes every tensor and manifest.json into `dir` (created if missing).
 void export_agent(learn::Agent& agent, const std::string& dir);

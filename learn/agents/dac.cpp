@@ -13,8 +13,6 @@ namespace kn = hands::kernels;
 
 namespace {
 
-constexpr int kPad = 4;  // DrQ's random shifts of +-4 pixels
-
 size_t sz(int64_t v) { return static_cast<size_t>(v); }
 
 double softplus(double x) { return std::max(x, 0.0) + std::log1p(std::exp(-std::abs(x))); }
@@ -146,8 +144,8 @@ struct DacAgent::Camera {
 
 struct DacAgent::Batch {
   int n = 0;
-  std::vector<const uint8_t*> frames;                   // (B, F)
-  std::vector<int> shifts;                              // (B, 2)
+  std::vector<const uint8_t*> frames;                   // (C, 3 kinds, B, F) as gathered
+  std::vector<int> shifts;                              // (C, 3 kinds, B, 2)
   std::vector<ReplaySample> idx;                        // (B)
   std::vector<float> obs_abs, next_abs, exp_abs;        // (B) absorbing flags
   std::vector<float> discount;                          // (B) of the critic target
@@ -250,8 +248,8 @@ DacAgent::DacAgent(const DacConfig& config, const Demos& demos) : config_(config
   Batch& b = *batch_;
   b.n = B;
   const size_t B1 = sz(B), Rs = sz(R), Ad = sz(A), X = Rs + Ad, Z = sz(C) * B1 * sz(F);
-  b.frames.resize(B1 * sz(stack));
-  b.shifts.resize(2 * B1);
+  b.frames.resize(sz(C) * 3 * B1 * sz(stack));
+  b.shifts.resize(sz(C) * 3 * 2 * B1);
   b.idx.resize(B1);
   for (auto* v : {&b.obs_abs, &b.next_abs, &b.exp_abs, &b.discount, &b.mix, &b.reward, &b.y, &b.q1, &b.q2, &b.qmin, &b.dq1, &b.dq2}) {
     v->resize(B1);
@@ -289,6 +287,37 @@ std::vector<ParamStore*> DacAgent::stores() {
   out.push_back(&actor_target_ps_);
   return out;
 }
+
+DacAgent::BatchInputs DacAgent::batch_inputs() {
+  Batch& b = *batch_;
+  BatchInputs in{};
+  const size_t B = sz(b.n), Fs = sz(config_.frame_stack);
+  for (auto& cam : cams_) {
+    std::array<uint8_t*, 3> images = {cam->obs_u8.data(), cam->next_u8.data(), cam->exp_u8.data()};
+    std::array<const uint8_t* const*, 3> frames{};
+    std::array<int*, 3> shifts{};
+    for (size_t k = 0; k < 3; ++k) {
+      const size_t at = sz(cam->index) * 3 + k;
+      frames[k] = b.frames.data() + at * B * Fs;
+      shifts[k] = b.shifts.data() + at * B * 2;
+    }
+    in.images.push_back(images);
+    in.frames.push_back(frames);
+    in.shifts.push_back(shifts);
+  }
+  in.obs_abs = b.obs_abs.data();
+  in.next_abs = b.next_abs.data();
+  in.exp_abs = b.exp_abs.data();
+  in.action = b.action.data();
+  in.exp_action = b.exp_action.data();
+  in.discount = b.discount.data();
+  in.eps_target = b.eps_target.data();
+  in.mix = b.mix.data();
+  return in;
+}
+
+const Encoder& DacAgent::encoder(int cam) const { return *cams_.at(sz(cam))->enc; }
+const Trunk& DacAgent::trunk(int cam) const { return *cams_.at(sz(cam))->trunk; }
 
 std::vector<std::string> DacAgent::store_names() const {
   std::vector<std::string> out;
@@ -373,6 +402,9 @@ void DacAgent::gather(const Replay& replay, Rng& rng, int64_t update_index) {
   }
   for (auto& cam : cams_) {
     for (int which = 0; which < 3; ++which) {
+      const size_t at = sz(cam->index) * 3 + sz(which);
+      const uint8_t** frames = b.frames.data() + at * sz(B) * sz(Fs);
+      int* shifts = b.shifts.data() + at * sz(B) * 2;
       for (int i = 0; i < B; ++i) {
         for (int f = 0; f < Fs; ++f) {
           const uint8_t* p = nullptr;
@@ -382,17 +414,17 @@ void DacAgent::gather(const Replay& replay, Rng& rng, int64_t update_index) {
           } else {
             p = demos_.stack_frame(exp_rows[sz(i)].first, exp_rows[sz(i)].second, demo_cams_[sz(cam->index)], f);
           }
-          b.frames[sz(i) * sz(Fs) + sz(f)] = p;
+          frames[sz(i) * sz(Fs) + sz(f)] = p;
         }
       }
       const Purpose p = which == 0 ? kAugObs : which == 1 ? kAugNext : kAugExpert;
       if (config_.augment) {
-        kn::draw_shifts(b.shifts.data(), B, kPad, config_.seed, stream(p, cam->index, update_index), 0);
+        kn::draw_shifts(shifts, B, kPad, config_.seed, stream(p, cam->index, update_index), 0);
       } else {
-        std::fill(b.shifts.begin(), b.shifts.end(), kPad);
+        std::fill_n(shifts, 2 * B, kPad);
       }
       uint8_t* dst = which == 0 ? cam->obs_u8.data() : which == 1 ? cam->next_u8.data() : cam->exp_u8.data();
-      kn::random_shift_u8(dst, b.frames.data(), b.shifts.data(), B, Fs, config_.height, config_.width, kPad);
+      kn::random_shift_u8(dst, frames, shifts, B, Fs, config_.height, config_.width, kPad);
     }
   }
   (void)img;

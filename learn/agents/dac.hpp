@@ -27,6 +27,7 @@
 //      actor never trains the encoder)
 //   -> every target_every updates: soft update (tau) of the target encoder, critic and actor.
 #pragma once
+#include <array>
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -132,6 +133,31 @@ class DacAgent final : public Learner {
   void actor_step();
   void soft_update();
 
+  // The gathered batch, for the golden interchange (tools/interchange.hpp): per camera and kind
+  // (kObs, kNext, kExpert) the augmented stacks (B, H, W, 3 Fs) the update encodes, the frames
+  // gather cut them from (B * Fs pointers, sample b's stacked frame f at b * Fs + f, each a (3, H,
+  // W) frame of the replay or the demos: valid until those change) and the shifts (B, 2) (dx, dy)
+  // in [0, 2 kPad]; the rows' absorbing flags, actions, critic discounts, the target policy
+  // smoothing normals and the penalty's mixing weights. Writing through them sets the batch
+  // update_from_batch reads.
+  enum Kind { kObs = 0, kNext = 1, kExpert = 2 };
+  struct BatchInputs {
+    std::vector<std::array<uint8_t*, 3>> images;               // [camera][kind]
+    std::vector<std::array<const uint8_t* const*, 3>> frames;  // [camera][kind]
+    std::vector<std::array<int*, 3>> shifts;                   // [camera][kind]
+    float *obs_abs, *next_abs, *exp_abs;                       // (B)
+    float *action, *exp_action;                                // (B, A); absorbing rows 0
+    float* discount;                                           // (B)
+    float* eps_target;                                         // (B, A) standard normals
+    float* mix;                                                // (B) u of x_mix = u x_e + (1 - u) x_p
+  };
+  BatchInputs batch_inputs();
+  static constexpr int kPad = 4;  // DrQ's random shifts of +-4 pixels
+
+  // Layers, for tests and the golden interchange. Stores are indexed as stores(); camera c's
+  // encoder and trunk live in store c, their target copies (the same layout) in store C + 3 + c.
+  const Encoder& encoder(int cam) const;
+  const Trunk& trunk(int cam) const;
   const Mlp& actor() const { return *actor_; }
   const Mlp& disc() const { return *disc_; }
   const Mlp& q(int head) const { return head ? *q2_ : *q1_; }

@@ -32,5 +32,7 @@ set_tests_properties(test_resnet_reference_path PROPERTIES ENVIRONMENT HANDS_KER
 
 # DAC (issue 17): the demonstrations file, finite differences of the discriminator (with its
 # gradient penalty), actor and critic objectives, absorbing states, determinism; the golden
-# discriminator step against tools/golden/dac_update.py (tests/data/golden/dac-disc).
-hands_test(test_dac SOURCES test_dac.cpp LIBS hands::learn)
+# discriminator step against tools/golden/dac_update.py (tests/data/golden/dac-disc) and one whole
+# update against tools/golden/dac_full_update.py (tests/data/golden/dac-h+3; the interchange of
+# tools/interchange.hpp, hence hands_tools_lib).
+hands_test(test_dac SOURCES test_dac.cpp LIBS hands_tools_lib)

@@ -1,7 +1,9 @@
 // DAC (learner=dac): the demonstrations file (round trip and every refusal), finite-difference
 // checks of the discriminator objective with its gradient penalty (the closed-form double
 // backward of learn::gradient_penalty), of the deterministic actor's and of the critic's
-// objectives; the absorbing-state sampling; determinism for 1 and 2 threads.
+// objectives; the absorbing-state sampling; determinism for 1 and 2 threads; golden tests against
+// independent PyTorch implementations of the discriminator step (tools/golden/dac_update.py) and
+// of one whole update (tools/golden/dac_full_update.py), from committed data (no PyTorch needed).
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -11,6 +13,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -22,6 +25,7 @@
 #include "learn/agents/dac.hpp"
 #include "learn/replay/demos.hpp"
 #include "learn/replay/replay.hpp"
+#include "tools/interchange.hpp"
 
 namespace hands::learn {
 
@@ -339,6 +343,234 @@ TEST(DacGolden, DiscriminatorStep) {
     EXPECT_LE(worst, 2e-7f) << "after " << names[k];
     std::printf("after %s: worst error %.3g\n", names[k], double(worst));
   }
+}
+
+// One whole DAC update against the independent PyTorch implementation
+// tools/golden/dac_full_update.py (its docstring has the math and how to regenerate the case):
+// committed case tests/data/golden/dac-h+3, written by `hands export learner=dac` (two cameras,
+// 20 x 20 images, batch 8, feature_dim 6, hidden 16, discriminator 12 wide, 8 filters; targets
+// and LayerNorm parameters perturbed; the batch's unshifted stacks with their shifts, its flags and
+// its noise). The update runs twice: once whole (update_from_batch: losses and parameters after
+// it), once stage by stage keeping the gradient each optimiser stepped with, which must leave
+// bit-identical parameters (the stages are the update) and whose gradients are compared.
+TEST(DacGolden, FullUpdate) {
+  const std::string dir = std::string(HANDS_SOURCE_DIR) + "/tests/data/golden/dac-h+3";
+  const std::string in = dir + "/input", ex = dir + "/expected";
+  const DacConfig cfg = tools::read_dac_config(in);
+  // Demonstrations only for the constructor's checks: the batch is imported.
+  Rng demo_rng(1, 1);
+  const Demos demos = random_demos(demo_rng, cfg.cameras, 1, 1, cfg.height, cfg.width, cfg.action_dim);
+  DacAgent whole(cfg, demos), staged(cfg, demos);
+  const int64_t update_index = tools::import_dac(whole, in);
+  ASSERT_EQ(tools::import_dac(staged, in), update_index);
+  const int B = cfg.batch, C = whole.num_cameras();
+
+  // The committed batch reaches every branch: absorbing obs (no encoder gradient), terminal rows
+  // (next obs absorbing), absorbing expert rows, clipped smoothing noise, the delayed steps.
+  {
+    const DacAgent::BatchInputs bi = whole.batch_inputs();
+    int obs_abs = 0, terminal = 0, exp_abs = 0, clipped = 0;
+    for (int i = 0; i < B; ++i) {
+      obs_abs += bi.obs_abs[i] > 0;
+      terminal += bi.next_abs[i] > 0 && bi.obs_abs[i] == 0;
+      exp_abs += bi.exp_abs[i] > 0;
+    }
+    for (int i = 0; i < B * cfg.action_dim; ++i) clipped += std::fabs(cfg.target_noise * bi.eps_target[i]) > cfg.target_clip;
+    EXPECT_GT(obs_abs, 0);
+    EXPECT_GT(terminal, 0);
+    EXPECT_GT(exp_abs, 0);
+    EXPECT_LT(obs_abs + exp_abs, B);
+    EXPECT_GT(clipped, 0);
+  }
+  const DacMetrics m = whole.update_from_batch(update_index);
+  ASSERT_TRUE(m.actor_step);
+  ASSERT_TRUE(m.target_step);
+
+  auto stores = staged.stores();
+  std::vector<std::vector<float>> grads(stores.size());
+  auto keep = [&](size_t s) { grads[s].assign(stores[s]->grads(), stores[s]->grads() + stores[s]->size()); };
+  const size_t Cs = static_cast<size_t>(C);
+  DacMetrics sm;
+  staged.encode();
+  staged.disc_loss_backward(sm);
+  keep(Cs + 2);
+  staged.disc_step();
+  staged.critic_target(sm);
+  staged.critic_loss_backward(sm);
+  for (size_t c = 0; c < Cs; ++c) keep(c);
+  keep(Cs + 1);
+  staged.critic_step();
+  staged.actor_loss_backward(sm);
+  keep(Cs);
+  staged.actor_step();
+  staged.soft_update();
+  const auto whole_stores = whole.stores();
+  for (size_t s = 0; s < stores.size(); ++s) {
+    EXPECT_TRUE(std::equal(stores[s]->params(), stores[s]->params() + stores[s]->size(), whole_stores[s]->params()))
+        << "the stages differ from update_from_batch in " << staged.store_names()[s];
+  }
+
+  // Tolerances, as the DrQ-v2 and DrQ golden tests (test_golden.cpp says why). Both sides
+  // compute in float32 and sum in different orders, so values agree to a few float32 ulps of the
+  // largest terms summed:
+  // - losses and batch means: relative 1e-5 + 1e-6 absolute (sums of at most a few hundred
+  //   products; the reward and everything after it also see the discriminator's Adam step);
+  // - gradients: 1e-5 of the tensor's largest |gradient| + 1e-9 (accumulation over the batch and
+  //   pixels; the penalty's parameter gradient is a closed-form double backward here and
+  //   autograd's there: a different order again), scaled by 5 for convs 2-4 under Winograd
+  //   F(4x4) (the fp32 default; test_golden.cpp measures its amplification) - applied to every
+  //   tensor of the update, since the encoder's rounding reaches every feature;
+  // - parameters after one Adam step from zero moments: the step is about +-lr whatever |g|, so
+  //   what remains is float32 rounding of the parameter and of the soft update: 2.5e-7 absolute;
+  //   an element whose gradient is within the gradient tolerance of 0 may step either way and is
+  //   allowed 2 lr (counted and printed). The target stores have no gradient: 2.5e-7, plus tau
+  //   times 2 lr where their online element was at the floor. With direct convolutions no element
+  //   steps apart; with Winograd F(4x4) 66 do: weights of conv3 / conv4 whose exact gradient is 0
+  //   (at these 5 x 5 and 3 x 3 maps every product reads a ReLU-dead input or output) get
+  //   rounding-level gradients from the transforms, so Adam moves them part of a step.
+  // Measured (AVX-512 kernels): direct - losses <= 2.4e-7 relative, gradients <= 7.4e-7 of the
+  // tensor's max, parameters <= 1.5e-8; Winograd - losses <= 2.2e-6, gradients <= 3.7e-6 (the
+  // conv1 bias of camera h, after three Winograd input gradients), parameters <= 1.5e-8.
+  const double lr = cfg.lr, tau = cfg.tau;
+  const double winograd = kernels::conv_algo() == kernels::ConvAlgo::winograd4 ? 5.0 : 1.0;
+  const std::vector<float> want = read_npy(ex + "/losses.npy").f32("losses");
+  ASSERT_EQ(want.size(), 10u);
+  const double got[10] = {m.disc_loss, m.penalty, m.grad_norm, m.expert_d, m.policy_d, m.reward_mean,
+                          m.critic_loss, m.q_mean, m.target_mean, m.actor_loss};
+  const char* loss_names[10] = {"disc_loss", "penalty", "grad_norm", "expert_d", "policy_d", "reward_mean",
+                                "critic_loss", "q_mean", "target_mean", "actor_loss"};
+  double worst_loss = 0;
+  std::string worst_loss_name;
+  for (int i = 0; i < 10; ++i) {
+    EXPECT_NEAR(got[i], want[i], 1e-5 * std::fabs(want[i]) + 1e-6) << loss_names[i];
+    const double e = std::fabs(got[i] - want[i]) / (std::fabs(want[i]) + 1e-6);
+    if (e > worst_loss) {
+      worst_loss = e;
+      worst_loss_name = loss_names[i];
+    }
+  }
+
+  double worst_grad = 0, worst_param = 0;
+  std::string worst_grad_name, worst_param_name;
+  int floor_steps = 0;
+  // Per online tensor (PyTorch's name and layout, which its target twin shares): whether each
+  // element's gradient is at the rounding floor.
+  std::map<std::string, std::vector<bool>> at_floor;
+  const std::vector<tools::TensorRef> tensors = tools::dac_tensors(staged);
+  for (const auto& t : tensors) {
+    const size_t s = static_cast<size_t>(t.store);
+    const std::string gfile = ex + "/grad." + t.name + ".npy";
+    if (!fs::exists(gfile)) {
+      ASSERT_NE(t.name.find("_target"), std::string::npos) << "no gradient file for " << t.name;
+      continue;
+    }
+    const std::vector<float> g_want = read_npy(gfile).f32(t.name);
+    // The kept gradients in PyTorch's layout: the store's grads temporarily the kept copy.
+    ParamStore& ps = *stores[s];
+    ASSERT_FALSE(grads[s].empty()) << t.name;
+    std::vector<float> saved(ps.grads(), ps.grads() + ps.size());
+    std::copy(grads[s].begin(), grads[s].end(), ps.grads());
+    const std::vector<float> g = tools::to_torch(ps, t, true);
+    std::copy(saved.begin(), saved.end(), ps.grads());
+    ASSERT_EQ(g.size(), g_want.size()) << t.name;
+    double g_max = 0;
+    for (float v : g_want) g_max = std::max(g_max, double(std::fabs(v)));
+    const double g_tol = winograd * 1e-5 * g_max + 1e-9;
+    std::vector<bool>& floor = at_floor[t.name];
+    for (size_t i = 0; i < g.size(); ++i) {
+      const double e = std::fabs(double(g[i]) - g_want[i]);
+      ASSERT_LE(e, g_tol) << "grad " << t.name << "[" << i << "] " << g[i] << " vs " << g_want[i];
+      if (e / (g_max + 1e-30) > worst_grad) {
+        worst_grad = e / (g_max + 1e-30);
+        worst_grad_name = t.name;
+      }
+      floor.push_back(std::fabs(g_want[i]) <= g_tol);
+    }
+  }
+  for (const auto& t : tensors) {
+    // A target tensor's online twin: encoder_<cam>_target.X <- encoder_<cam>.X, critic_target.X <-
+    // critic.X, actor_target.X <- actor.X.
+    const size_t cut = t.name.find("_target");
+    const bool target = cut != std::string::npos;
+    const std::string online = target ? t.name.substr(0, cut) + t.name.substr(cut + 7) : t.name;
+    ASSERT_TRUE(at_floor.count(online)) << t.name;
+    const std::vector<bool>& floor = at_floor[online];
+    const std::vector<float> p = tools::to_torch(*whole_stores[static_cast<size_t>(t.store)], t);
+    const std::vector<float> p_want = read_npy(ex + "/" + t.name + ".npy").f32(t.name);
+    ASSERT_EQ(p.size(), p_want.size()) << t.name;
+    ASSERT_EQ(p.size(), floor.size()) << t.name;
+    for (size_t i = 0; i < p.size(); ++i) {
+      const double e = std::fabs(double(p[i]) - p_want[i]);
+      if (floor[i]) {
+        floor_steps += e > 2.5e-7;
+        ASSERT_LE(e, (target ? tau : 1.0) * 2 * lr + 2.5e-7) << t.name << "[" << i << "]";
+      } else {
+        ASSERT_LE(e, 2.5e-7) << t.name << "[" << i << "] " << p[i] << " vs " << p_want[i];
+        if (e > worst_param) {
+          worst_param = e;
+          worst_param_name = t.name;
+        }
+      }
+    }
+  }
+  std::printf("dac-h+3 (%s convs): max loss rel err %.2e (%s), max grad err %.2e of the tensor's max (%s), "
+              "max param abs err %.2e (%s), %d elements at the gradient floor stepped apart\n",
+              kernels::conv_algo_name(kernels::conv_algo()), worst_loss, worst_loss_name.c_str(), worst_grad,
+              worst_grad_name.c_str(), worst_param, worst_param_name.c_str(), floor_steps);
+}
+
+// The interchange (tools/interchange.hpp export_dac / import_dac): an agent of another seed that
+// imports an export made right after gather performs the bit-identical update; the exported
+// stacks cut with the exported shifts are the augmented batch; a missing tensor, a wrong shape
+// and an out-of-range shift are refused, naming the file.
+TEST(DacInterchange, RoundTripGivesTheSameUpdate) {
+  const DacConfig cfg = tiny("h+3");
+  const Demos demos = tiny_demos(cfg);
+  DacAgent a(cfg, demos);
+  DacConfig other = cfg;
+  other.seed = 4;
+  DacAgent b(other, demos);
+  auto replay = dac_replay(cfg, "interchange.bin");
+  Rng rng(3, 9);
+  a.gather(*replay, rng, 4);
+  const std::string dir = (tmp_dir() / "interchange").string();
+  tools::export_dac(a, dir, 4);
+  const DacConfig read = tools::read_dac_config(dir);
+  EXPECT_EQ(read.cameras, cfg.cameras);
+  EXPECT_EQ(read.disc_hidden, cfg.disc_hidden);
+  EXPECT_EQ(read.target_noise, cfg.target_noise);
+  EXPECT_EQ(read.seed, cfg.seed);
+  EXPECT_EQ(tools::import_dac(b, dir), 4);
+  const size_t img = size_t(cfg.batch) * cfg.height * cfg.width * 3 * cfg.frame_stack;
+  for (int c = 0; c < 2; ++c) {
+    for (int k = 0; k < 3; ++k) {
+      EXPECT_TRUE(std::equal(a.batch_inputs().images[c][k], a.batch_inputs().images[c][k] + img,
+                             b.batch_inputs().images[c][k]))
+          << "camera " << c << " kind " << k;
+    }
+  }
+  a.update_from_batch(4);
+  b.update_from_batch(4);
+  const auto sa = a.stores(), sb = b.stores();
+  for (size_t s = 0; s < sa.size(); ++s) {
+    EXPECT_TRUE(std::equal(sa[s]->params(), sa[s]->params() + sa[s]->size(), sb[s]->params())) << a.store_names()[s];
+  }
+  auto error_of = [&](const std::string& needle) {
+    try {
+      tools::import_dac(b, dir);
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+      return;
+    }
+    ADD_FAILURE() << "imported; expected an error naming " << needle;
+  };
+  const int32_t bad[2 * 7] = {0, 9};  // (B, 2) with a shift beyond 2 pad = 8
+  write_npy(dir + "/batch.shifts_next_3.npy", bad, {7, 2});
+  error_of("batch.shifts_next_3");
+  write_npy(dir + "/batch.shifts_next_3.npy", bad, {2, 7});
+  error_of("batch.shifts_next_3");
+  fs::remove(dir + "/discriminator.2.weight.npy");
+  error_of("discriminator.2.weight");
 }
 
 // ---- the agent ----------------------------------------------------------------------------------
