@@ -128,6 +128,29 @@ void BM_Update(benchmark::State& state) {
   state.counters["direct_bound_updates_per_s"] = peak / (direct * 1e-9);
 }
 
+// The common end of the DrQ and DAC update benches: `agent.update` in the timing loop, then the
+// label and the updates/s, GFLOP/s and bound counters against the peak measured before the loop.
+template <class AgentT>
+void time_updates(benchmark::State& state, AgentT& agent, const hands::learn::Replay& replay, hands::Rng& rng,
+                  int threads, bool bf16, const std::string& label) {
+  const double peak = peak_gflops(threads, bf16);
+  int64_t updates = 0;
+  for (auto _ : state) {
+    agent.update(replay, rng, 100000, updates);
+    ++updates;
+  }
+  state.SetLabel(label + " " + hands::kernels::isa_name(hands::kernels::table().isa) + " " +
+                 hands::kernels::precision_name(bf16 ? hands::kernels::Precision::bf16 : hands::kernels::Precision::fp32) +
+                 " batch=" + std::to_string(agent.config().batch));
+  using benchmark::Counter;
+  const double flops = agent.update_flops();
+  state.counters["updates_per_s"] = Counter(double(updates), Counter::kIsRate);
+  state.counters["GFLOPS"] = Counter(double(updates) * flops * 1e-9, Counter::kIsRate);
+  state.counters["peak_GFLOPS"] = peak;
+  state.counters["GFLOP_per_update"] = flops * 1e-9;
+  state.counters["bound_updates_per_s"] = peak / (flops * 1e-9);
+}
+
 // DrQ (SAC) updates/s at its batch 128 (HANDS_BENCH_DRQ_BATCH), 84 x 84, for h+p and 3+p in fp32
 // and bf16, against the FLOP bound at the peak measured in the same run (as BM_Update). Update
 // indices run on, so every other update steps the actor and the target (update_flops() averages
@@ -150,21 +173,7 @@ void BM_UpdateDrq(benchmark::State& state) {
   shape.spec.cameras = cfg.cameras;
   auto replay = random_replay(shape);
   hands::Rng rng(2, 2);
-  const double peak = peak_gflops(threads, bf16);
-  int64_t updates = 0;
-  for (auto _ : state) {
-    agent.update(*replay, rng, 100000, updates);
-    ++updates;
-  }
-  state.SetLabel(std::string("drq ") + presets[state.range(0)] + " " + hands::kernels::isa_name(hands::kernels::table().isa) +
-                 " " + hands::kernels::precision_name(cfg.precision) + " batch=" + std::to_string(cfg.batch));
-  using benchmark::Counter;
-  const double flops = agent.update_flops();
-  state.counters["updates_per_s"] = Counter(double(updates), Counter::kIsRate);
-  state.counters["GFLOPS"] = Counter(double(updates) * flops * 1e-9, Counter::kIsRate);
-  state.counters["peak_GFLOPS"] = peak;
-  state.counters["GFLOP_per_update"] = flops * 1e-9;
-  state.counters["bound_updates_per_s"] = peak / (flops * 1e-9);
+  time_updates(state, agent, *replay, rng, threads, bf16, std::string("drq ") + presets[state.range(0)]);
 }
 
 // DAC updates/s at the paper's batch 512 (HANDS_BENCH_DAC_BATCH), 84 x 84, for h and 3 in fp32
@@ -210,21 +219,7 @@ void BM_UpdateDac(benchmark::State& state) {
       replay->add(frames.data(), proprio.data(), actions.data(), rewards.data(), first, terminal);
     }
   }
-  const double peak = peak_gflops(threads, bf16);
-  int64_t updates = 0;
-  for (auto _ : state) {
-    agent.update(*replay, rng, 100000, updates);
-    ++updates;
-  }
-  state.SetLabel(std::string("dac ") + presets[state.range(0)] + " " + hands::kernels::isa_name(hands::kernels::table().isa) +
-                 " " + hands::kernels::precision_name(cfg.precision) + " batch=" + std::to_string(cfg.batch));
-  using benchmark::Counter;
-  const double flops = agent.update_flops();
-  state.counters["updates_per_s"] = Counter(double(updates), Counter::kIsRate);
-  state.counters["GFLOPS"] = Counter(double(updates) * flops * 1e-9, Counter::kIsRate);
-  state.counters["peak_GFLOPS"] = peak;
-  state.counters["GFLOP_per_update"] = flops * 1e-9;
-  state.counters["bound_updates_per_s"] = peak / (flops * 1e-9);
+  time_updates(state, agent, *replay, rng, threads, bf16, std::string("dac ") + presets[state.range(0)]);
 }
 
 AgentConfig bench_config(int preset, bool bf16) {

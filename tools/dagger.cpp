@@ -31,6 +31,7 @@
 #include "learn/nn/resnet.hpp"
 #include "render/atlas.hpp"
 #include "tools/cameras.hpp"
+#include "tools/eval_tally.hpp"
 #include "tools/common.hpp"
 #include "tools/train.hpp"
 
@@ -569,9 +570,7 @@ bool Dagger::evaluate() {
     datas.insert(datas.end(), b->data(), b->data() + ev);
   }
   const size_t tile = size_t(3) * size_ * size_;
-  std::vector<double> reward(ne, 0.0);
-  std::vector<int> first_success(ne, -1);
-  std::vector<uint8_t> over(ne, 0), won(ne, 0);
+  EvalTally tally(nd, ev);
   for (int t = 0; t < steps_; ++t) {
     if (g_signal != 0 || (halt_in_eval_ && t == steps_ / 2)) return false;
     eval_atlas_->draw(datas.data());
@@ -582,33 +581,14 @@ bool Dagger::evaluate() {
     policy_actions(actions_.data(), img_batch_.data(), prop_batch_.data(), ne,
                    kEvalStream + (uint64_t(loop_.epochs) << 20) + (uint64_t(t) << 10));
     for (int k = 0; k < nd; ++k) eval_batches_[k]->step(actions_.data() + size_t(k) * ev * 4);
-    for (int e = 0; e < ne; ++e) {
-      if (over[e]) continue;
-      const envs::Batch& b = *eval_batches_[e / ev];
-      reward[e] += b.reward()[e % ev];
-      if (first_success[e] < 0 && b.success()[e % ev]) first_success[e] = t + 1;
-      won[e] = b.episode_success()[e % ev];
-      over[e] = b.done()[e % ev];
-    }
+    tally.step(eval_batches_, t);
   }
-  std::vector<double> succ(nd, 0), rew(nd, 0);
-  for (int e = 0; e < ne; ++e) {
-    const int k = e / ev;
-    succ[k] += won[e];
-    rew[k] += reward[e];
-    episodes_csv_->row({double(loop_.epochs), double(k > 0), double(e % ev), double(won[e]), reward[e],
-                        double(first_success[e]), double(k)});
-  }
-  double test_succ = 0, test_rew = 0;
-  for (int k = 1; k < nd; ++k) {
-    test_succ += succ[k] / ev / (nd - 1);
-    test_rew += rew[k] / ev / (nd - 1);
-  }
-  loop_.last_train_eval = succ[0] / ev;
-  loop_.last_test_eval = nd > 1 ? test_succ : -1;
+  const EvalTally::Rates r = tally.finish(double(loop_.epochs), *episodes_csv_);
+  loop_.last_train_eval = r.train_success;
+  loop_.last_test_eval = nd > 1 ? r.test_success : -1;
   loop_.evals += 1;
-  eval_csv_->row({double(loop_.epochs), double(loop_.rows), double(loop_.episodes), succ[0] / ev, test_succ,
-                  rew[0] / ev, test_rew});
+  eval_csv_->row({double(loop_.epochs), double(loop_.rows), double(loop_.episodes), r.train_success, r.test_success,
+                  r.train_reward, r.test_reward});
   plot();
   progress_.update(progress_line(), true);
   return true;

@@ -45,6 +45,32 @@ void add_mlp(std::vector<TensorRef>& out, const std::string& prefix, int store, 
   for (int i = 0; i < 3; ++i) add_linear(out, prefix + "." + std::to_string(2 * i), store, m.layer(i));
 }
 
+// One camera's encoder (convs, then the trunk's Linear and LayerNorm) under `prefix`, PyTorch's
+// module names and layouts.
+void add_encoder(std::vector<TensorRef>& out, const std::string& prefix, int store, const learn::Encoder& enc,
+                 const learn::Trunk& t) {
+  const auto& convs = enc.convs();
+  for (size_t l = 0; l < convs.size(); ++l) {
+    const auto& d = convs[l].dims;
+    const std::string p = prefix + ".convs." + std::to_string(2 * l);
+    TensorRef w = tensor(p + ".weight", store, convs[l].w, {d.cout, d.cin, 3, 3}, TensorRef::Layout::Conv);
+    w.cin = d.cin;
+    w.cout = d.cout;
+    out.push_back(w);
+    out.push_back(tensor(p + ".bias", store, convs[l].b, {d.cout}));
+  }
+  const auto& last = convs.back().dims;
+  TensorRef w = tensor(prefix + ".trunk.0.weight", store, t.fc().w, {t.width(), t.in_dim()},
+                       TensorRef::Layout::TrunkWeight);
+  w.oh = last.oh;
+  w.ow = last.ow;
+  w.maps = last.cout;
+  out.push_back(w);
+  out.push_back(tensor(prefix + ".trunk.0.bias", store, t.fc().b, {t.width()}));
+  out.push_back(tensor(prefix + ".trunk.1.weight", store, t.gamma(), {t.width()}));
+  out.push_back(tensor(prefix + ".trunk.1.bias", store, t.beta(), {t.width()}));
+}
+
 json config_json(const learn::AgentConfig& c) {
   const learn::AgentSpec& s = c.spec;
   return {{"preset", s.name},        {"cameras", s.cameras},
@@ -96,28 +122,7 @@ std::vector<TensorRef> agent_tensors(learn::Agent& agent) {
   const auto names = agent.store_names();
   const int C = agent.num_cameras();
   for (int c = 0; c < C; ++c) {
-    const learn::Encoder& enc = agent.encoder(c);
-    const auto& convs = enc.convs();
-    for (size_t l = 0; l < convs.size(); ++l) {
-      const auto& d = convs[l].dims;
-      const std::string p = names[c] + ".convs." + std::to_string(2 * l);
-      TensorRef w = tensor(p + ".weight", c, convs[l].w, {d.cout, d.cin, 3, 3}, TensorRef::Layout::Conv);
-      w.cin = d.cin;
-      w.cout = d.cout;
-      out.push_back(w);
-      out.push_back(tensor(p + ".bias", c, convs[l].b, {d.cout}));
-    }
-    const learn::Trunk& t = agent.trunk(c);
-    const auto& last = convs.back().dims;
-    TensorRef w = tensor(names[c] + ".trunk.0.weight", c, t.fc().w, {t.width(), t.in_dim()},
-                         TensorRef::Layout::TrunkWeight);
-    w.oh = last.oh;
-    w.ow = last.ow;
-    w.maps = last.cout;
-    out.push_back(w);
-    out.push_back(tensor(names[c] + ".trunk.0.bias", c, t.fc().b, {t.width()}));
-    out.push_back(tensor(names[c] + ".trunk.1.weight", c, t.gamma(), {t.width()}));
-    out.push_back(tensor(names[c] + ".trunk.1.bias", c, t.beta(), {t.width()}));
+    add_encoder(out, names[c], c, agent.encoder(c), agent.trunk(c));
   }
   add_mlp(out, "actor.policy", C, agent.actor());
   add_mlp(out, "critic.Q1", C + 1, agent.q(0, false));
@@ -180,28 +185,7 @@ std::vector<TensorRef> dac_tensors(learn::DacAgent& agent) {
   for (int target = 0; target < 2; ++target) {
     for (int c = 0; c < C; ++c) {
       const int store = target ? C + 3 + c : c;
-      const learn::Encoder& enc = agent.encoder(c);
-      const auto& convs = enc.convs();
-      for (size_t l = 0; l < convs.size(); ++l) {
-        const auto& d = convs[l].dims;
-        const std::string p = names[store] + ".convs." + std::to_string(2 * l);
-        TensorRef w = tensor(p + ".weight", store, convs[l].w, {d.cout, d.cin, 3, 3}, TensorRef::Layout::Conv);
-        w.cin = d.cin;
-        w.cout = d.cout;
-        out.push_back(w);
-        out.push_back(tensor(p + ".bias", store, convs[l].b, {d.cout}));
-      }
-      const learn::Trunk& t = agent.trunk(c);
-      const auto& last = convs.back().dims;
-      TensorRef w = tensor(names[store] + ".trunk.0.weight", store, t.fc().w, {t.width(), t.in_dim()},
-                           TensorRef::Layout::TrunkWeight);
-      w.oh = last.oh;
-      w.ow = last.ow;
-      w.maps = last.cout;
-      out.push_back(w);
-      out.push_back(tensor(names[store] + ".trunk.0.bias", store, t.fc().b, {t.width()}));
-      out.push_back(tensor(names[store] + ".trunk.1.weight", store, t.gamma(), {t.width()}));
-      out.push_back(tensor(names[store] + ".trunk.1.bias", store, t.beta(), {t.width()}));
+      add_encoder(out, names[store], store, agent.encoder(c), agent.trunk(c));
     }
   }
   add_mlp(out, "actor.policy", C, agent.actor());

@@ -26,6 +26,7 @@
 #include "learn/replay/replay.hpp"
 #include "render/atlas.hpp"
 #include "tools/cameras.hpp"
+#include "tools/eval_tally.hpp"
 #include "tools/common.hpp"
 #include "tools/dagger.hpp"
 #include "tools/interchange.hpp"
@@ -717,11 +718,7 @@ bool Trainer::evaluate() {
     }
   };
   observe(true);
-  std::vector<double> reward(ne, 0.0);
-  std::vector<int> first_success(ne, -1);
-  // One episode per layout: an episode that ended early (the cube suite ends at success) is not
-  // followed into the next one its batch starts.
-  std::vector<uint8_t> over(ne, 0), won(ne, 0);
+  EvalTally tally(nd, ev);
   const int steps = eval_batches_.front()->config().episode_steps;
   const bool halt_here = halt_in_eval_ && halt_at_ > 0 && loop_.agent_steps * repeat_ >= halt_at_;
   for (int t = 0; t < steps; ++t) {
@@ -730,36 +727,18 @@ bool Trainer::evaluate() {
                 loop_.agent_steps, true, (uint64_t{1} << 40) + uint64_t(loop_.evals) * 100000 + t);
     for (int k = 0; k < nd; ++k) eval_batches_[k]->step(actions_.data() + static_cast<size_t>(k) * ev * a_dim_);
     observe(false);
-    for (int e = 0; e < ne; ++e) {
-      if (over[e]) continue;
-      const envs::Batch& b = *eval_batches_[e / ev];
-      reward[e] += b.reward()[e % ev];
-      if (first_success[e] < 0 && b.success()[e % ev]) first_success[e] = t + 1;
-      won[e] = b.episode_success()[e % ev];
-      over[e] = b.done()[e % ev];
-    }
+    tally.step(eval_batches_, t);
   }
   // Train is distribution 0; eval.csv's test columns average every test distribution (Meta-World
   // has one), eval_episodes.csv has each episode with its distribution.
-  std::vector<double> succ(nd, 0), rew(nd, 0);
-  for (int e = 0; e < ne; ++e) {
-    const int k = e / ev;
-    succ[k] += won[e];
-    rew[k] += reward[e];
-    episodes_csv_->row({double(loop_.agent_steps * repeat_), double(k > 0), double(e % ev),
-                        double(won[e]), reward[e], double(first_success[e]), double(k)});
-  }
-  double test_succ = 0, test_rew = 0;
-  for (int k = 1; k < nd; ++k) {
-    test_succ += succ[k] / ev / (nd - 1);
-    test_rew += rew[k] / ev / (nd - 1);
-  }
-  loop_.last_train_eval = succ[0] / ev;
+  const EvalTally::Rates r = tally.finish(double(loop_.agent_steps * repeat_), *episodes_csv_);
+  const double test_succ = r.test_success, test_rew = r.test_reward;
+  loop_.last_train_eval = r.train_success;
   loop_.last_eval_frame = loop_.agent_steps * repeat_;
   loop_.last_test_success = test_succ;
   loop_.evals += 1;
   eval_csv_->row({double(loop_.agent_steps * repeat_), double(loop_.agent_steps),
-                  double(loop_.episodes), succ[0] / ev, test_succ, rew[0] / ev, test_rew});
+                  double(loop_.episodes), r.train_success, test_succ, r.train_reward, test_rew});
   plot_curves(dir_, args_.get_string("task") + " " + args_.get_string("agent") + " seed " +
                         std::to_string(args_.get_int("seed")));
   return true;

@@ -304,19 +304,31 @@ template <class T>
 void linear_fwd_impl(float* y, const float* x, const float* w, const float* b, int rows, int k,
                      int n) {
   constexpr int R = T::kLinRows, N = T::kLinCols;
-  constexpr int KB = 2048;  // k block: the w block (n x KB) stays in L2 across row tiles
+  // k block KB and column block nb: the w block (nb x KB) stays in L2 across the row tiles, so w
+  // is read from memory once per call rather than once per row tile (a 1024 x 1024 w is 4 MB).
+  // Every element still sums its k blocks in order, each as one tile's dot product: the result
+  // does not depend on nb.
+  constexpr int KB = 2048;
+  constexpr size_t kL2Block = size_t{384} << 10;
+  const int kb = k < KB ? k : KB;
+  const size_t wbytes = sizeof(float) * static_cast<size_t>(n) * static_cast<size_t>(kb);
+  const int blocks = static_cast<int>((wbytes + kL2Block - 1) / kL2Block);
+  const int nb = ((n + blocks - 1) / blocks + N - 1) / N * N;
   for (int r = 0; r < rows; ++r) {
     for (int j = 0; j < n; ++j) y[static_cast<size_t>(r) * n + j] = b ? b[j] : 0.0f;
   }
   for (int k0 = 0; k0 < k; k0 += KB) {
     const int k1 = k0 + KB < k ? k0 + KB : k;
-    for (int r0 = 0; r0 < rows; r0 += R) {
-      const int rr = rows - r0 < R ? rows - r0 : R;
-      for (int j0 = 0; j0 < n; j0 += N) {
-        const int nn = n - j0 < N ? n - j0 : N;
-        linear_fwd_pick<T, R, N>(rr, nn, y + static_cast<size_t>(r0) * n + j0,
-                                 x + static_cast<size_t>(r0) * k, w + static_cast<size_t>(j0) * k,
-                                 k, n, k0, k1);
+    for (int jb = 0; jb < n; jb += nb) {
+      const int jend = n - jb < nb ? n : jb + nb;
+      for (int r0 = 0; r0 < rows; r0 += R) {
+        const int rr = rows - r0 < R ? rows - r0 : R;
+        for (int j0 = jb; j0 < jend; j0 += N) {
+          const int nn = jend - j0 < N ? jend - j0 : N;
+          linear_fwd_pick<T, R, N>(rr, nn, y + static_cast<size_t>(r0) * n + j0,
+                                   x + static_cast<size_t>(r0) * k, w + static_cast<size_t>(j0) * k,
+                                   k, n, k0, k1);
+        }
       }
     }
   }
