@@ -28,6 +28,13 @@ steps_before=" $( (pgrep -x slurmstepd || true) | tr '\n' ' ') "
 tmp=$(mktemp -d /tmp/hands_slurm.XXXXXX)
 chmod 0755 "$tmp"
 daemon_pids=()
+# The sweep with 3x its frames: a tiny run takes ~4 s on a fast idle CPU, and train.csv is
+# buffered, so with 1 600 frames the first rows could appear so late that the USR1 below arrived
+# as the run finished (seen: "Job can not be altered now" and one attempt). 4 800 frames leave
+# seconds of training after the first rows on any machine.
+sed -E 's/^frames = [0-9]+/frames = 4800/' "$sweep_file" > "$tmp/sweep.toml"
+grep -q '^frames = 4800$' "$tmp/sweep.toml" || fail "no frames key in $sweep_file"
+sweep_file=$tmp/sweep.toml
 job=""
 
 # Polls `$1` (a shell condition) every 0.5 s for at most $2 seconds.
