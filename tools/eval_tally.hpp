@@ -14,7 +14,7 @@ namespace hands::tools {
 class EvalTally {
  public:
   EvalTally(int distributions, int per_batch)
-      : nd_(distributions), ev_(size_t(per_batch)), evd_(per_batch), reward_(size_t(nd_) * ev_, 0.0), first_success_(reward_.size(), -1),
+      : nd_(distributions), ev_(size_t(per_batch)), reward_(size_t(nd_) * ev_, 0.0), first_success_(reward_.size(), -1),
         over_(reward_.size(), 0), won_(reward_.size(), 0) {}
 
   // After step t (0-based) of every batch: the rewards and outcomes of the unfinished episodes.
@@ -38,6 +38,7 @@ class EvalTally {
   };
   Rates finish(double frame, CsvLog& episodes) const {
     std::vector<double> succ(nd_, 0), rew(nd_, 0);
+    const double n = static_cast<double>(ev_);
     for (size_t e = 0; e < reward_.size(); ++e) {
       const int k = static_cast<int>(e / ev_);
       succ[k] += won_[e];
@@ -45,20 +46,17 @@ class EvalTally {
       episodes.row({frame, double(k > 0), static_cast<double>(e % ev_), double(won_[e]), reward_[e],
                     double(first_success_[e]), double(k)});
     }
-    Rates r{succ[0] / evd_, 0.0, rew[0] / evd_, 0.0};
+    Rates r{succ[0] / n, 0.0, rew[0] / n, 0.0};
     for (int k = 1; k < nd_; ++k) {
-      r.test_success += succ[k] / evd_ / (nd_ - 1);
-      r.test_reward += rew[k] / evd_ / (nd_ - 1);
+      r.test_success += succ[k] / n / (nd_ - 1);
+      r.test_reward += rew[k] / n / (nd_ - 1);
     }
     return r;
   }
 
-  bool over(size_t e) const { return over_[e] != 0; }
-
  private:
   int nd_;
   size_t ev_;  // envs per batch
-  double evd_;
   std::vector<double> reward_;
   std::vector<int> first_success_;
   std::vector<uint8_t> over_, won_;

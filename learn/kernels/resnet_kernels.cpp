@@ -348,56 +348,58 @@ void conv_backward_input(float* din, const float* dout, const float* w, const Co
   conv_backward_input(din, dout, w, d, batch, ws, pick(k, p, "conv_backward_input"), p);
 }
 
-void conv_forward(float* out, const float* in, const float* w, const ConvDims& d, int batch,
-                  ResConvWorkspace& ws, const ResTable& t, Precision p) {
-  check(d, batch, "conv_forward");
+namespace {
+
+// The forward and weight gradient of float or uint8 (read as x / 255) input: pad (to bf16, or to
+// bf16 image pairs for the weight gradient), then the padded driver of the precision.
+template <class S>
+void forward_any(float* out, const S* in, const float* w, const ConvDims& d, int batch, ResConvWorkspace& ws,
+                 const ResTable& t, Precision p, float div, const char* what) {
+  check(d, batch, what);
   if (p == Precision::bf16) {
-    require(t, "conv_forward");
-    pad_input_bf16(ws, in, d, batch, 1.0f, t);
+    require(t, what);
+    pad_input_bf16(ws, in, d, batch, div, t);
     forward_padded_bf16(out, w, d, batch, ws, t);
     return;
   }
-  pad_input(ws, in, d, batch, 1.0f);
+  pad_input(ws, in, d, batch, div);
   forward_padded(out, w, d, batch, ws, t);
+}
+
+template <class S>
+void wgrad_any(float* dw, const S* in, const float* dout, const ConvDims& d, int batch, ResConvWorkspace& ws,
+               const ResTable& t, Precision p, float div, const char* what) {
+  check(d, batch, what);
+  if (p == Precision::bf16) {
+    require(t, what);
+    pad_input_pairs(ws, in, d, batch, div, t);
+    wgrad_padded_bf16(dw, dout, d, batch, ws, t);
+    return;
+  }
+  pad_input(ws, in, d, batch, div);
+  wgrad_padded(dw, dout, d, batch, ws, t);
+}
+
+}  // namespace
+
+void conv_forward(float* out, const float* in, const float* w, const ConvDims& d, int batch,
+                  ResConvWorkspace& ws, const ResTable& t, Precision p) {
+  forward_any(out, in, w, d, batch, ws, t, p, 1.0f, "conv_forward");
 }
 
 void conv_forward_u8(float* out, const uint8_t* in, const float* w, const ConvDims& d, int batch,
                      ResConvWorkspace& ws, const ResTable& t, Precision p) {
-  check(d, batch, "conv_forward_u8");
-  if (p == Precision::bf16) {
-    require(t, "conv_forward_u8");
-    pad_input_bf16(ws, in, d, batch, 255.0f, t);
-    forward_padded_bf16(out, w, d, batch, ws, t);
-    return;
-  }
-  pad_input(ws, in, d, batch, 255.0f);
-  forward_padded(out, w, d, batch, ws, t);
+  forward_any(out, in, w, d, batch, ws, t, p, 255.0f, "conv_forward_u8");
 }
 
 void conv_backward_weight(float* dw, const float* in, const float* dout, const ConvDims& d,
                           int batch, ResConvWorkspace& ws, const ResTable& t, Precision p) {
-  check(d, batch, "conv_backward_weight");
-  if (p == Precision::bf16) {
-    require(t, "conv_backward_weight");
-    pad_input_pairs(ws, in, d, batch, 1.0f, t);
-    wgrad_padded_bf16(dw, dout, d, batch, ws, t);
-    return;
-  }
-  pad_input(ws, in, d, batch, 1.0f);
-  wgrad_padded(dw, dout, d, batch, ws, t);
+  wgrad_any(dw, in, dout, d, batch, ws, t, p, 1.0f, "conv_backward_weight");
 }
 
 void conv_backward_weight_u8(float* dw, const uint8_t* in, const float* dout, const ConvDims& d,
                              int batch, ResConvWorkspace& ws, const ResTable& t, Precision p) {
-  check(d, batch, "conv_backward_weight_u8");
-  if (p == Precision::bf16) {
-    require(t, "conv_backward_weight_u8");
-    pad_input_pairs(ws, in, d, batch, 255.0f, t);
-    wgrad_padded_bf16(dw, dout, d, batch, ws, t);
-    return;
-  }
-  pad_input(ws, in, d, batch, 255.0f);
-  wgrad_padded(dw, dout, d, batch, ws, t);
+  wgrad_any(dw, in, dout, d, batch, ws, t, p, 255.0f, "conv_backward_weight_u8");
 }
 
 void conv_backward_input(float* din, const float* dout, const float* w, const ConvDims& d,
