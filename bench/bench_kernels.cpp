@@ -2,7 +2,8 @@
 // (VDPBF16PS; TDPBF16PS where AMX runs), 1 and 2 threads, and in the same run GFLOP/s and % of
 // the peak of the precision used for the convolutions at the DrQ-v2 shapes, the trunk Linear and
 // a whole encoder forward + backward, each in fp32 (precision:0) and bf16 (precision:1); and
-// direct vs Winograd F(2x2) / F(4x4) on conv2-4, interleaved in one benchmark (BM_ConvAlgos).
+// direct vs Winograd F(2x2) / F(4x4) on conv2-4, interleaved in one benchmark, in fp32 and in
+// bf16 (forward and input gradient; BM_ConvAlgos).
 //
 //   bench_kernels --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 //                 --benchmark_out=kernels.json --benchmark_out_format=json
@@ -268,7 +269,17 @@ BENCHMARK(BM_ConvBackwardWeight)
 void BM_ConvAlgos(benchmark::State& state) {
   const int layer = static_cast<int>(state.range(0)), threads = static_cast<int>(state.range(1));
   const int op = static_cast<int>(state.range(2));
+  const bool bf16 = state.range(3) != 0;
   const kn::Table& k = kn::table();
+  if (bf16 && !kn::bf16_supported(k)) {
+    state.SkipWithError("no bf16 kernels in this table");
+    return;
+  }
+  if (bf16 && op == 2) {
+    state.SkipWithError("the bf16 weight gradient always runs direct");
+    return;
+  }
+  const kn::Precision prec = bf16 ? kn::Precision::bf16 : kn::Precision::fp32;
   ConvData x(layer, bench_batch());
   const kn::ConvAlgo algos[3] = {kn::ConvAlgo::direct, kn::ConvAlgo::winograd2,
                                  kn::ConvAlgo::winograd4};
@@ -276,13 +287,13 @@ void BM_ConvAlgos(benchmark::State& state) {
   auto run = [&](kn::ConvAlgo a) {
     if (op == 0) {
       kn::conv3x3_forward(x.out.data(), x.in.data(), x.w.data(), x.b.data(), x.d, x.batch, true, k,
-                          kn::Precision::fp32, a);
+                          prec, a);
     } else if (op == 1) {
       kn::conv3x3_backward_input(x.din.data(), x.dout.data(), x.w.data(), x.d, x.batch, x.ws, k,
-                                 kn::Precision::fp32, a);
+                                 prec, a);
     } else {
       kn::conv3x3_backward_weight(x.dw.data(), x.db.data(), x.in.data(), x.dout.data(), x.d,
-                                  x.batch, x.ws, k, kn::Precision::fp32, a);
+                                  x.batch, x.ws, k, prec, a);
     }
   };
   Threads limit(threads);
@@ -290,7 +301,7 @@ void BM_ConvAlgos(benchmark::State& state) {
   const double flops = conv_flops(x.d, x.batch);
   std::vector<double> ms[3], pct[3], sp2, sp4;
   for (auto _ : state) {
-    const double p = measure_peak(k, threads, 4'000'000);
+    const double p = measure_peak(k, threads, 4'000'000, bf16);
     double t[3];
     for (int i = 0; i < 3; ++i) {
       const auto t0 = Clock::now();
@@ -313,11 +324,11 @@ void BM_ConvAlgos(benchmark::State& state) {
   state.counters["speedup_wino4"] = median(sp4);
   static const char* ops[3] = {"forward", "input-grad", "weight-grad"};
   state.SetLabel(std::string(k.name) + " conv" + std::to_string(layer + 1) + " " + ops[op] +
-                 " threads=" + std::to_string(threads) + " batch=" + std::to_string(bench_batch()));
+                 " " + kn::precision_name(prec) + " threads=" + std::to_string(threads) + " batch=" + std::to_string(bench_batch()));
 }
 BENCHMARK(BM_ConvAlgos)
-    ->ArgNames({"layer", "threads", "op"})
-    ->ArgsProduct({{1, 2, 3}, {1, 2}, {0, 1, 2}})
+    ->ArgNames({"layer", "threads", "op", "bf16"})
+    ->ArgsProduct({{1, 2, 3}, {1, 2}, {0, 1, 2}, {0, 1}})
     ->UseManualTime()
     ->Unit(benchmark::kMillisecond)
     ->Iterations(7);

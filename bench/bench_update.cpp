@@ -113,9 +113,9 @@ void BM_Update(benchmark::State& state) {
   }
   state.SetLabel(std::string(kPresets[state.range(0)]) + " " + hands::kernels::isa_name(hands::kernels::table().isa) +
                  " " + hands::kernels::precision_name(cfg.precision) + " conv=" +
-                 hands::kernels::conv_algo_name(hands::kernels::conv_algo()));
+                 hands::kernels::conv_algo_name(hands::kernels::conv_algo(cfg.precision)));
   using benchmark::Counter;
-  const double flops = agent.update_flops_executed(hands::kernels::conv_algo());
+  const double flops = agent.update_flops_executed(hands::kernels::conv_algo(cfg.precision));
   const double direct = agent.update_flops();
   state.counters["updates_per_s"] = Counter(double(updates), Counter::kIsRate);
   state.counters["GFLOPS"] = Counter(double(updates) * flops * 1e-9, Counter::kIsRate);
@@ -285,7 +285,8 @@ void BM_UpdatePrecision(benchmark::State& state) {
   state.counters["bf16_updates_per_s"] = double(n16) / t16;
   state.counters["bf16_over_fp32"] = median(ratio);
   state.SetLabel(std::string(kPresets[preset]) + " " + hands::kernels::isa_name(hands::kernels::table().isa) +
-                 " conv=" + hands::kernels::conv_algo_name(hands::kernels::conv_algo()));
+                 " conv=" + hands::kernels::conv_algo_name(hands::kernels::conv_algo()) + " (fp32) / " +
+                 hands::kernels::conv_algo_name(hands::kernels::conv_algo(hands::kernels::Precision::bf16)) + " (bf16)");
 }
 
 // Where an update's time goes: kernels/profile.hpp on, one warm-up update, then the timed
@@ -333,7 +334,7 @@ void BM_UpdateBreakdown(benchmark::State& state) {
   state.counters["ms other"] = 1e3 * (wall - inside) / double(timed);
   state.counters["ms total"] = 1e3 * wall / double(timed);
   state.SetLabel(std::string(kPresets[state.range(0)]) + " " + hands::kernels::precision_name(agent.config().precision) +
-                 " conv=" + hands::kernels::conv_algo_name(hands::kernels::conv_algo()));
+                 " conv=" + hands::kernels::conv_algo_name(hands::kernels::conv_algo(agent.config().precision)));
 }
 
 // Old path (A) against new path (B) in one agent, interleaved: each iteration runs 2 updates
@@ -385,15 +386,23 @@ void ab_updates(benchmark::State& state, const AgentConfig& cfg, const std::func
                  " batch=" + std::to_string(cfg.batch));
 }
 
-// A = direct, B = Winograd F(4x4) for conv2-4 (fp32). Arg: preset index.
+// A = direct, B = Winograd F(4x4) for conv2-4 (in bf16: forward and input gradient, the
+// weight gradient stays direct). Args: preset index, bf16.
 void BM_UpdateConv(benchmark::State& state) {
   namespace kn = hands::kernels;
-  const kn::ConvAlgo before = kn::conv_algo();
-  ab_updates(state, bench_config(static_cast<int>(state.range(0)), false),
-             [] { kn::set_conv_algo(kn::ConvAlgo::direct); },
-             [] { kn::set_conv_algo(kn::ConvAlgo::winograd4); },
-             [before] { kn::set_conv_algo(before); },
-             std::string(kPresets[state.range(0)]) + " fp32 A=direct B=winograd4");
+  const bool bf16 = state.range(1) != 0;
+  if (bf16 && !kn::bf16_supported(kn::table())) {
+    state.SkipWithError("the kernel table has no bf16 entries");
+    return;
+  }
+  const kn::Precision p = bf16 ? kn::Precision::bf16 : kn::Precision::fp32;
+  const kn::ConvAlgo before = kn::conv_algo(p);
+  ab_updates(state, bench_config(static_cast<int>(state.range(0)), bf16),
+             [p] { kn::set_conv_algo(kn::ConvAlgo::direct, p); },
+             [p] { kn::set_conv_algo(kn::ConvAlgo::winograd4, p); },
+             [before, p] { kn::set_conv_algo(before, p); },
+             std::string(kPresets[state.range(0)]) + " " + kn::precision_name(p) +
+                 " A=direct B=winograd4");
 }
 
 // A = bf16 per call (every layer converts its fp32 input), B = the bf16 pipeline (activations
@@ -425,7 +434,7 @@ void BM_UpdateFusedRelu(benchmark::State& state) {
              [] { kn::set_fused_relu_backward(false); }, [] { kn::set_fused_relu_backward(true); },
              [before] { kn::set_fused_relu_backward(before); },
              std::string(kPresets[state.range(0)]) + (bf16 ? " bf16" : " fp32") +
-                 " conv=" + kn::conv_algo_name(kn::conv_algo()) + " A=relu pass B=fused");
+                 " conv=" + kn::conv_algo_name(kn::conv_algo(bf16 ? kn::Precision::bf16 : kn::Precision::fp32)) + " A=relu pass B=fused");
 }
 
 // Batched acting: one actor forward (encoders + trunk + policy) for N envs on their stacks.
@@ -474,7 +483,7 @@ BENCHMARK(BM_UpdatePrecision)->ArgName("preset")->DenseRange(0, 2)->Iterations(6
 BENCHMARK(BM_UpdateBreakdown)->ArgNames({"preset", "bf16"})->ArgsProduct({{0, 1, 2}, {0, 1}})->Iterations(3)->Unit(benchmark::kSecond)->UseRealTime();
 BENCHMARK(BM_UpdateDrq)->ArgNames({"preset", "threads", "bf16"})->ArgsProduct({{0, 1}, {2}, {0, 1}})->Unit(benchmark::kMillisecond)->MinTime(5.0)->UseRealTime();
 BENCHMARK(BM_UpdateDac)->ArgNames({"preset", "threads", "bf16"})->ArgsProduct({{0, 1}, {2}, {0, 1}})->Unit(benchmark::kMillisecond)->MinTime(5.0)->UseRealTime();
-BENCHMARK(BM_UpdateConv)->ArgName("preset")->Arg(2)->Iterations(6)->Unit(benchmark::kSecond)->UseRealTime();
+BENCHMARK(BM_UpdateConv)->ArgNames({"preset", "bf16"})->ArgsProduct({{2}, {0, 1}})->Iterations(6)->Unit(benchmark::kSecond)->UseRealTime();
 BENCHMARK(BM_UpdateFusedRelu)->ArgNames({"preset", "bf16"})->ArgsProduct({{2}, {0, 1}})->Iterations(6)->Unit(benchmark::kSecond)->UseRealTime();
 BENCHMARK(BM_UpdateBf16Pipeline)->ArgName("preset")->Arg(2)->Iterations(6)->Unit(benchmark::kSecond)->UseRealTime();
 BENCHMARK(BM_Act)->ArgName("envs")->Arg(8)->Arg(32)->Unit(benchmark::kMillisecond)->UseRealTime();

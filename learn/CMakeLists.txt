@@ -6,6 +6,7 @@ add_library(hands_learn
   kernels/avx2.cpp
   kernels/avx512.cpp
   kernels/avx512bf16.cpp
+  kernels/winograd_avx512bf16.cpp
   kernels/amx.cpp
   kernels/conv.cpp
   kernels/winograd.cpp
@@ -37,7 +38,7 @@ target_link_libraries(hands_learn PUBLIC hands::core Eigen3::Eigen TBB::tbb PRIV
 set_source_files_properties(kernels/avx2.cpp PROPERTIES COMPILE_OPTIONS "-mavx2;-mfma")
 set_source_files_properties(kernels/avx512.cpp PROPERTIES
   COMPILE_OPTIONS "-mavx512f;-mavx512vl;-mavx512bw;-mavx512dq;-mavx2;-mfma")
-set_source_files_properties(kernels/avx512bf16.cpp PROPERTIES
+set_source_files_properties(kernels/avx512bf16.cpp kernels/winograd_avx512bf16.cpp PROPERTIES
   COMPILE_OPTIONS "-mavx512f;-mavx512vl;-mavx512bw;-mavx512dq;-mavx512bf16;-mavx2;-mfma")
 # AMX: compiled everywhere, run only where dispatch.cpp's probe (CPUID, arch_prctl, self-check)
 # allows it.

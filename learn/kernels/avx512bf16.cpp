@@ -457,6 +457,7 @@ void fill_avx512bf16_table(Table& t) {
   t.linear_bwd_weight_bf16 = linear_bwd_weight_bf16_avx512bf16;
   t.sum_rows = sum_rows_avx512bf16;
   t.bf16_peak = dpbf16_peak_avx512_24chains;
+  fill_winograd_avx512bf16(t);
 }
 
 }  // namespace hands::kernels

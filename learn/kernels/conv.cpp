@@ -150,6 +150,10 @@ void conv3x3_forward(float* out, const float* in, const float* w, const float* b
                      const Conv3x3Dims& d, int batch, bool relu, const Table& k, Precision p,
                      ConvAlgo a) {
   check_batch(batch, "conv3x3_forward", d);
+  if (uses_winograd(a, d, p) && p == Precision::bf16) {
+    detail::winograd_forward_bf16(out, nullptr, in, nullptr, w, bias, d, batch, relu, k, a);
+    return;
+  }
   if (uses_winograd(a, d, p)) {
     detail::winograd_forward(out, in, w, bias, d, batch, relu, k, a);
     return;
@@ -203,8 +207,12 @@ namespace {
 void backward_input(float* din, const float* dout, const float* w, const Conv3x3Dims& d,
                     int batch, ConvWorkspace& ws, const Table& k, Precision p, ConvAlgo a,
                     const detail::ReluMask& mask) {
-  if (uses_winograd(a, d, p)) {
-    detail::winograd_backward_input(din, dout, w, d, batch, ws, k, a, mask);
+  if (uses_winograd(a, d, p, ConvOp::backward_input)) {
+    if (p == Precision::bf16) {
+      detail::winograd_backward_input_bf16(din, dout, w, d, batch, ws, k, a, mask);
+    } else {
+      detail::winograd_backward_input(din, dout, w, d, batch, ws, k, a, mask);
+    }
     return;
   }
   const bool bf16 = p == Precision::bf16;
@@ -439,7 +447,7 @@ void wgrad_driver_bf16(float* dw, float* db, const Pixel* in, const float* dout,
 void conv3x3_backward_weight(float* dw, float* db, const float* in, const float* dout,
                              const Conv3x3Dims& d, int batch, ConvWorkspace& ws, const Table& k,
                              Precision p, ConvAlgo a) {
-  if (uses_winograd(a, d, p)) {
+  if (uses_winograd(a, d, p, ConvOp::backward_weight)) {
     check_batch(batch, "conv3x3_backward_weight", d);
     detail::winograd_backward_weight(dw, db, in, dout, d, batch, ws, k, a);
     return;
@@ -506,15 +514,24 @@ void conv3x3_forward_u8_to_bf16(uint16_t* out, const uint8_t* in, const float* w
 
 void conv3x3_forward_bf16_to_bf16(uint16_t* out, const uint16_t* in, const float* w,
                                   const float* bias, const Conv3x3Dims& d, int batch, bool relu,
-                                  const Table& k) {
+                                  const Table& k, ConvAlgo a) {
   check_batch(batch, "conv3x3_forward_bf16_to_bf16", d);
+  if (uses_winograd(a, d, Precision::bf16)) {
+    detail::winograd_forward_bf16(nullptr, out, nullptr, in, w, bias, d, batch, relu, k, a);
+    return;
+  }
   detail::require_bf16(k, "conv3x3_forward_bf16_to_bf16");
   forward_bf16(out, in, w, bias, d, batch, relu, k, nullptr);
 }
 
 void conv3x3_forward_from_bf16(float* out, const uint16_t* in, const float* w, const float* bias,
-                               const Conv3x3Dims& d, int batch, bool relu, const Table& k) {
+                               const Conv3x3Dims& d, int batch, bool relu, const Table& k,
+                               ConvAlgo a) {
   check_batch(batch, "conv3x3_forward_from_bf16", d);
+  if (uses_winograd(a, d, Precision::bf16)) {
+    detail::winograd_forward_bf16(out, nullptr, nullptr, in, w, bias, d, batch, relu, k, a);
+    return;
+  }
   detail::require_bf16(k, "conv3x3_forward_from_bf16");
   forward_bf16(out, in, w, bias, d, batch, relu, k, nullptr);
 }

@@ -79,6 +79,16 @@ void winograd_backward_weight(float* dw, float* db, const float* in, const float
                               const Conv3x3Dims& d, int batch, ConvWorkspace& ws, const Table& k,
                               ConvAlgo a);
 
+// The bf16 Winograd drivers (forward and input gradient; uses_winograd(a, d, bf16, op)): the
+// input is fp32 (in32) or bf16 (in16) and the output fp32 (out32) or bf16 (out16), one of each
+// non-null. Throw hands::Error if `k` has no wino*_fwd_bf16 entry.
+void winograd_forward_bf16(float* out32, uint16_t* out16, const float* in32, const uint16_t* in16,
+                           const float* w, const float* bias, const Conv3x3Dims& d, int batch,
+                           bool relu, const Table& k, ConvAlgo a);
+void winograd_backward_input_bf16(float* din, const float* dout, const float* w,
+                                  const Conv3x3Dims& d, int batch, ConvWorkspace& ws,
+                                  const Table& k, ConvAlgo a, const ReluMask& mask = {});
+
 // Throws hands::Error naming `what` and the table unless `k` has every bf16 entry.
 void require_bf16(const Table& k, const char* what);
 

@@ -134,6 +134,20 @@ struct Table {
   // Optional (null: the drivers round conv3x3_fwd_bf16's fp32 result with to_bf16).
   void (*conv3x3_fwd_bf16_out)(uint16_t* out, const uint16_t* in, const uint32_t* wp,
                                const float* bias, const Conv3x3Dims& d, int rows, bool relu);
+  // wino2_fwd / wino4_fwd with bf16 products (the forward and the input gradient; the weight
+  // gradient stays direct in bf16): each input tile is transformed in fp32 from fp32 in32 or bf16
+  // in16 (exactly one non-null), the transformed tile rounded to bf16, the alpha^2 GEMMs run on
+  // pairs with fp32 sums, and M is transformed back in fp32 into fp32 out32 or, rounded to bf16
+  // in the epilogue, into out16 (exactly one non-null). up: pairs (A2, CP, COP), CP = (Cin + 1)
+  // / 2, COP = R32(Cout): up[xi][t][co] = (bf16 u[xi][2t][co], bf16 u[xi][2t + 1][co]), zero
+  // beyond Cin / Cout. scratch: A2 T (CP + COP) floats, T = min(kWinoGroup, tiles of the rows).
+  // Optional (null: bf16 convolutions run direct).
+  void (*wino2_fwd_bf16)(float* out32, uint16_t* out16, const float* in32, const uint16_t* in16,
+                         const uint32_t* up, const float* bias, const Conv3x3Dims& d, int pad,
+                         int ty0, int ty1, bool relu, float* scratch);
+  void (*wino4_fwd_bf16)(float* out32, uint16_t* out16, const float* in32, const uint16_t* in16,
+                         const uint32_t* up, const float* bias, const Conv3x3Dims& d, int pad,
+                         int ty0, int ty1, bool relu, float* scratch);
 };
 
 // Tile rows of one weight-gradient band (the transformed tiles of a band stay in L2).
@@ -150,6 +164,8 @@ void fill_winograd_reference(Table& t);
 void fill_avx2_table(Table& t);
 void fill_avx512_table(Table& t);
 void fill_avx512bf16_table(Table& t);
+// The bf16 Winograd entries (winograd_avx512bf16.cpp), called by fill_avx512bf16_table.
+void fill_winograd_avx512bf16(Table& t);
 // The avx512bf16 table with its bf16 products (convolutions, Linear, peak) on AMX tiles.
 void fill_amx_table(Table& t);
 

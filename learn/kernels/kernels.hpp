@@ -62,31 +62,36 @@ inline constexpr int kWgradChunk = 4;
 // fewer of them keep the workspace and the reduction the same size).
 inline constexpr int kWinoWgradChunk = 16;
 
-// Which algorithm computes the fp32 stride-1 convolutions (convs 2-4 of the encoder):
+// Which algorithm computes the stride-1 convolutions (convs 2-4 of the encoder):
 //   direct     the 3x3 microkernels;
 //   winograd2  Winograd F(2x2, 3x3): 16 products per 4 outputs instead of 36;
-//   winograd4  Winograd F(4x4, 3x3): 36 products per 16 outputs instead of 144 (the process
+//   winograd4  Winograd F(4x4, 3x3): 36 products per 16 outputs instead of 144 (the fp32
 //              default: the fp32 update 1.2-1.4x faster, learning test passed; README, Winograd).
-// "winograd" names winograd4. Stride-2 layers, the
-// uint8 first layer and bf16 always run direct. Winograd's error bound: winograd.hpp / README.
+// "winograd" names winograd4. Stride-2 layers and the uint8 first layer always run direct; in
+// bf16 the weight gradient does too (Winograd there: forward and input gradient, with bf16
+// products in the transformed domain). Error bounds: winograd.hpp / README / test_winograd.cpp.
 enum class ConvAlgo { direct, winograd2, winograd4 };
 const char* conv_algo_name(ConvAlgo a);
-// Parses "direct" | "winograd" | "winograd2" | "winograd4"; throws hands::Error naming the value.
-ConvAlgo parse_conv_algo(const char* name);
-// The process default: set_conv_algo's last value, else HANDS_CONV (read once; an unknown value
-// throws hands::Error), else winograd4. The encoder layers read it at every call.
-ConvAlgo conv_algo();
-// Overrides the process default (benchmarks and tests compare algorithms in one process; do
-// not call while another thread runs the learner).
-void set_conv_algo(ConvAlgo a);
-// Whether `a` changes how the convolution (d, p) is computed (Winograd: fp32, stride 1).
-bool uses_winograd(ConvAlgo a, const Conv3x3Dims& d, Precision p);
-
+// Parses "direct" | "winograd" | "winograd2" | "winograd4"; throws hands::Error naming `what`
+// and the value.
+ConvAlgo parse_conv_algo(const char* name, const char* what = "HANDS_CONV");
+// The process default for precision p: set_conv_algo's last value, else the environment (read
+// once; an unknown value throws hands::Error): fp32 HANDS_CONV, default winograd4; bf16
+// HANDS_CONV_BF16, default direct. The encoder layers read it at every call.
+ConvAlgo conv_algo(Precision p = Precision::fp32);
+// Overrides the process default of precision p (benchmarks and tests compare algorithms in one
+// process; do not call while another thread runs the learner).
+void set_conv_algo(ConvAlgo a, Precision p = Precision::fp32);
 // Which product of a convolution a FLOP count is for.
 enum class ConvOp { forward, backward_input, backward_weight };
+// Whether `a` changes how op of the convolution (d, p) is computed (Winograd: stride 1; in bf16
+// not the weight gradient).
+bool uses_winograd(ConvAlgo a, const Conv3x3Dims& d, Precision p,
+                   ConvOp op = ConvOp::forward);
+
 // FLOPs one call executes (a multiply-add counts 2). Direct: 2 * 9 * Cin * Cout * OH * OW per
 // image for every op (the count "% of the FMA bound" has always used). Winograd (where
-// uses_winograd(a, d, p)): the alpha^2 GEMMs over the (ragged) tiles plus the input / output
+// uses_winograd(a, d, p, op)): the alpha^2 GEMMs over the (ragged) tiles plus the input / output
 // (forward, input gradient) or input / dout (weight gradient) transforms, each counted as 2 per
 // nonzero of the transform matrices; the once-per-call weight transforms are left out.
 double conv3x3_flops(const Conv3x3Dims& d, int batch, ConvOp op, ConvAlgo a, Precision p);
@@ -170,12 +175,13 @@ void conv3x3_forward_u8_to_bf16(uint16_t* out, const uint8_t* in, const float* w
                                 const float* bias, const Conv3x3Dims& d, int batch, bool relu,
                                 const Table& k = table());
 // The same from a bf16 input (B, IH, IW, Cin) (+ slack): to bf16 (out16) or to fp32 (out).
+// `a`: Winograd where uses_winograd(a, d, bf16) (the input transform reads the bf16 in place).
 void conv3x3_forward_bf16_to_bf16(uint16_t* out, const uint16_t* in, const float* w,
                                   const float* bias, const Conv3x3Dims& d, int batch, bool relu,
-                                  const Table& k = table());
+                                  const Table& k = table(), ConvAlgo a = ConvAlgo::direct);
 void conv3x3_forward_from_bf16(float* out, const uint16_t* in, const float* w, const float* bias,
                                const Conv3x3Dims& d, int batch, bool relu,
-                               const Table& k = table());
+                               const Table& k = table(), ConvAlgo a = ConvAlgo::direct);
 // conv3x3_backward_weight in bf16 with the input already bf16 (B, IH, IW, Cin) (+ slack).
 void conv3x3_backward_weight_from_bf16(float* dw, float* db, const uint16_t* in,
                                        const float* dout, const Conv3x3Dims& d, int batch,

@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <cstring>
 
+#include "learn/kernels/bf16_scalar.hpp"
 #include "learn/kernels/resnet_table.hpp"
 
 namespace hands::kernels {
@@ -65,33 +66,10 @@ void conv_wgrad_ref(float* dw, const float* inp, const int64_t* offs, const floa
   }
 }
 
-// ---- bf16 twins: software rounding, one VDPBF16PS lane's order per pair --------------------
+// ---- bf16 twins: software rounding, one VDPBF16PS lane's order per pair (bf16_scalar.hpp) ---
 
-// Round to nearest even on the bits; zero and subnormal inputs give a signed zero and NaNs stay
-// (quiet) NaNs, as VCVTNEPS2BF16.
-uint16_t bf16_bits(float f) {
-  uint32_t u;
-  std::memcpy(&u, &f, 4);
-  if ((u & 0x7F800000u) == 0) return static_cast<uint16_t>((u >> 16) & 0x8000u);
-  if ((u & 0x7F800000u) == 0x7F800000u && (u & 0x7FFFFFu)) return static_cast<uint16_t>((u >> 16) | 0x40u);
-  u += 0x7FFFu + ((u >> 16) & 1u);
-  return static_cast<uint16_t>(u >> 16);
-}
-
-float bf16_value(uint32_t h) {
-  const uint32_t u = (h & 0xFFFFu) << 16;
-  float f;
-  std::memcpy(&f, &u, 4);
-  return f;
-}
-
-// acc + the pair products (hi first, then lo, as the SDM's VDPBF16PS); each product of two
-// bf16 is exact in fp32, so each step rounds once.
-float dp_pair(float acc, uint32_t a, uint32_t b) {
-  acc += bf16_value(a >> 16) * bf16_value(b >> 16);
-  acc += bf16_value(a) * bf16_value(b);
-  return acc;
-}
+using bf16s::dp_pair;
+inline uint16_t bf16_bits(float f) { return bf16s::bits(f); }
 
 uint32_t pair_at(const uint16_t* p) { return p[0] | static_cast<uint32_t>(p[1]) << 16; }
 

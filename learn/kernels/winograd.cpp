@@ -19,9 +19,11 @@
 #include <cstdlib>
 #include <cstring>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include "core/error.hpp"
+#include "learn/kernels/bf16_scalar.hpp"
 #include "learn/kernels/driver_util.hpp"
 #include "learn/kernels/kernels.hpp"
 
@@ -41,34 +43,45 @@ const char* conv_algo_name(ConvAlgo a) {
   return "?";
 }
 
-ConvAlgo parse_conv_algo(const char* name) {
+ConvAlgo parse_conv_algo(const char* name, const char* what) {
   const std::string s = name;
   if (s == "direct") return ConvAlgo::direct;
   if (s == "winograd" || s == "winograd4") return ConvAlgo::winograd4;
   if (s == "winograd2") return ConvAlgo::winograd2;
-  throw Error("HANDS_CONV: unknown convolution algorithm '" + s +
+  throw Error(std::string(what) + ": unknown convolution algorithm '" + s +
               "' (expected direct, winograd, winograd2 or winograd4)");
 }
 
 namespace {
 
-std::atomic<int>& algo_state() {
-  static std::atomic<int> state{[] {
+// fp32: HANDS_CONV, default F(4x4) (measured 1.2-1.4x faster fp32 updates; README, Winograd).
+// bf16: HANDS_CONV_BF16, default direct (README, "bf16 Winograd").
+std::atomic<int>& algo_state(Precision p) {
+  static std::atomic<int> fp32{[] {
     const char* env = std::getenv("HANDS_CONV");
-    // Default F(4x4): measured 1.2-1.4x faster fp32 updates (README, Winograd).
     return static_cast<int>(env && *env ? parse_conv_algo(env) : ConvAlgo::winograd4);
   }()};
-  return state;
+  static std::atomic<int> bf16{[] {
+    const char* env = std::getenv("HANDS_CONV_BF16");
+    return static_cast<int>(env && *env ? parse_conv_algo(env, "HANDS_CONV_BF16") : ConvAlgo::direct);
+  }()};
+  return p == Precision::bf16 ? bf16 : fp32;
 }
 
 }  // namespace
 
-ConvAlgo conv_algo() { return static_cast<ConvAlgo>(algo_state().load(std::memory_order_relaxed)); }
+ConvAlgo conv_algo(Precision p) {
+  return static_cast<ConvAlgo>(algo_state(p).load(std::memory_order_relaxed));
+}
 
-void set_conv_algo(ConvAlgo a) { algo_state().store(static_cast<int>(a), std::memory_order_relaxed); }
+void set_conv_algo(ConvAlgo a, Precision p) {
+  algo_state(p).store(static_cast<int>(a), std::memory_order_relaxed);
+}
 
-bool uses_winograd(ConvAlgo a, const Conv3x3Dims& d, Precision p) {
-  return a != ConvAlgo::direct && d.stride == 1 && p == Precision::fp32;
+bool uses_winograd(ConvAlgo a, const Conv3x3Dims& d, Precision p, ConvOp op) {
+  // bf16: the forward and the input gradient; its weight gradient stays direct.
+  return a != ConvAlgo::direct && d.stride == 1 &&
+         (p == Precision::fp32 || op != ConvOp::backward_weight);
 }
 
 // ---- FLOP counts --------------------------------------------------------------------------------
@@ -101,7 +114,7 @@ double wino_flops(int oh, int ow, int cin, int cout) {
 }  // namespace
 
 double conv3x3_flops(const Conv3x3Dims& d, int batch, ConvOp op, ConvAlgo a, Precision p) {
-  if (!uses_winograd(a, d, p)) return 2.0 * 9 * d.cin * d.cout * d.oh * d.ow * batch;
+  if (!uses_winograd(a, d, p, op)) return 2.0 * 9 * d.cin * d.cout * d.oh * d.ow * batch;
   // The input gradient runs the forward kernel on dout padded by 2: an (ih, iw) output from
   // cout channels to cin.
   const bool din = op == ConvOp::backward_input;
@@ -132,8 +145,11 @@ struct Mat {
 };
 
 // v[xi * vs] = (B^T d B)[xi] of the alpha x alpha tile of channel c of img (h, w, C) at (y0, x0).
-template <class F>
-void ref_input_tile(float* v, size_t vs, const Mat<F>& mt, const float* img, int h, int w, int nc,
+inline float pixel(float x) { return x; }
+inline float pixel(uint16_t x) { return bf16s::value(x); }
+
+template <class F, class In>
+void ref_input_tile(float* v, size_t vs, const Mat<F>& mt, const In* img, int h, int w, int nc,
                     int c, int y0, int x0) {
   constexpr int a = F::a;
   float dt[a][a], tmp[a][a];
@@ -141,7 +157,7 @@ void ref_input_tile(float* v, size_t vs, const Mat<F>& mt, const float* img, int
     for (int q = 0; q < a; ++q) {
       const int y = y0 + p, x = x0 + q;
       dt[p][q] = y >= 0 && y < h && x >= 0 && x < w
-                     ? img[(static_cast<size_t>(y) * w + x) * nc + c]
+                     ? pixel(img[(static_cast<size_t>(y) * w + x) * nc + c])
                      : 0.0f;
     }
   }
@@ -267,11 +283,94 @@ void wino_wgrad_ref(float* s, float* db, const float* in, const float* dout,
 
 }  // namespace
 
+// The twin of wino*_fwd_bf16: the fp32 twin's transforms, the transformed input rounded to
+// bf16, the GEMM over channel pairs in one VDPBF16PS lane's order (bf16_scalar.hpp).
+template <class F, class In, class Out>
+void wino_fwd_bf16_ref_impl(Out* out, const In* in, const uint32_t* up, const float* bias,
+                            const Conv3x3Dims& d, int pad, int ty0, int ty1, bool relu) {
+  constexpr int m = F::m, a = F::a, A2 = a * a;
+  static const Mat<F> mt;
+  const int ntx = (d.ow + m - 1) / m, cp = (d.cin + 1) / 2, cop = (d.cout + 31) / 32 * 32;
+  std::vector<float> v(static_cast<size_t>(A2) * d.cin), mm(static_cast<size_t>(A2) * d.cout);
+  std::vector<uint16_t> vb(static_cast<size_t>(A2) * 2 * cp, 0);
+  for (int ty = ty0; ty < ty1; ++ty) {
+    for (int tx = 0; tx < ntx; ++tx) {
+      for (int ci = 0; ci < d.cin; ++ci) {
+        ref_input_tile<F>(v.data() + ci, static_cast<size_t>(d.cin), mt, in, d.ih, d.iw, d.cin, ci,
+                          ty * m - pad, tx * m - pad);
+      }
+      for (int xi = 0; xi < A2; ++xi) {
+        for (int ci = 0; ci < d.cin; ++ci) {
+          vb[static_cast<size_t>(xi) * 2 * cp + ci] = bf16s::bits(v[static_cast<size_t>(xi) * d.cin + ci]);
+        }
+      }
+      for (int xi = 0; xi < A2; ++xi) {
+        const uint16_t* vx = vb.data() + static_cast<size_t>(xi) * 2 * cp;
+        for (int co = 0; co < d.cout; ++co) {
+          float acc = 0.0f;
+          for (int t = 0; t < cp; ++t) {
+            const uint32_t pair = vx[2 * t] | static_cast<uint32_t>(vx[2 * t + 1]) << 16;
+            acc = bf16s::dp_pair(acc, pair, up[(static_cast<size_t>(xi) * cp + t) * cop + co]);
+          }
+          mm[static_cast<size_t>(xi) * d.cout + co] = acc;
+        }
+      }
+      for (int co = 0; co < d.cout; ++co) {
+        float tmp[m][a];
+        for (int i = 0; i < m; ++i) {
+          for (int q = 0; q < a; ++q) {
+            float s = 0.0f;
+            for (int p = 0; p < a; ++p) s += mt.at[i][p] * mm[static_cast<size_t>(p * a + q) * d.cout + co];
+            tmp[i][q] = s;
+          }
+        }
+        for (int i = 0; i < m; ++i) {
+          const int oy = ty * m + i;
+          if (oy >= d.oh) break;
+          for (int j = 0; j < m; ++j) {
+            const int ox = tx * m + j;
+            if (ox >= d.ow) break;
+            float s = 0.0f;
+            for (int q = 0; q < a; ++q) s += tmp[i][q] * mt.at[j][q];
+            s += bias ? bias[co] : 0.0f;
+            if (relu && !(s > 0.0f)) s = 0.0f;
+            const size_t at = (static_cast<size_t>(oy) * d.ow + ox) * d.cout + co;
+            if constexpr (std::is_same_v<Out, float>) {
+              out[at] = s;
+            } else {
+              out[at] = bf16s::bits(s);
+            }
+          }
+        }
+      }
+    }
+  }
+}
+
+template <class F>
+void wino_fwd_bf16_ref(float* out32, uint16_t* out16, const float* in32, const uint16_t* in16,
+                       const uint32_t* up, const float* bias, const Conv3x3Dims& d, int pad,
+                       int ty0, int ty1, bool relu, float*) {
+  if (in32) {
+    if (out32) {
+      wino_fwd_bf16_ref_impl<F>(out32, in32, up, bias, d, pad, ty0, ty1, relu);
+    } else {
+      wino_fwd_bf16_ref_impl<F>(out16, in32, up, bias, d, pad, ty0, ty1, relu);
+    }
+  } else if (out32) {
+    wino_fwd_bf16_ref_impl<F>(out32, in16, up, bias, d, pad, ty0, ty1, relu);
+  } else {
+    wino_fwd_bf16_ref_impl<F>(out16, in16, up, bias, d, pad, ty0, ty1, relu);
+  }
+}
+
 void fill_winograd_reference(Table& t) {
   t.wino2_fwd = wino_fwd_ref<wino::F2>;
   t.wino4_fwd = wino_fwd_ref<wino::F4>;
   t.wino2_wgrad = wino_wgrad_ref<wino::F2>;
   t.wino4_wgrad = wino_wgrad_ref<wino::F4>;
+  t.wino2_fwd_bf16 = wino_fwd_bf16_ref<wino::F2>;
+  t.wino4_fwd_bf16 = wino_fwd_bf16_ref<wino::F4>;
 }
 
 // ---- drivers ------------------------------------------------------------------------------------
@@ -360,6 +459,102 @@ void detail::winograd_backward_input(float* din, const float* dout, const float*
   transform_weights(u, wt, d.cout, d.cin, m);
   const Conv3x3Dims dp{d.oh, d.ow, d.cout, d.cin, 1, d.ih, d.iw};
   run_forward(din, dout, u, nullptr, dp, 2, batch, false, k, m, mask);
+}
+
+namespace {
+
+// up (A2, CP, COP) pairs of the bf16-rounded transformed weights (isa_table.hpp's layout).
+std::vector<uint32_t> pack_transformed_bf16(const float* w, int cin, int cout, int m) {
+  const int a = m + 2, A2 = a * a, cp = (cin + 1) / 2, cop = (cout + 31) / 32 * 32;
+  const size_t nw = static_cast<size_t>(cin) * cout;
+  float* u = detail::thread_scratch<14, float>(A2 * nw);
+  transform_weights(u, w, cin, cout, m);
+  std::vector<uint32_t> up(static_cast<size_t>(A2) * cp * cop, 0u);
+  for (int xi = 0; xi < A2; ++xi) {
+    for (int ci = 0; ci < cin; ++ci) {
+      const float* ur = u + xi * nw + static_cast<size_t>(ci) * cout;
+      uint32_t* pr = up.data() + (static_cast<size_t>(xi) * cp + ci / 2) * cop;
+      const int shift = ci % 2 ? 16 : 0;
+      for (int co = 0; co < cout; ++co) pr[co] |= static_cast<uint32_t>(bf16s::bits(ur[co])) << shift;
+    }
+  }
+  return up;
+}
+
+// The bf16 forward kernel over (image, tile row) tasks, as run_forward.
+template <class In, class Out>
+void run_forward_bf16(Out* out, const In* in, const uint32_t* up, const float* bias,
+                      const Conv3x3Dims& dp, int pad, int batch, bool relu, const Table& k, int m,
+                      const detail::ReluMask& mask = {}) {
+  auto fwd = m == 2 ? k.wino2_fwd_bf16 : k.wino4_fwd_bf16;
+  if (!fwd) {
+    throw Error(std::string("Winograd in bf16 needs the bf16 Winograd kernels, which the '") +
+                k.name + "' kernel table does not have");
+  }
+  const int a = m + 2, nty = (dp.oh + m - 1) / m, ntx = (dp.ow + m - 1) / m;
+  const size_t isz = image_size(dp.ih, dp.iw, dp.cin), osz = image_size(dp.oh, dp.ow, dp.cout);
+  const size_t nscratch = static_cast<size_t>(a) * a * std::min(ntx, kWinoGroup) *
+                          ((dp.cin + 1) / 2 + detail::round32(dp.cout));
+  tbb::parallel_for(tbb::blocked_range<int>(0, batch * nty), [&](const tbb::blocked_range<int>& r) {
+    float* sc = detail::thread_scratch<15, float>(nscratch);
+    for (int t = r.begin(); t < r.end(); ++t) {
+      const int b = t / nty, ty = t % nty;
+      float* o32 = nullptr;
+      uint16_t* o16 = nullptr;
+      if constexpr (std::is_same_v<Out, float>) {
+        o32 = out + b * osz;
+      } else {
+        o16 = out + b * osz;
+      }
+      const float* i32 = nullptr;
+      const uint16_t* i16 = nullptr;
+      if constexpr (std::is_same_v<In, float>) {
+        i32 = in + b * isz;
+      } else {
+        i16 = in + b * isz;
+      }
+      fwd(o32, o16, i32, i16, up, bias, dp, pad, ty, ty + 1, relu, sc);
+      if constexpr (std::is_same_v<Out, float>) {
+        if (mask.on()) {
+          const int y0 = ty * m, y1 = std::min(dp.oh, y0 + m);
+          const size_t row = image_size(1, dp.ow, dp.cout);
+          mask.apply(out, b * osz + y0 * row, static_cast<size_t>(y1 - y0) * row);
+        }
+      }
+    }
+  });
+}
+
+}  // namespace
+
+void detail::winograd_forward_bf16(float* out32, uint16_t* out16, const float* in32,
+                                   const uint16_t* in16, const float* w, const float* bias,
+                                   const Conv3x3Dims& d, int batch, bool relu, const Table& k,
+                                   ConvAlgo a) {
+  const int m = tile_size(a);
+  const std::vector<uint32_t> up = pack_transformed_bf16(w, d.cin, d.cout, m);
+  if (in32) {
+    if (out32) {
+      run_forward_bf16(out32, in32, up.data(), bias, d, 0, batch, relu, k, m);
+    } else {
+      run_forward_bf16(out16, in32, up.data(), bias, d, 0, batch, relu, k, m);
+    }
+  } else if (out32) {
+    run_forward_bf16(out32, in16, up.data(), bias, d, 0, batch, relu, k, m);
+  } else {
+    run_forward_bf16(out16, in16, up.data(), bias, d, 0, batch, relu, k, m);
+  }
+}
+
+void detail::winograd_backward_input_bf16(float* din, const float* dout, const float* w,
+                                          const Conv3x3Dims& d, int batch, ConvWorkspace& ws,
+                                          const Table& k, ConvAlgo a, const ReluMask& mask) {
+  const int m = tile_size(a);
+  float* wt = ws.wt();
+  detail::flip_transpose_3x3(wt, w, d);
+  const std::vector<uint32_t> up = pack_transformed_bf16(wt, d.cout, d.cin, m);
+  const Conv3x3Dims dp{d.oh, d.ow, d.cout, d.cin, 1, d.ih, d.iw};
+  run_forward_bf16(din, dout, up.data(), nullptr, dp, 2, batch, false, k, m, mask);
 }
 
 void detail::winograd_backward_weight(float* dw, float* db, const float* in, const float* dout,

@@ -88,16 +88,26 @@ inline void wino_input_tile(float* v, size_t xs, const float* img, int h, int w,
   using V = typename T::V;
   constexpr int a = F::a;
   V x[a][a];
-  const bool interior = y0 >= 0 && x0 >= 0 && y0 + a <= h && x0 + a <= w;
+  if (y0 >= 0 && x0 >= 0 && y0 + a <= h && x0 + a <= w) {
+    // Interior tile (most of them): straight loads at fixed offsets from one base.
+    const float* base = img + (static_cast<size_t>(y0) * w + x0) * c;
+    const size_t rs = static_cast<size_t>(w) * c;
 #pragma GCC unroll 8
-  for (int p = 0; p < a; ++p) {
-    const int y = y0 + p;
+    for (int p = 0; p < a; ++p) {
 #pragma GCC unroll 8
-    for (int q = 0; q < a; ++q) {
-      const int xx = x0 + q;
-      x[p][q] = interior || (y >= 0 && y < h && xx >= 0 && xx < w)
-                    ? T::template ld<Full>(img + (static_cast<size_t>(y) * w + xx) * c, mk)
-                    : T::zero();
+      for (int q = 0; q < a; ++q) x[p][q] = T::template ld<Full>(base + p * rs + q * c, mk);
+    }
+  } else {
+#pragma GCC unroll 8
+    for (int p = 0; p < a; ++p) {
+      const int y = y0 + p;
+#pragma GCC unroll 8
+      for (int q = 0; q < a; ++q) {
+        const int xx = x0 + q;
+        x[p][q] = y >= 0 && y < h && xx >= 0 && xx < w
+                      ? T::template ld<Full>(img + (static_cast<size_t>(y) * w + xx) * c, mk)
+                      : T::zero();
+      }
     }
   }
 #pragma GCC unroll 8

@@ -140,16 +140,16 @@ const float* Encoder::forward(const ParamStore& ps, Acts& acts, const uint8_t* o
         kn::conv3x3_forward_u8_to_bf16(acts.a16[0].data(), obs, w, b, c.dims, batch, true, k);
       } else if (i < last) {
         kn::conv3x3_forward_bf16_to_bf16(acts.a16[i].data(), acts.a16[i - 1].data(), w, b,
-                                         c.dims, batch, true, k);
+                                         c.dims, batch, true, k, kn::conv_algo(p));
       } else {
         kn::conv3x3_forward_from_bf16(acts.a[i].data(), acts.a16[i - 1].data(), w, b, c.dims,
-                                      batch, true, k);
+                                      batch, true, k, kn::conv_algo(p));
       }
     } else if (i == 0) {
       kn::conv3x3_forward_u8(acts.a[0].data(), obs, w, b, c.dims, batch, true, k, p);
     } else {
       kn::conv3x3_forward(acts.a[i].data(), acts.a[i - 1].data(), w, b, c.dims, batch, true, k,
-                          p, kn::conv_algo());
+                          p, kn::conv_algo(p));
     }
   }
   return acts.a.back().data();
@@ -175,8 +175,8 @@ void Encoder::backward(ParamStore& ps, Acts& acts, const float* d_out, const kn:
       kn::conv3x3_backward_weight_u8(ps.grad(c.w), ps.grad(c.b), acts.obs, grad(0), c.dims, batch,
                                      acts.ws[0], k, p);
     } else {
-      // HANDS_CONV / set_conv_algo pick direct or Winograd (fp32 stride-1 layers only).
-      const kn::ConvAlgo algo = kn::conv_algo();
+      // HANDS_CONV (fp32) / HANDS_CONV_BF16 / set_conv_algo pick direct or Winograd.
+      const kn::ConvAlgo algo = kn::conv_algo(p);
       {
         const prof::Scope timer("conv", layer, " wgrad");
         if (acts.piped) {

@@ -28,6 +28,7 @@
 
 #include "core/error.hpp"
 #include "core/threads.hpp"
+#include "learn/kernels/bf16_scalar.hpp"
 #include "learn/kernels/kernels.hpp"
 #include "learn/kernels/winograd.hpp"
 #include "learn/nn/layers.hpp"
@@ -531,7 +532,11 @@ TEST(Winograd, AlgorithmNamesAndScope) {
   const Conv3x3Dims s1 = make_conv3x3_dims(9, 9, 32, 32, 1), s2 = make_conv3x3_dims(9, 9, 9, 32, 2);
   EXPECT_TRUE(uses_winograd(ConvAlgo::winograd4, s1, Precision::fp32));
   EXPECT_FALSE(uses_winograd(ConvAlgo::winograd4, s2, Precision::fp32));
-  EXPECT_FALSE(uses_winograd(ConvAlgo::winograd4, s1, Precision::bf16));
+  EXPECT_TRUE(uses_winograd(ConvAlgo::winograd4, s1, Precision::bf16));
+  EXPECT_TRUE(uses_winograd(ConvAlgo::winograd4, s1, Precision::bf16, ConvOp::backward_input));
+  EXPECT_FALSE(uses_winograd(ConvAlgo::winograd4, s1, Precision::bf16, ConvOp::backward_weight));
+  EXPECT_TRUE(uses_winograd(ConvAlgo::winograd4, s1, Precision::fp32, ConvOp::backward_weight));
+  EXPECT_THROW(parse_conv_algo("fast", "HANDS_CONV_BF16"), Error);
   EXPECT_FALSE(uses_winograd(ConvAlgo::direct, s1, Precision::fp32));
 }
 
@@ -565,6 +570,233 @@ TEST(Winograd, EncoderFollowsTheSwitch) {
   EXPECT_LE(test::max_err(grad[1], grad[0], 1e-4, 1e-3), 1.0);
 }
 
+// ---- bf16 Winograd (forward and input gradient) ------------------------------------------------
+//
+// The bound. The transformed weights U = G w G^T (fp64, rounded to fp32, then to bf16) and the
+// transformed input tile V = B^T d B (fp32, then rounded to bf16) each carry one bf16 rounding,
+// |e| <= 2^-8, on top of the fp32 errors above, so every term of the transformed-domain product
+// is off by at most (1 + 2^-8)^2 - 1 = 2^-7 + 2^-16 of its absolute value, and
+//   |y^ - y| <= (2^-7 + 2^-16 + 2 gamma_n) S
+// with the same S (the Winograd expression in absolute values) and n as the fp32 forward; a bf16
+// output adds its own rounding, 2^-8 |y^|. S is at most kappa^2 sum |w| |x| (kappa^2 = 16 for
+// F(2x2), 860 for F(4x4)), so the worst case is loose for F(4x4); the typical error is checked
+// as well, against the bf16 direct kernels' on the same data (ErrorAgainstDirectBf16).
+
+constexpr double kBf16Term = 1.0 / 128 + 1.0 / 65536;  // 2^-7 + 2^-16
+
+// The tables with bf16 Winograd entries this CPU runs (the reference twin always).
+std::vector<const Table*> bf16_wino_tables() {
+  std::vector<const Table*> out = {&table_for(Isa::reference)};
+  for (Isa isa : {Isa::avx512bf16, Isa::amx}) {
+    if (isa_supported(isa) && table_for(isa).wino4_fwd_bf16) out.push_back(&table_for(isa));
+  }
+  return out;
+}
+
+std::vector<uint16_t> to_bf16_bits(const std::vector<float>& x) {
+  std::vector<uint16_t> out(x.size());
+  for (size_t i = 0; i < x.size(); ++i) out[i] = bf16s::bits(x[i]);
+  return out;
+}
+
+std::vector<float> from_bf16_bits(const std::vector<uint16_t>& x) {
+  std::vector<float> out(x.size());
+  for (size_t i = 0; i < x.size(); ++i) out[i] = bf16s::value(x[i]);
+  return out;
+}
+
+TEST(WinogradBf16, ForwardWithinBound) {
+  for (const Table* k : bf16_wino_tables()) {
+    for (int m : {2, 4}) {
+      double worst = 0.0;
+      for (const Shape& s : shapes()) {
+        SCOPED_TRACE(std::string(k->name) + " F" + std::to_string(m) + " " + name(s));
+        const Data x(s);
+        // fp32 input (the per-call path) and bf16 input (the pipeline), the latter compared with
+        // the exact convolution of the bf16 values.
+        const std::vector<uint16_t> in16 = to_bf16_bits(x.in);
+        const std::vector<float> in16f = from_bf16_bits(in16);
+        for (int src = 0; src < 2; ++src) {
+          std::vector<double> y, sabs;
+          exact_forward(y, sabs, src ? in16f.data() : x.in.data(), x.batch, s.ih, s.iw, s.cin, 0,
+                        x.w.data(), s.cout, x.b.data(), m);
+          const double g = kBf16Term + 2 * gamma(s.cin + 4 * alpha(m) + 3);
+          std::vector<double> bound(sabs.size()), yr(y.size()), bound16(sabs.size());
+          for (size_t i = 0; i < y.size(); ++i) {
+            bound[i] = g * sabs[i];
+            yr[i] = y[i] > 0.0 ? y[i] : 0.0;
+            bound16[i] = bound[i] + (std::fabs(y[i]) + bound[i]) / 256;
+          }
+          std::vector<float> out(y.size(), -7.0f), out_lin(y.size(), -7.0f);
+          std::vector<uint16_t> o16(y.size() + 64, 0x7FC0);
+          if (src == 0) {
+            conv3x3_forward(out.data(), x.in.data(), x.w.data(), x.b.data(), x.d, x.batch, true, *k,
+                            Precision::bf16, algo_for(m));
+            conv3x3_forward(out_lin.data(), x.in.data(), x.w.data(), x.b.data(), x.d, x.batch,
+                            false, *k, Precision::bf16, algo_for(m));
+          } else {
+            conv3x3_forward_bf16_to_bf16(o16.data(), in16.data(), x.w.data(), x.b.data(), x.d,
+                                         x.batch, true, *k, algo_for(m));
+            conv3x3_forward_from_bf16(out_lin.data(), in16.data(), x.w.data(), x.b.data(), x.d,
+                                      x.batch, false, *k, algo_for(m));
+            o16.resize(y.size());
+            out = from_bf16_bits(o16);
+          }
+          const double r = worst_ratio(out, yr, src ? bound16 : bound);
+          const double rl = worst_ratio(out_lin, y, bound);
+          EXPECT_LE(r, 1.0) << "src " << src;
+          EXPECT_LE(rl, 1.0) << "src " << src;
+          worst = std::max({worst, r, rl});
+        }
+      }
+      std::printf("%s bf16 F(%dx%d) forward: worst |err| / bound = %.3g\n", k->name, m, m, worst);
+    }
+  }
+}
+
+TEST(WinogradBf16, InputGradientWithinBound) {
+  for (const Table* k : bf16_wino_tables()) {
+    for (int m : {2, 4}) {
+      double worst = 0.0;
+      for (const Shape& s : shapes()) {
+        SCOPED_TRACE(std::string(k->name) + " F" + std::to_string(m) + " " + name(s));
+        const Data x(s);
+        const std::vector<float> wt = flip_transpose(x.w, s.cin, s.cout);
+        std::vector<double> y, sabs;
+        exact_forward(y, sabs, x.dout.data(), x.batch, x.d.oh, x.d.ow, s.cout, 2, wt.data(), s.cin,
+                      nullptr, m);
+        const double g = kBf16Term + 2 * gamma(s.cout + 4 * alpha(m) + 2);
+        std::vector<double> bound(sabs.size());
+        for (size_t i = 0; i < y.size(); ++i) bound[i] = g * sabs[i];
+        ConvWorkspace ws(x.d, x.batch);
+        std::vector<float> din(x.in.size(), -7.0f);
+        conv3x3_backward_input(din.data(), x.dout.data(), x.w.data(), x.d, x.batch, ws, *k,
+                               Precision::bf16, algo_for(m));
+        const double r = worst_ratio(din, y, bound);
+        EXPECT_LE(r, 1.0);
+        worst = std::max(worst, r);
+      }
+      std::printf("%s bf16 F(%dx%d) input gradient: worst |err| / bound = %.3g\n", k->name, m, m,
+                  worst);
+    }
+  }
+}
+
+// The typical error, which the worst-case bound cannot pin down for F(4x4): relative RMS error
+// against fp64 on the DrQ-v2 shapes (ReLU-like non-negative inputs), next to the bf16 direct
+// kernels' on the same data. Limits: the measured worst ratios (AVX512-BF16, 2026-12-23: F(2x2)
+// 1.36 forward / 1.73 input gradient, F(4x4) 5.9 / 10.9; README, "bf16 Winograd") with margin.
+// F(4x4)'s transformed tile (B^T d B, entries up to 100 |d|) carries its bf16 rounding into
+// outputs that are sums of much smaller terms, hence its larger error.
+constexpr double kBf16Wino2Factor = 2.0;
+constexpr double kBf16Wino4Factor = 13.0;
+
+TEST(WinogradBf16, ErrorAgainstDirectBf16) {
+  const Table& k = table();
+  if (!bf16_supported(k) || !k.wino4_fwd_bf16) GTEST_SKIP() << "no bf16 kernels on this CPU";
+  for (const Shape& s : {Shape{41, 41, 32, 32, 2}, Shape{39, 39, 32, 32, 2},
+                         Shape{37, 37, 32, 32, 2}, Shape{11, 11, 32, 32, 8}}) {
+    SCOPED_TRACE(name(s));
+    Data x(s);
+    for (float& v : x.in) v = std::fabs(v);
+    const Conv3x3Dims& d = x.d;
+    std::vector<double> y, sy, de, sd;
+    exact_forward(y, sy, x.in.data(), x.batch, s.ih, s.iw, s.cin, 0, x.w.data(), s.cout, nullptr, 4);
+    const std::vector<float> wt = flip_transpose(x.w, s.cin, s.cout);
+    exact_forward(de, sd, x.dout.data(), x.batch, d.oh, d.ow, s.cout, 2, wt.data(), s.cin, nullptr, 4);
+    auto rms = [](const std::vector<float>& a, const std::vector<double>& e) {
+      double se = 0.0, sv = 0.0;
+      for (size_t i = 0; i < a.size(); ++i) {
+        se += (a[i] - e[i]) * (a[i] - e[i]);
+        sv += e[i] * e[i];
+      }
+      return std::sqrt(se / sv);
+    };
+    double err[3][2];
+    const ConvAlgo algos[3] = {ConvAlgo::direct, ConvAlgo::winograd2, ConvAlgo::winograd4};
+    for (int a = 0; a < 3; ++a) {
+      ConvWorkspace ws(d, x.batch);
+      std::vector<float> out(y.size()), din(x.in.size());
+      conv3x3_forward(out.data(), x.in.data(), x.w.data(), nullptr, d, x.batch, false, k,
+                      Precision::bf16, algos[a]);
+      conv3x3_backward_input(din.data(), x.dout.data(), x.w.data(), d, x.batch, ws, k,
+                             Precision::bf16, algos[a]);
+      err[a][0] = rms(out, y);
+      err[a][1] = rms(din, de);
+    }
+    std::printf("%s bf16 relative RMS error vs fp64 (fwd / din): direct %.2e %.2e, F2 %.2e %.2e "
+                "(x%.2f x%.2f), F4 %.2e %.2e (x%.2f x%.2f)\n",
+                name(s).c_str(), err[0][0], err[0][1], err[1][0], err[1][1],
+                err[1][0] / err[0][0], err[1][1] / err[0][1], err[2][0], err[2][1],
+                err[2][0] / err[0][0], err[2][1] / err[0][1]);
+    for (int op = 0; op < 2; ++op) {
+      EXPECT_LE(err[1][op], kBf16Wino2Factor * err[0][op]) << op;
+      EXPECT_LE(err[2][op], kBf16Wino4Factor * err[0][op]) << op;
+    }
+  }
+}
+
+// The SIMD kernels against the scalar twin: the same roundings, so they differ only where fp32
+// summation order flips a bf16 rounding of a transformed value (rare, one bf16 ulp): relative
+// RMS difference far below the bf16 error itself.
+TEST(WinogradBf16, SimdMatchesTwin) {
+  const Table& ref = table_for(Isa::reference);
+  for (const Table* k : bf16_wino_tables()) {
+    if (k->isa == Isa::reference) continue;
+    for (int m : {2, 4}) {
+      for (const Shape& s : shapes()) {
+        SCOPED_TRACE(std::string(k->name) + " F" + std::to_string(m) + " " + name(s));
+        const Data x(s);
+        std::vector<float> a(static_cast<size_t>(x.batch) * x.d.oh * x.d.ow * s.cout), b(a.size());
+        conv3x3_forward(a.data(), x.in.data(), x.w.data(), x.b.data(), x.d, x.batch, false, *k,
+                        Precision::bf16, algo_for(m));
+        conv3x3_forward(b.data(), x.in.data(), x.w.data(), x.b.data(), x.d, x.batch, false, ref,
+                        Precision::bf16, algo_for(m));
+        double se = 0.0, sv = 0.0;
+        for (size_t i = 0; i < a.size(); ++i) {
+          se += (double(a[i]) - b[i]) * (double(a[i]) - b[i]);
+          sv += double(b[i]) * b[i];
+        }
+        EXPECT_LE(std::sqrt(se / sv), 2e-4);
+      }
+    }
+  }
+}
+
+TEST(WinogradBf16, BitIdenticalAcrossThreads) {
+  const Shape s{39, 39, 32, 32, 20};
+  const Data x(s);
+  for (const Table* k : bf16_wino_tables()) {
+    if (k->isa == Isa::reference) continue;
+    for (int m : {2, 4}) {
+      std::vector<float> r[2][2];
+      for (int t = 0; t < 2; ++t) {
+        test::Threads limit(t + 1);
+        ConvWorkspace ws(x.d, x.batch);
+        r[t][0].resize(x.dout.size());
+        r[t][1].resize(x.in.size());
+        conv3x3_forward(r[t][0].data(), x.in.data(), x.w.data(), x.b.data(), x.d, x.batch, true,
+                        *k, Precision::bf16, algo_for(m));
+        conv3x3_backward_input(r[t][1].data(), x.dout.data(), x.w.data(), x.d, x.batch, ws, *k,
+                               Precision::bf16, algo_for(m));
+      }
+      for (int i = 0; i < 2; ++i) EXPECT_EQ(r[0][i], r[1][i]) << k->name << " F" << m << " " << i;
+    }
+  }
+}
+
+// Without bf16 Winograd kernels, asking for them is one clear error.
+TEST(WinogradBf16, TableWithoutKernelsIsAnError) {
+  Table t = table_for(Isa::reference);
+  t.wino4_fwd_bf16 = nullptr;
+  const Shape s{9, 9, 4, 4, 1};
+  const Data x(s);
+  std::vector<float> out(x.dout.size());
+  EXPECT_THROW(conv3x3_forward(out.data(), x.in.data(), x.w.data(), nullptr, x.d, 1, false, t,
+                               Precision::bf16, ConvAlgo::winograd4),
+               Error);
+}
+
 }  // namespace
 }  // namespace hands::kernels
 
@@ -578,8 +810,12 @@ TEST(Winograd, FlopCounts) {
   const double direct = 2.0 * 9 * 32 * 32 * 35 * 35 * 3;
   for (kn::ConvOp op : {kn::ConvOp::forward, kn::ConvOp::backward_weight, kn::ConvOp::backward_input}) {
     EXPECT_EQ(kn::conv3x3_flops(d, 3, op, kn::ConvAlgo::direct, kn::Precision::fp32), direct);
-    // bf16 and stride 2 run direct whatever the algorithm.
-    EXPECT_EQ(kn::conv3x3_flops(d, 3, op, kn::ConvAlgo::winograd4, kn::Precision::bf16), direct);
+    // bf16 Winograd counts as fp32 Winograd (same transforms and GEMM sizes), except the bf16
+    // weight gradient, which runs direct whatever the algorithm.
+    EXPECT_EQ(kn::conv3x3_flops(d, 3, op, kn::ConvAlgo::winograd4, kn::Precision::bf16),
+              op == kn::ConvOp::backward_weight
+                  ? direct
+                  : kn::conv3x3_flops(d, 3, op, kn::ConvAlgo::winograd4, kn::Precision::fp32));
   }
   const double per_tile4 = 2.0 * 36 * 32 * 32 + (2.0 * 2 * 6 * 22) * 32 + (2.0 * 10 * 18) * 32;
   EXPECT_EQ(kn::conv3x3_flops(d, 3, kn::ConvOp::forward, kn::ConvAlgo::winograd4, kn::Precision::fp32),
