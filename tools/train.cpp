@@ -788,6 +788,10 @@ int Trainer::run() {
               args_.get_string("agent").c_str(),
               static_cast<long long>(args_.get_int("seed")), n_,
               static_cast<long long>(total_frames_), dir_.c_str());
+  // What computes the update (the environment picks these, so config.txt cannot show them).
+  const kernels::Precision prec = kernels::parse_precision(args_.get_string("precision").c_str());
+  std::printf("kernels %s, %s, stride-1 convolutions %s\n", kernels::table().name,
+              kernels::precision_name(prec), kernels::conv_algo_name(kernels::conv_algo(prec)));
   std::fflush(stdout);
   Progress progress(1.0, stderr, 60.0);
   Stopwatch clock;

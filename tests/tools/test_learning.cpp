@@ -60,9 +60,10 @@ double train_best_success(const std::string& name, const fs::path& dir, const st
 
 // Best train-layout success over the run's evaluations; prints the evaluations.
 double best_train_success(const std::string& agent, std::vector<std::string> extra = {},
-                          const std::string& seed = "1") {
+                          const std::string& seed = "1", const std::string& suffix = "") {
   std::string name = agent + (seed == "1" ? "" : "_seed" + seed);
   for (const auto& w : extra) name += "_" + w;
+  name += suffix;
   const fs::path dir = fs::temp_directory_path() / ("hands_learning_" + name);
   fs::remove_all(dir);
   auto words = reduced_reach_hard(agent, dir.string());
@@ -91,6 +92,20 @@ TEST(Learning, ThirdPersonAgentReachesBothGoalsInBf16) {
   // frames, seed 3 55 % (README, "Learning test"). bf16 learning is less reliable here than fp32
   // on one seed: the default precision stays fp32.
   EXPECT_GE(best_train_success("3+p", {"precision=bf16"}, "2"), 0.8);
+}
+
+// The bf16 case once more with Winograd F(4x4) for the forward and input gradient of convs 2-4
+// (HANDS_CONV_BF16=winograd4; not the bf16 default: 1.1x per update for ~6-11x the bf16 error,
+// README "bf16 Winograd").
+TEST(Learning, ThirdPersonAgentReachesBothGoalsInBf16Winograd) {
+  if (!kernels::bf16_supported(kernels::table()) || !kernels::table().wino4_fwd_bf16) {
+    GTEST_SKIP() << "no bf16 Winograd kernels on this CPU";
+  }
+  const kernels::ConvAlgo before = kernels::conv_algo(kernels::Precision::bf16);
+  kernels::set_conv_algo(kernels::ConvAlgo::winograd4, kernels::Precision::bf16);
+  const double best = best_train_success("3+p", {"precision=bf16"}, "2", "_winograd4");
+  kernels::set_conv_algo(before, kernels::Precision::bf16);
+  EXPECT_GE(best, 0.8);
 }
 
 TEST(Learning, BlindAgentCannotTellTheSideInBf16) {
