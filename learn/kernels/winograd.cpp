@@ -177,6 +177,42 @@ void ref_input_tile(float* v, size_t vs, const Mat<F>& mt, const In* img, int h,
   }
 }
 
+// out pixels of tile (ty, tx) inside (oh, ow) = [relu]((A^T M A) + bias), M = mm (A2, Cout);
+// a bf16 out (uint16_t) is rounded once, at the store.
+template <class F, class Out>
+void ref_output_tile(Out* out, const float* mm, const Mat<F>& mt, const Conv3x3Dims& d, int ty,
+                     int tx, const float* bias, bool relu) {
+  constexpr int m = F::m, a = F::a;
+  for (int co = 0; co < d.cout; ++co) {
+    float tmp[m][a];
+    for (int i = 0; i < m; ++i) {
+      for (int q = 0; q < a; ++q) {
+        float s = 0.0f;
+        for (int p = 0; p < a; ++p) s += mt.at[i][p] * mm[static_cast<size_t>(p * a + q) * d.cout + co];
+        tmp[i][q] = s;
+      }
+    }
+    for (int i = 0; i < m; ++i) {
+      const int oy = ty * m + i;
+      if (oy >= d.oh) break;
+      for (int j = 0; j < m; ++j) {
+        const int ox = tx * m + j;
+        if (ox >= d.ow) break;
+        float s = 0.0f;
+        for (int q = 0; q < a; ++q) s += tmp[i][q] * mt.at[j][q];
+        s += bias ? bias[co] : 0.0f;
+        if (relu && !(s > 0.0f)) s = 0.0f;
+        const size_t at = (static_cast<size_t>(oy) * d.ow + ox) * d.cout + co;
+        if constexpr (std::is_same_v<Out, float>) {
+          out[at] = s;
+        } else {
+          out[at] = bf16s::bits(s);
+        }
+      }
+    }
+  }
+}
+
 template <class F>
 void wino_fwd_ref(float* out, const float* in, const float* u, const float* bias,
                   const Conv3x3Dims& d, int pad, int ty0, int ty1, bool relu, float*) {
@@ -200,29 +236,7 @@ void wino_fwd_ref(float* out, const float* in, const float* u, const float* bias
           mm[static_cast<size_t>(xi) * d.cout + co] = s;
         }
       }
-      for (int co = 0; co < d.cout; ++co) {
-        float tmp[m][a];
-        for (int i = 0; i < m; ++i) {
-          for (int q = 0; q < a; ++q) {
-            float s = 0.0f;
-            for (int p = 0; p < a; ++p) s += mt.at[i][p] * mm[static_cast<size_t>(p * a + q) * d.cout + co];
-            tmp[i][q] = s;
-          }
-        }
-        for (int i = 0; i < m; ++i) {
-          const int oy = ty * m + i;
-          if (oy >= d.oh) break;
-          for (int j = 0; j < m; ++j) {
-            const int ox = tx * m + j;
-            if (ox >= d.ow) break;
-            float s = 0.0f;
-            for (int q = 0; q < a; ++q) s += tmp[i][q] * mt.at[j][q];
-            s += bias ? bias[co] : 0.0f;
-            if (relu && !(s > 0.0f)) s = 0.0f;
-            out[(static_cast<size_t>(oy) * d.ow + ox) * d.cout + co] = s;
-          }
-        }
-      }
+      ref_output_tile<F>(out, mm.data(), mt, d, ty, tx, bias, relu);
     }
   }
 }
@@ -315,34 +329,7 @@ void wino_fwd_bf16_ref_impl(Out* out, const In* in, const uint32_t* up, const fl
           mm[static_cast<size_t>(xi) * d.cout + co] = acc;
         }
       }
-      for (int co = 0; co < d.cout; ++co) {
-        float tmp[m][a];
-        for (int i = 0; i < m; ++i) {
-          for (int q = 0; q < a; ++q) {
-            float s = 0.0f;
-            for (int p = 0; p < a; ++p) s += mt.at[i][p] * mm[static_cast<size_t>(p * a + q) * d.cout + co];
-            tmp[i][q] = s;
-          }
-        }
-        for (int i = 0; i < m; ++i) {
-          const int oy = ty * m + i;
-          if (oy >= d.oh) break;
-          for (int j = 0; j < m; ++j) {
-            const int ox = tx * m + j;
-            if (ox >= d.ow) break;
-            float s = 0.0f;
-            for (int q = 0; q < a; ++q) s += tmp[i][q] * mt.at[j][q];
-            s += bias ? bias[co] : 0.0f;
-            if (relu && !(s > 0.0f)) s = 0.0f;
-            const size_t at = (static_cast<size_t>(oy) * d.ow + ox) * d.cout + co;
-            if constexpr (std::is_same_v<Out, float>) {
-              out[at] = s;
-            } else {
-              out[at] = bf16s::bits(s);
-            }
-          }
-        }
-      }
+      ref_output_tile<F>(out, mm.data(), mt, d, ty, tx, bias, relu);
     }
   }
 }

@@ -36,45 +36,10 @@ inline __m256i cvt16(V v) { return (__m256i)_mm512_cvtneps_pbh(v); }
 template <class F, class In>
 inline void input_tile_bf16(uint16_t* v, size_t xs, const In* img, int h, int w, int nc, int y0,
                             int x0, M16 ml, M16 ms) {
-  constexpr int a = F::a;
-  V x[a][a];
-  if (y0 >= 0 && x0 >= 0 && y0 + a <= h && x0 + a <= w) {
-    // Interior tile (most of them): straight loads at fixed offsets from one base.
-    const In* base = img + (static_cast<size_t>(y0) * w + x0) * nc;
-    const size_t rs = static_cast<size_t>(w) * nc;
-#pragma GCC unroll 8
-    for (int p = 0; p < a; ++p) {
-#pragma GCC unroll 8
-      for (int q = 0; q < a; ++q) x[p][q] = ld_px(base + p * rs + q * nc, ml);
-    }
-  } else {
-#pragma GCC unroll 8
-    for (int p = 0; p < a; ++p) {
-      const int y = y0 + p;
-#pragma GCC unroll 8
-      for (int q = 0; q < a; ++q) {
-        const int xx = x0 + q;
-        x[p][q] = y >= 0 && y < h && xx >= 0 && xx < w
-                      ? ld_px(img + (static_cast<size_t>(y) * w + xx) * nc, ml)
-                      : T::zero();
-      }
-    }
-  }
-#pragma GCC unroll 8
-  for (int q = 0; q < a; ++q) {
-    V col[a];
-#pragma GCC unroll 8
-    for (int p = 0; p < a; ++p) col[p] = x[p][q];
-    F::bt(col);
-#pragma GCC unroll 8
-    for (int p = 0; p < a; ++p) x[p][q] = col[p];
-  }
-#pragma GCC unroll 8
-  for (int p = 0; p < a; ++p) {
-    F::bt(x[p]);
-#pragma GCC unroll 8
-    for (int q = 0; q < a; ++q) _mm256_mask_storeu_epi16(v + (p * a + q) * xs, ms, cvt16(x[p][q]));
-  }
+  const In* base = img + (static_cast<ptrdiff_t>(y0) * w + x0) * nc;
+  wino_input_transform<T, F>(
+      h, w, y0, x0, [&](ptrdiff_t off) { return ld_px(base + off * nc, ml); },
+      [&](int xi, V x) { _mm256_mask_storeu_epi16(v + xi * xs, ms, cvt16(x)); });
 }
 
 inline void st_px(float* p, V v, M16 m) { _mm512_mask_storeu_ps(p, m, v); }
@@ -85,31 +50,11 @@ inline void st_px(uint16_t* p, V v, M16 m) { _mm256_mask_storeu_epi16(p, m, cvt1
 template <class F, class Out>
 inline void output_tile_bf16(Out* out, int oh, int ow, int nc, int oy0, int ox0, const float* mb,
                              size_t xs, const float* bias, bool relu, M16 mk) {
-  constexpr int a = F::a, m = F::m;
-  V t[m][a];
-#pragma GCC unroll 8
-  for (int q = 0; q < a; ++q) {
-    V col[a], o[m];
-#pragma GCC unroll 8
-    for (int p = 0; p < a; ++p) col[p] = _mm512_loadu_ps(mb + (p * a + q) * xs);
-    F::at(col, o);
-#pragma GCC unroll 8
-    for (int i = 0; i < m; ++i) t[i][q] = o[i];
-  }
   const V b = bias ? _mm512_maskz_loadu_ps(mk, bias) : T::zero();
-#pragma GCC unroll 8
-  for (int i = 0; i < m; ++i) {
-    if (oy0 + i >= oh) break;
-    V o[m];
-    F::at(t[i], o);
-#pragma GCC unroll 8
-    for (int j = 0; j < m; ++j) {
-      if (ox0 + j >= ow) break;
-      V r = T::add(o[j], b);
-      if (relu) r = T::max(r, T::zero());
-      st_px(out + (static_cast<size_t>(oy0 + i) * ow + ox0 + j) * nc, r, mk);
-    }
-  }
+  Out* base = out + (static_cast<size_t>(oy0) * ow + ox0) * nc;
+  wino_output_transform<T, F>(
+      oh, ow, oy0, ox0, b, relu, [&](int xi) { return _mm512_loadu_ps(mb + xi * xs); },
+      [&](int i, int j, V r) { st_px(base + (static_cast<size_t>(i) * ow + j) * nc, r, mk); });
 }
 
 // mo (P, cop)[:, oc0 .. oc0 + 32) = sum over cp pairs of vi (P, 2 cp) bf16 . up (cp, cop) pairs.

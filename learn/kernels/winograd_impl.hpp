@@ -10,6 +10,7 @@
 // Include after simd_impl.hpp (and the traits); everything is in an anonymous namespace.
 #pragma once
 #include <cstddef>
+#include <cstdint>
 
 #include "learn/kernels/isa_table.hpp"
 
@@ -80,22 +81,20 @@ struct WinoF4 {
   }
 };
 
-// One input tile, channels [c0, c0 + L): v[xi * xs] = (B^T d B)[xi] for the alpha x alpha pixels
-// of img (h, w, c) from (y0, x0) (zero outside the image).
-template <class T, class F, bool Full>
-inline void wino_input_tile(float* v, size_t xs, const float* img, int h, int w, int c, int y0,
-                            int x0, typename T::M mk) {
+// The input transform of one alpha x alpha tile from (y0, x0) of an (h, w) image on L channels:
+// ld(offset) loads the pixel at `offset` pixels from the tile's first (interior tiles: fixed
+// offsets from one base; edge tiles: zero outside the image), st(xi, v) stores (B^T d B)[xi].
+// The fp32 and the bf16 kernels share it with their own loads and stores.
+template <class T, class F, class Ld, class St>
+inline void wino_input_transform(int h, int w, int y0, int x0, Ld ld, St st) {
   using V = typename T::V;
   constexpr int a = F::a;
   V x[a][a];
   if (y0 >= 0 && x0 >= 0 && y0 + a <= h && x0 + a <= w) {
-    // Interior tile (most of them): straight loads at fixed offsets from one base.
-    const float* base = img + (static_cast<size_t>(y0) * w + x0) * c;
-    const size_t rs = static_cast<size_t>(w) * c;
 #pragma GCC unroll 8
     for (int p = 0; p < a; ++p) {
 #pragma GCC unroll 8
-      for (int q = 0; q < a; ++q) x[p][q] = T::template ld<Full>(base + p * rs + q * c, mk);
+      for (int q = 0; q < a; ++q) x[p][q] = ld(static_cast<ptrdiff_t>(p) * w + q);
     }
   } else {
 #pragma GCC unroll 8
@@ -104,9 +103,8 @@ inline void wino_input_tile(float* v, size_t xs, const float* img, int h, int w,
 #pragma GCC unroll 8
       for (int q = 0; q < a; ++q) {
         const int xx = x0 + q;
-        x[p][q] = y >= 0 && y < h && xx >= 0 && xx < w
-                      ? T::template ld<Full>(img + (static_cast<size_t>(y) * w + xx) * c, mk)
-                      : T::zero();
+        x[p][q] = y >= 0 && y < h && xx >= 0 && xx < w ? ld(static_cast<ptrdiff_t>(p) * w + q)
+                                                       : T::zero();
       }
     }
   }
@@ -123,15 +121,15 @@ inline void wino_input_tile(float* v, size_t xs, const float* img, int h, int w,
   for (int p = 0; p < a; ++p) {
     F::bt(x[p]);
 #pragma GCC unroll 8
-    for (int q = 0; q < a; ++q) T::template st<Full>(v + (p * a + q) * xs, x[p][q], mk);
+    for (int q = 0; q < a; ++q) st(p * a + q, x[p][q]);
   }
 }
 
-// One output tile, channels [c0, c0 + L): out pixels (oy0 + i, ox0 + j) inside (oh, ow) of
-// out (oh, ow, c) = [relu]((A^T M A)[i][j] + bias), M[xi] at mb[xi * xs].
-template <class T, class F, bool Full>
-inline void wino_output_tile(float* out, int oh, int ow, int c, int oy0, int ox0, const float* mb,
-                             size_t xs, const float* bias, bool relu, typename T::M mk) {
+// The output transform of one tile on L channels: ld(xi) loads M[xi]; the outputs (i, j) inside
+// (oh, ow) from (oy0, ox0) are st(i, j, [relu]((A^T M A)[i][j] + b)).
+template <class T, class F, class Ld, class St>
+inline void wino_output_transform(int oh, int ow, int oy0, int ox0, typename T::V b, bool relu,
+                                  Ld ld, St st) {
   using V = typename T::V;
   constexpr int a = F::a, m = F::m;
   V t[m][a];
@@ -139,12 +137,11 @@ inline void wino_output_tile(float* out, int oh, int ow, int c, int oy0, int ox0
   for (int q = 0; q < a; ++q) {
     V col[a], o[m];
 #pragma GCC unroll 8
-    for (int p = 0; p < a; ++p) col[p] = T::template ld<Full>(mb + (p * a + q) * xs, mk);
+    for (int p = 0; p < a; ++p) col[p] = ld(p * a + q);
     F::at(col, o);
 #pragma GCC unroll 8
     for (int i = 0; i < m; ++i) t[i][q] = o[i];
   }
-  const V b = bias ? T::template ld<Full>(bias, mk) : T::zero();
 #pragma GCC unroll 8
   for (int i = 0; i < m; ++i) {
     if (oy0 + i >= oh) break;
@@ -155,9 +152,35 @@ inline void wino_output_tile(float* out, int oh, int ow, int c, int oy0, int ox0
       if (ox0 + j >= ow) break;
       V r = T::add(o[j], b);
       if (relu) r = T::max(r, T::zero());
-      T::template st<Full>(out + (static_cast<size_t>(oy0 + i) * ow + ox0 + j) * c, r, mk);
+      st(i, j, r);
     }
   }
+}
+
+// One input tile, channels [c0, c0 + L): v[xi * xs] = (B^T d B)[xi] for the alpha x alpha pixels
+// of img (h, w, c) from (y0, x0) (zero outside the image).
+template <class T, class F, bool Full>
+inline void wino_input_tile(float* v, size_t xs, const float* img, int h, int w, int c, int y0,
+                            int x0, typename T::M mk) {
+  const float* base = img + (static_cast<ptrdiff_t>(y0) * w + x0) * c;
+  wino_input_transform<T, F>(
+      h, w, y0, x0, [&](ptrdiff_t off) { return T::template ld<Full>(base + off * c, mk); },
+      [&](int xi, typename T::V x) { T::template st<Full>(v + xi * xs, x, mk); });
+}
+
+// One output tile, channels [c0, c0 + L): out pixels (oy0 + i, ox0 + j) inside (oh, ow) of
+// out (oh, ow, c) = [relu]((A^T M A)[i][j] + bias), M[xi] at mb[xi * xs].
+template <class T, class F, bool Full>
+inline void wino_output_tile(float* out, int oh, int ow, int c, int oy0, int ox0, const float* mb,
+                             size_t xs, const float* bias, bool relu, typename T::M mk) {
+  const typename T::V b = bias ? T::template ld<Full>(bias, mk) : T::zero();
+  float* base = out + (static_cast<size_t>(oy0) * ow + ox0) * c;
+  wino_output_transform<T, F>(
+      oh, ow, oy0, ox0, b, relu,
+      [&](int xi) { return T::template ld<Full>(mb + xi * xs, mk); },
+      [&](int i, int j, typename T::V r) {
+        T::template st<Full>(base + (static_cast<size_t>(i) * ow + j) * c, r, mk);
+      });
 }
 
 // One output-gradient tile, channels [c0, c0 + L): wb[xi * xs] = (A dY A^T)[xi] for the m x m
