@@ -37,8 +37,9 @@ template <class F, class In>
 inline void input_tile_bf16(uint16_t* v, size_t xs, const In* img, int h, int w, int nc, int y0,
                             int x0, M16 ml, M16 ms) {
   const In* base = img + (static_cast<ptrdiff_t>(y0) * w + x0) * nc;
+  const ptrdiff_t rs = static_cast<ptrdiff_t>(w) * nc;
   wino_input_transform<T, F>(
-      h, w, y0, x0, [&](ptrdiff_t off) { return ld_px(base + off * nc, ml); },
+      h, w, y0, x0, [&](int p, int q) { return ld_px(base + p * rs + q * nc, ml); },
       [&](int xi, V x) { _mm256_mask_storeu_epi16(v + xi * xs, ms, cvt16(x)); });
 }
 

@@ -82,8 +82,8 @@ struct WinoF4 {
 };
 
 // The input transform of one alpha x alpha tile from (y0, x0) of an (h, w) image on L channels:
-// ld(offset) loads the pixel at `offset` pixels from the tile's first (interior tiles: fixed
-// offsets from one base; edge tiles: zero outside the image), st(xi, v) stores (B^T d B)[xi].
+// ld(p, q) loads the tile's pixel (y0 + p, x0 + q) (called only inside the image; outside reads
+// as zero), st(xi, v) stores (B^T d B)[xi].
 // The fp32 and the bf16 kernels share it with their own loads and stores.
 template <class T, class F, class Ld, class St>
 inline void wino_input_transform(int h, int w, int y0, int x0, Ld ld, St st) {
@@ -94,7 +94,7 @@ inline void wino_input_transform(int h, int w, int y0, int x0, Ld ld, St st) {
 #pragma GCC unroll 8
     for (int p = 0; p < a; ++p) {
 #pragma GCC unroll 8
-      for (int q = 0; q < a; ++q) x[p][q] = ld(static_cast<ptrdiff_t>(p) * w + q);
+      for (int q = 0; q < a; ++q) x[p][q] = ld(p, q);
     }
   } else {
 #pragma GCC unroll 8
@@ -103,8 +103,7 @@ inline void wino_input_transform(int h, int w, int y0, int x0, Ld ld, St st) {
 #pragma GCC unroll 8
       for (int q = 0; q < a; ++q) {
         const int xx = x0 + q;
-        x[p][q] = y >= 0 && y < h && xx >= 0 && xx < w ? ld(static_cast<ptrdiff_t>(p) * w + q)
-                                                       : T::zero();
+        x[p][q] = y >= 0 && y < h && xx >= 0 && xx < w ? ld(p, q) : T::zero();
       }
     }
   }
@@ -163,8 +162,9 @@ template <class T, class F, bool Full>
 inline void wino_input_tile(float* v, size_t xs, const float* img, int h, int w, int c, int y0,
                             int x0, typename T::M mk) {
   const float* base = img + (static_cast<ptrdiff_t>(y0) * w + x0) * c;
+  const ptrdiff_t rs = static_cast<ptrdiff_t>(w) * c;
   wino_input_transform<T, F>(
-      h, w, y0, x0, [&](ptrdiff_t off) { return T::template ld<Full>(base + off * c, mk); },
+      h, w, y0, x0, [&](int p, int q) { return T::template ld<Full>(base + p * rs + q * c, mk); },
       [&](int xi, typename T::V x) { T::template st<Full>(v + xi * xs, x, mk); });
 }
 
