@@ -95,8 +95,9 @@ TEST(Learning, ThirdPersonAgentReachesBothGoalsInBf16) {
 }
 
 // The bf16 case once more with Winograd F(4x4) for the forward and input gradient of convs 2-4
-// (HANDS_CONV_BF16=winograd4; not the bf16 default: 1.1x per update for ~6-11x the bf16 error,
-// README "bf16 Winograd").
+// (HANDS_CONV_BF16=winograd4; not the bf16 default: ~1.05x per update for ~6-11x the bf16 error,
+// and it fails the bf16 golden update's tolerances; README "bf16 Winograd"). Learning at this
+// scale is unaffected.
 TEST(Learning, ThirdPersonAgentReachesBothGoalsInBf16Winograd) {
   if (!kernels::bf16_supported(kernels::table()) || !kernels::table().wino4_fwd_bf16) {
     GTEST_SKIP() << "no bf16 Winograd kernels on this CPU";
