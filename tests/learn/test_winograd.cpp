@@ -286,31 +286,39 @@ TEST(Winograd, ForwardWithinBound) {
   }
 }
 
+// Every shape's Winograd F(m) input gradient on table k in precision p against the exact one,
+// within (term + gamma_n) S with n = Cout + 4 alpha + 2 (term: 0 in fp32, the bf16 rounding of
+// the transformed operands in bf16, whose gamma is doubled for the cross terms); prints and
+// returns the worst |err| / bound.
+double input_gradient_worst(const Table& k, int m, Precision p, double term) {
+  double worst = 0.0;
+  for (const Shape& s : shapes()) {
+    SCOPED_TRACE(std::string(k.name) + " F" + std::to_string(m) + " " + name(s));
+    const Data x(s);
+    const std::vector<float> wt = flip_transpose(x.w, s.cin, s.cout);
+    std::vector<double> y, sabs;
+    exact_forward(y, sabs, x.dout.data(), x.batch, x.d.oh, x.d.ow, s.cout, 2, wt.data(), s.cin,
+                  nullptr, m);
+    const int n = s.cout + 4 * alpha(m) + 2;
+    const double g = term + (p == Precision::bf16 ? 2 : 1) * gamma(n);
+    std::vector<double> bound(sabs.size());
+    for (size_t i = 0; i < y.size(); ++i) bound[i] = g * sabs[i];
+    ConvWorkspace ws(x.d, x.batch);
+    std::vector<float> din(x.in.size(), -7.0f);
+    conv3x3_backward_input(din.data(), x.dout.data(), x.w.data(), x.d, x.batch, ws, k, p,
+                           algo_for(m));
+    const double r = worst_ratio(din, y, bound);
+    EXPECT_LE(r, 1.0);
+    worst = std::max(worst, r);
+  }
+  std::printf("%s %s F(%dx%d) input gradient: worst |err| / bound = %.3g\n", k.name,
+              precision_name(p), m, m, worst);
+  return worst;
+}
+
 TEST(Winograd, InputGradientWithinBound) {
   for (const Table* k : tables()) {
-    for (int m : {2, 4}) {
-      double worst = 0.0;
-      for (const Shape& s : shapes()) {
-        SCOPED_TRACE(std::string(k->name) + " F" + std::to_string(m) + " " + name(s));
-        const Data x(s);
-        const std::vector<float> wt = flip_transpose(x.w, s.cin, s.cout);
-        std::vector<double> y, sabs;
-        exact_forward(y, sabs, x.dout.data(), x.batch, x.d.oh, x.d.ow, s.cout, 2, wt.data(), s.cin,
-                      nullptr, m);
-        const double g = gamma(s.cout + 4 * alpha(m) + 2);
-        std::vector<double> bound(sabs.size());
-        for (size_t i = 0; i < y.size(); ++i) bound[i] = g * sabs[i];
-        ConvWorkspace ws(x.d, x.batch);
-        std::vector<float> din(x.in.size(), -7.0f);
-        conv3x3_backward_input(din.data(), x.dout.data(), x.w.data(), x.d, x.batch, ws, *k,
-                               Precision::fp32, algo_for(m));
-        const double r = worst_ratio(din, y, bound);
-        EXPECT_LE(r, 1.0);
-        worst = std::max(worst, r);
-      }
-      std::printf("%s F(%dx%d) input gradient: worst |err| / bound = %.3g\n", k->name, m, m,
-                  worst);
-    }
+    for (int m : {2, 4}) input_gradient_worst(*k, m, Precision::fp32, 0.0);
   }
 }
 
@@ -656,29 +664,7 @@ TEST(WinogradBf16, ForwardWithinBound) {
 
 TEST(WinogradBf16, InputGradientWithinBound) {
   for (const Table* k : bf16_wino_tables()) {
-    for (int m : {2, 4}) {
-      double worst = 0.0;
-      for (const Shape& s : shapes()) {
-        SCOPED_TRACE(std::string(k->name) + " F" + std::to_string(m) + " " + name(s));
-        const Data x(s);
-        const std::vector<float> wt = flip_transpose(x.w, s.cin, s.cout);
-        std::vector<double> y, sabs;
-        exact_forward(y, sabs, x.dout.data(), x.batch, x.d.oh, x.d.ow, s.cout, 2, wt.data(), s.cin,
-                      nullptr, m);
-        const double g = kBf16Term + 2 * gamma(s.cout + 4 * alpha(m) + 2);
-        std::vector<double> bound(sabs.size());
-        for (size_t i = 0; i < y.size(); ++i) bound[i] = g * sabs[i];
-        ConvWorkspace ws(x.d, x.batch);
-        std::vector<float> din(x.in.size(), -7.0f);
-        conv3x3_backward_input(din.data(), x.dout.data(), x.w.data(), x.d, x.batch, ws, *k,
-                               Precision::bf16, algo_for(m));
-        const double r = worst_ratio(din, y, bound);
-        EXPECT_LE(r, 1.0);
-        worst = std::max(worst, r);
-      }
-      std::printf("%s bf16 F(%dx%d) input gradient: worst |err| / bound = %.3g\n", k->name, m, m,
-                  worst);
-    }
+    for (int m : {2, 4}) input_gradient_worst(*k, m, Precision::bf16, kBf16Term);
   }
 }
 
