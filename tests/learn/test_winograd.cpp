@@ -240,6 +240,16 @@ double worst_ratio(const std::vector<float>& got, const std::vector<double>& wan
 
 int alpha(int m) { return m + 2; }
 
+// Relative RMS error of a against the exact e.
+double rel_rms(const std::vector<float>& a, const std::vector<double>& e) {
+  double se = 0.0, sv = 0.0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    se += (a[i] - e[i]) * (a[i] - e[i]);
+    sv += e[i] * e[i];
+  }
+  return std::sqrt(se / sv);
+}
+
 TEST(Winograd, TransformConstants) {
   // kappa from the matrices; the README and the header comment quote these.
   EXPECT_NEAR(kmat_for(2).kappa(), 4.0, 1e-9);
@@ -470,14 +480,6 @@ TEST(Winograd, ErrorAgainstDirect) {
         }
       }
     }
-    auto rms = [](const std::vector<float>& a, const std::vector<double>& e) {
-      double se = 0.0, sv = 0.0;
-      for (size_t i = 0; i < a.size(); ++i) {
-        se += (a[i] - e[i]) * (a[i] - e[i]);
-        sv += e[i] * e[i];
-      }
-      return std::sqrt(se / sv);
-    };
     double err[3][3];
     const ConvAlgo algos[3] = {ConvAlgo::direct, ConvAlgo::winograd2, ConvAlgo::winograd4};
     for (int a = 0; a < 3; ++a) {
@@ -489,9 +491,9 @@ TEST(Winograd, ErrorAgainstDirect) {
                              Precision::fp32, algos[a]);
       conv3x3_backward_weight(dw.data(), nullptr, x.in.data(), x.dout.data(), d, x.batch, ws, k,
                               Precision::fp32, algos[a]);
-      err[a][0] = rms(out, y);
-      err[a][1] = rms(din, de);
-      err[a][2] = rms(dw, dwe);
+      err[a][0] = rel_rms(out, y);
+      err[a][1] = rel_rms(din, de);
+      err[a][2] = rel_rms(dw, dwe);
     }
     std::printf("%s relative RMS error vs fp64 (fwd / din / dw): direct %.2e %.2e %.2e, F2 %.2e "
                 "%.2e %.2e, F4 %.2e %.2e %.2e\n",
@@ -690,14 +692,6 @@ TEST(WinogradBf16, ErrorAgainstDirectBf16) {
     exact_forward(y, sy, x.in.data(), x.batch, s.ih, s.iw, s.cin, 0, x.w.data(), s.cout, nullptr, 4);
     const std::vector<float> wt = flip_transpose(x.w, s.cin, s.cout);
     exact_forward(de, sd, x.dout.data(), x.batch, d.oh, d.ow, s.cout, 2, wt.data(), s.cin, nullptr, 4);
-    auto rms = [](const std::vector<float>& a, const std::vector<double>& e) {
-      double se = 0.0, sv = 0.0;
-      for (size_t i = 0; i < a.size(); ++i) {
-        se += (a[i] - e[i]) * (a[i] - e[i]);
-        sv += e[i] * e[i];
-      }
-      return std::sqrt(se / sv);
-    };
     double err[3][2];
     const ConvAlgo algos[3] = {ConvAlgo::direct, ConvAlgo::winograd2, ConvAlgo::winograd4};
     for (int a = 0; a < 3; ++a) {
@@ -707,8 +701,8 @@ TEST(WinogradBf16, ErrorAgainstDirectBf16) {
                       Precision::bf16, algos[a]);
       conv3x3_backward_input(din.data(), x.dout.data(), x.w.data(), d, x.batch, ws, k,
                              Precision::bf16, algos[a]);
-      err[a][0] = rms(out, y);
-      err[a][1] = rms(din, de);
+      err[a][0] = rel_rms(out, y);
+      err[a][1] = rel_rms(din, de);
     }
     std::printf("%s bf16 relative RMS error vs fp64 (fwd / din): direct %.2e %.2e, F2 %.2e %.2e "
                 "(x%.2f x%.2f), F4 %.2e %.2e (x%.2f x%.2f)\n",
