@@ -150,12 +150,12 @@ void conv3x3_forward(float* out, const float* in, const float* w, const float* b
                      const Conv3x3Dims& d, int batch, bool relu, const Table& k, Precision p,
                      ConvAlgo a) {
   check_batch(batch, "conv3x3_forward", d);
-  if (uses_winograd(a, d, p) && p == Precision::bf16) {
-    detail::winograd_forward_bf16(out, nullptr, in, nullptr, w, bias, d, batch, relu, k, a);
-    return;
-  }
   if (uses_winograd(a, d, p)) {
-    detail::winograd_forward(out, in, w, bias, d, batch, relu, k, a);
+    if (p == Precision::bf16) {
+      detail::winograd_forward_bf16(out, nullptr, in, nullptr, w, bias, d, batch, relu, k, a);
+    } else {
+      detail::winograd_forward(out, in, w, bias, d, batch, relu, k, a);
+    }
     return;
   }
   if (p == Precision::bf16) {

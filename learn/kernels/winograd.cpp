@@ -177,6 +177,25 @@ void ref_input_tile(float* v, size_t vs, const Mat<F>& mt, const In* img, int h,
   }
 }
 
+// body(v, ty, tx) for each tile of rows [ty0, ty1) of in (IH, IW, Cin) padded by `pad`, v (A2,
+// Cin) its transformed input (fp32).
+template <class F, class In, class Body>
+void ref_over_tiles(const In* in, const Mat<F>& mt, const Conv3x3Dims& d, int pad, int ty0,
+                    int ty1, Body body) {
+  constexpr int m = F::m, a = F::a;
+  const int ntx = (d.ow + m - 1) / m;
+  std::vector<float> v(static_cast<size_t>(a) * a * d.cin);
+  for (int ty = ty0; ty < ty1; ++ty) {
+    for (int tx = 0; tx < ntx; ++tx) {
+      for (int ci = 0; ci < d.cin; ++ci) {
+        ref_input_tile<F>(v.data() + ci, static_cast<size_t>(d.cin), mt, in, d.ih, d.iw, d.cin, ci,
+                          ty * m - pad, tx * m - pad);
+      }
+      body(v, ty, tx);
+    }
+  }
+}
+
 // out pixels of tile (ty, tx) inside (oh, ow) = [relu]((A^T M A) + bias), M = mm (A2, Cout);
 // a bf16 out (uint16_t) is rounded once, at the store.
 template <class F, class Out>
@@ -216,29 +235,22 @@ void ref_output_tile(Out* out, const float* mm, const Mat<F>& mt, const Conv3x3D
 template <class F>
 void wino_fwd_ref(float* out, const float* in, const float* u, const float* bias,
                   const Conv3x3Dims& d, int pad, int ty0, int ty1, bool relu, float*) {
-  constexpr int m = F::m, a = F::a, A2 = a * a;
+  constexpr int a = F::a, A2 = a * a;
   static const Mat<F> mt;
-  const int ntx = (d.ow + m - 1) / m;
-  std::vector<float> v(static_cast<size_t>(A2) * d.cin), mm(static_cast<size_t>(A2) * d.cout);
-  for (int ty = ty0; ty < ty1; ++ty) {
-    for (int tx = 0; tx < ntx; ++tx) {
-      for (int ci = 0; ci < d.cin; ++ci) {
-        ref_input_tile<F>(v.data() + ci, static_cast<size_t>(d.cin), mt, in, d.ih, d.iw, d.cin, ci,
-                          ty * m - pad, tx * m - pad);
-      }
-      for (int xi = 0; xi < A2; ++xi) {
-        for (int co = 0; co < d.cout; ++co) {
-          float s = 0.0f;
-          for (int ci = 0; ci < d.cin; ++ci) {
-            s += v[static_cast<size_t>(xi) * d.cin + ci] *
-                 u[(static_cast<size_t>(xi) * d.cin + ci) * d.cout + co];
-          }
-          mm[static_cast<size_t>(xi) * d.cout + co] = s;
+  std::vector<float> mm(static_cast<size_t>(A2) * d.cout);
+  ref_over_tiles<F>(in, mt, d, pad, ty0, ty1, [&](const std::vector<float>& v, int ty, int tx) {
+    for (int xi = 0; xi < A2; ++xi) {
+      for (int co = 0; co < d.cout; ++co) {
+        float s = 0.0f;
+        for (int ci = 0; ci < d.cin; ++ci) {
+          s += v[static_cast<size_t>(xi) * d.cin + ci] *
+               u[(static_cast<size_t>(xi) * d.cin + ci) * d.cout + co];
         }
+        mm[static_cast<size_t>(xi) * d.cout + co] = s;
       }
-      ref_output_tile<F>(out, mm.data(), mt, d, ty, tx, bias, relu);
     }
-  }
+    ref_output_tile<F>(out, mm.data(), mt, d, ty, tx, bias, relu);
+  });
 }
 
 template <class F>
@@ -302,36 +314,30 @@ void wino_wgrad_ref(float* s, float* db, const float* in, const float* dout,
 template <class F, class In, class Out>
 void wino_fwd_bf16_ref_impl(Out* out, const In* in, const uint32_t* up, const float* bias,
                             const Conv3x3Dims& d, int pad, int ty0, int ty1, bool relu) {
-  constexpr int m = F::m, a = F::a, A2 = a * a;
+  constexpr int a = F::a, A2 = a * a;
   static const Mat<F> mt;
-  const int ntx = (d.ow + m - 1) / m, cp = (d.cin + 1) / 2, cop = (d.cout + 31) / 32 * 32;
-  std::vector<float> v(static_cast<size_t>(A2) * d.cin), mm(static_cast<size_t>(A2) * d.cout);
+  const int cp = (d.cin + 1) / 2, cop = (d.cout + 31) / 32 * 32;
+  std::vector<float> mm(static_cast<size_t>(A2) * d.cout);
   std::vector<uint16_t> vb(static_cast<size_t>(A2) * 2 * cp, 0);
-  for (int ty = ty0; ty < ty1; ++ty) {
-    for (int tx = 0; tx < ntx; ++tx) {
+  ref_over_tiles<F>(in, mt, d, pad, ty0, ty1, [&](const std::vector<float>& v, int ty, int tx) {
+    for (int xi = 0; xi < A2; ++xi) {
       for (int ci = 0; ci < d.cin; ++ci) {
-        ref_input_tile<F>(v.data() + ci, static_cast<size_t>(d.cin), mt, in, d.ih, d.iw, d.cin, ci,
-                          ty * m - pad, tx * m - pad);
+        vb[static_cast<size_t>(xi) * 2 * cp + ci] = bf16s::bits(v[static_cast<size_t>(xi) * d.cin + ci]);
       }
-      for (int xi = 0; xi < A2; ++xi) {
-        for (int ci = 0; ci < d.cin; ++ci) {
-          vb[static_cast<size_t>(xi) * 2 * cp + ci] = bf16s::bits(v[static_cast<size_t>(xi) * d.cin + ci]);
-        }
-      }
-      for (int xi = 0; xi < A2; ++xi) {
-        const uint16_t* vx = vb.data() + static_cast<size_t>(xi) * 2 * cp;
-        for (int co = 0; co < d.cout; ++co) {
-          float acc = 0.0f;
-          for (int t = 0; t < cp; ++t) {
-            const uint32_t pair = vx[2 * t] | static_cast<uint32_t>(vx[2 * t + 1]) << 16;
-            acc = bf16s::dp_pair(acc, pair, up[(static_cast<size_t>(xi) * cp + t) * cop + co]);
-          }
-          mm[static_cast<size_t>(xi) * d.cout + co] = acc;
-        }
-      }
-      ref_output_tile<F>(out, mm.data(), mt, d, ty, tx, bias, relu);
     }
-  }
+    for (int xi = 0; xi < A2; ++xi) {
+      const uint16_t* vx = vb.data() + static_cast<size_t>(xi) * 2 * cp;
+      for (int co = 0; co < d.cout; ++co) {
+        float acc = 0.0f;
+        for (int t = 0; t < cp; ++t) {
+          const uint32_t pair = vx[2 * t] | static_cast<uint32_t>(vx[2 * t + 1]) << 16;
+          acc = bf16s::dp_pair(acc, pair, up[(static_cast<size_t>(xi) * cp + t) * cop + co]);
+        }
+        mm[static_cast<size_t>(xi) * d.cout + co] = acc;
+      }
+    }
+    ref_output_tile<F>(out, mm.data(), mt, d, ty, tx, bias, relu);
+  });
 }
 
 template <class F>
@@ -403,24 +409,38 @@ void transform_weights(float* u, const float* w, int cin, int cout, int m) {
 // Cin) padded by `pad` (dp describes one image as the kernel sees it).
 // mask (input gradient only): din's rows of each tile row are multiplied by the layer below's
 // ReLU mask right after the kernel wrote them.
+// body(b, ty, scratch) over (image, tile row) tasks of the forward kernel's output (dp.oh, dp.ow);
+// with a mask (input gradient only), din's rows of each tile row of `masked` (B, OH, OW, Cout)
+// are multiplied by the layer below's ReLU mask right after the body wrote them.
+template <int Slot, class Body>
+void over_tile_rows(const Conv3x3Dims& dp, int batch, int m, size_t nscratch, float* masked,
+                    const detail::ReluMask& mask, Body body) {
+  const int nty = (dp.oh + m - 1) / m;
+  const size_t osz = image_size(dp.oh, dp.ow, dp.cout), row = image_size(1, dp.ow, dp.cout);
+  tbb::parallel_for(tbb::blocked_range<int>(0, batch * nty), [&](const tbb::blocked_range<int>& r) {
+    float* sc = detail::thread_scratch<Slot, float>(nscratch);
+    for (int t = r.begin(); t < r.end(); ++t) {
+      const int b = t / nty, ty = t % nty;
+      body(b, ty, sc);
+      if (masked && mask.on()) {
+        const int y0 = ty * m, y1 = std::min(dp.oh, y0 + m);
+        mask.apply(masked, b * osz + y0 * row, static_cast<size_t>(y1 - y0) * row);
+      }
+    }
+  });
+}
+
+// The forward kernel over (image, tile row) tasks: out (B, OH, OW, Cout) from in (B, IH, IW,
+// Cin) padded by `pad` (dp describes one image as the kernel sees it).
 void run_forward(float* out, const float* in, const float* u, const float* bias,
                  const Conv3x3Dims& dp, int pad, int batch, bool relu, const Table& k, int m,
                  const detail::ReluMask& mask = {}) {
   auto fwd = m == 2 ? k.wino2_fwd : k.wino4_fwd;
-  const int a = m + 2, nty = (dp.oh + m - 1) / m, ntx = (dp.ow + m - 1) / m;
+  const int a = m + 2, ntx = (dp.ow + m - 1) / m;
   const size_t isz = image_size(dp.ih, dp.iw, dp.cin), osz = image_size(dp.oh, dp.ow, dp.cout);
   const size_t nscratch = static_cast<size_t>(a) * a * ntx * (dp.cin + dp.cout);
-  tbb::parallel_for(tbb::blocked_range<int>(0, batch * nty), [&](const tbb::blocked_range<int>& r) {
-    float* sc = detail::thread_scratch<12, float>(nscratch);
-    for (int t = r.begin(); t < r.end(); ++t) {
-      const int b = t / nty, ty = t % nty;
-      fwd(out + b * osz, in + b * isz, u, bias, dp, pad, ty, ty + 1, relu, sc);
-      if (mask.on()) {
-        const int y0 = ty * m, y1 = std::min(dp.oh, y0 + m);
-        const size_t row = image_size(1, dp.ow, dp.cout);
-        mask.apply(out, b * osz + y0 * row, static_cast<size_t>(y1 - y0) * row);
-      }
-    }
+  over_tile_rows<12>(dp, batch, m, nscratch, out, mask, [&](int b, int ty, float* sc) {
+    fwd(out + b * osz, in + b * isz, u, bias, dp, pad, ty, ty + 1, relu, sc);
   });
 }
 
@@ -468,47 +488,25 @@ std::vector<uint32_t> pack_transformed_bf16(const float* w, int cin, int cout, i
   return up;
 }
 
-// The bf16 forward kernel over (image, tile row) tasks, as run_forward.
-template <class In, class Out>
-void run_forward_bf16(Out* out, const In* in, const uint32_t* up, const float* bias,
-                      const Conv3x3Dims& dp, int pad, int batch, bool relu, const Table& k, int m,
+// The bf16 forward kernel over (image, tile row) tasks, as run_forward; one of out32 / out16 and
+// one of in32 / in16 non-null (isa_table.hpp).
+void run_forward_bf16(float* out32, uint16_t* out16, const float* in32, const uint16_t* in16,
+                      const uint32_t* up, const float* bias, const Conv3x3Dims& dp, int pad,
+                      int batch, bool relu, const Table& k, int m,
                       const detail::ReluMask& mask = {}) {
   auto fwd = m == 2 ? k.wino2_fwd_bf16 : k.wino4_fwd_bf16;
   if (!fwd) {
     throw Error(std::string("Winograd in bf16 needs the bf16 Winograd kernels, which the '") +
                 k.name + "' kernel table does not have");
   }
-  const int a = m + 2, nty = (dp.oh + m - 1) / m, ntx = (dp.ow + m - 1) / m;
+  const int a = m + 2, ntx = (dp.ow + m - 1) / m;
   const size_t isz = image_size(dp.ih, dp.iw, dp.cin), osz = image_size(dp.oh, dp.ow, dp.cout);
   const size_t nscratch = static_cast<size_t>(a) * a * std::min(ntx, kWinoGroup) *
                           ((dp.cin + 1) / 2 + detail::round32(dp.cout));
-  tbb::parallel_for(tbb::blocked_range<int>(0, batch * nty), [&](const tbb::blocked_range<int>& r) {
-    float* sc = detail::thread_scratch<15, float>(nscratch);
-    for (int t = r.begin(); t < r.end(); ++t) {
-      const int b = t / nty, ty = t % nty;
-      float* o32 = nullptr;
-      uint16_t* o16 = nullptr;
-      if constexpr (std::is_same_v<Out, float>) {
-        o32 = out + b * osz;
-      } else {
-        o16 = out + b * osz;
-      }
-      const float* i32 = nullptr;
-      const uint16_t* i16 = nullptr;
-      if constexpr (std::is_same_v<In, float>) {
-        i32 = in + b * isz;
-      } else {
-        i16 = in + b * isz;
-      }
-      fwd(o32, o16, i32, i16, up, bias, dp, pad, ty, ty + 1, relu, sc);
-      if constexpr (std::is_same_v<Out, float>) {
-        if (mask.on()) {
-          const int y0 = ty * m, y1 = std::min(dp.oh, y0 + m);
-          const size_t row = image_size(1, dp.ow, dp.cout);
-          mask.apply(out, b * osz + y0 * row, static_cast<size_t>(y1 - y0) * row);
-        }
-      }
-    }
+  auto at = [](auto* p, size_t off) { return p ? p + off : nullptr; };
+  over_tile_rows<15>(dp, batch, m, nscratch, out32, mask, [&](int b, int ty, float* sc) {
+    fwd(at(out32, b * osz), at(out16, b * osz), at(in32, b * isz), at(in16, b * isz), up, bias, dp,
+        pad, ty, ty + 1, relu, sc);
   });
 }
 
@@ -520,17 +518,7 @@ void detail::winograd_forward_bf16(float* out32, uint16_t* out16, const float* i
                                    ConvAlgo a) {
   const int m = tile_size(a);
   const std::vector<uint32_t> up = pack_transformed_bf16(w, d.cin, d.cout, m);
-  if (in32) {
-    if (out32) {
-      run_forward_bf16(out32, in32, up.data(), bias, d, 0, batch, relu, k, m);
-    } else {
-      run_forward_bf16(out16, in32, up.data(), bias, d, 0, batch, relu, k, m);
-    }
-  } else if (out32) {
-    run_forward_bf16(out32, in16, up.data(), bias, d, 0, batch, relu, k, m);
-  } else {
-    run_forward_bf16(out16, in16, up.data(), bias, d, 0, batch, relu, k, m);
-  }
+  run_forward_bf16(out32, out16, in32, in16, up.data(), bias, d, 0, batch, relu, k, m);
 }
 
 void detail::winograd_backward_input_bf16(float* din, const float* dout, const float* w,
@@ -541,7 +529,7 @@ void detail::winograd_backward_input_bf16(float* din, const float* dout, const f
   detail::flip_transpose_3x3(wt, w, d);
   const std::vector<uint32_t> up = pack_transformed_bf16(wt, d.cout, d.cin, m);
   const Conv3x3Dims dp{d.oh, d.ow, d.cout, d.cin, 1, d.ih, d.iw};
-  run_forward_bf16(din, dout, up.data(), nullptr, dp, 2, batch, false, k, m, mask);
+  run_forward_bf16(din, nullptr, dout, nullptr, up.data(), nullptr, dp, 2, batch, false, k, m, mask);
 }
 
 void detail::winograd_backward_weight(float* dw, float* db, const float* in, const float* dout,

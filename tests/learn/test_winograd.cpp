@@ -451,6 +451,25 @@ TEST(Winograd, AdjointIdentities) {
 // tolerance.
 constexpr double kGoldenWino4Factor = 5.0;  // measured: at most 4.3 (input gradient, 9 x 9)
 
+// Relative RMS errors against fp64 of the forward (err[a][0]) and the input gradient (err[a][1])
+// of x on table k in precision p, for a = direct, F(2x2), F(4x4).
+constexpr ConvAlgo kAlgos[3] = {ConvAlgo::direct, ConvAlgo::winograd2, ConvAlgo::winograd4};
+void fwd_din_errors(const Table& k, Precision p, const Data& x, double err[3][2]) {
+  const Conv3x3Dims& d = x.d;
+  std::vector<double> y, sy, de, sd;
+  exact_forward(y, sy, x.in.data(), x.batch, d.ih, d.iw, d.cin, 0, x.w.data(), d.cout, nullptr, 4);
+  const std::vector<float> wt = flip_transpose(x.w, d.cin, d.cout);
+  exact_forward(de, sd, x.dout.data(), x.batch, d.oh, d.ow, d.cout, 2, wt.data(), d.cin, nullptr, 4);
+  for (int a = 0; a < 3; ++a) {
+    ConvWorkspace ws(d, x.batch);
+    std::vector<float> out(y.size()), din(x.in.size());
+    conv3x3_forward(out.data(), x.in.data(), x.w.data(), nullptr, d, x.batch, false, k, p, kAlgos[a]);
+    conv3x3_backward_input(din.data(), x.dout.data(), x.w.data(), d, x.batch, ws, k, p, kAlgos[a]);
+    err[a][0] = rel_rms(out, y);
+    err[a][1] = rel_rms(din, de);
+  }
+}
+
 TEST(Winograd, ErrorAgainstDirect) {
   const Table& k = table();
   for (const Shape& s : {Shape{11, 11, 32, 32, 8}, Shape{9, 9, 32, 32, 8}, Shape{7, 7, 32, 32, 8},
@@ -460,10 +479,6 @@ TEST(Winograd, ErrorAgainstDirect) {
     // Activations are ReLU outputs: non-negative, as in the encoder.
     for (float& v : x.in) v = std::fabs(v);
     const Conv3x3Dims& d = x.d;
-    std::vector<double> y, sy, de, sd;
-    exact_forward(y, sy, x.in.data(), x.batch, s.ih, s.iw, s.cin, 0, x.w.data(), s.cout, nullptr, 4);
-    const std::vector<float> wt = flip_transpose(x.w, s.cin, s.cout);
-    exact_forward(de, sd, x.dout.data(), x.batch, d.oh, d.ow, s.cout, 2, wt.data(), s.cin, nullptr, 4);
     std::vector<double> dwe(x.w.size(), 0.0);
     for (int b = 0; b < x.batch; ++b) {
       for (int oy = 0; oy < d.oh; ++oy) {
@@ -480,19 +495,15 @@ TEST(Winograd, ErrorAgainstDirect) {
         }
       }
     }
-    double err[3][3];
-    const ConvAlgo algos[3] = {ConvAlgo::direct, ConvAlgo::winograd2, ConvAlgo::winograd4};
+    double fd[3][2], err[3][3];
+    fwd_din_errors(k, Precision::fp32, x, fd);
     for (int a = 0; a < 3; ++a) {
       ConvWorkspace ws(d, x.batch);
-      std::vector<float> out(y.size()), din(x.in.size()), dw(x.w.size(), 0.0f);
-      conv3x3_forward(out.data(), x.in.data(), x.w.data(), nullptr, d, x.batch, false, k,
-                      Precision::fp32, algos[a]);
-      conv3x3_backward_input(din.data(), x.dout.data(), x.w.data(), d, x.batch, ws, k,
-                             Precision::fp32, algos[a]);
+      std::vector<float> dw(x.w.size(), 0.0f);
       conv3x3_backward_weight(dw.data(), nullptr, x.in.data(), x.dout.data(), d, x.batch, ws, k,
-                              Precision::fp32, algos[a]);
-      err[a][0] = rel_rms(out, y);
-      err[a][1] = rel_rms(din, de);
+                              Precision::fp32, kAlgos[a]);
+      err[a][0] = fd[a][0];
+      err[a][1] = fd[a][1];
       err[a][2] = rel_rms(dw, dwe);
     }
     std::printf("%s relative RMS error vs fp64 (fwd / din / dw): direct %.2e %.2e %.2e, F2 %.2e "
@@ -687,23 +698,8 @@ TEST(WinogradBf16, ErrorAgainstDirectBf16) {
     SCOPED_TRACE(name(s));
     Data x(s);
     for (float& v : x.in) v = std::fabs(v);
-    const Conv3x3Dims& d = x.d;
-    std::vector<double> y, sy, de, sd;
-    exact_forward(y, sy, x.in.data(), x.batch, s.ih, s.iw, s.cin, 0, x.w.data(), s.cout, nullptr, 4);
-    const std::vector<float> wt = flip_transpose(x.w, s.cin, s.cout);
-    exact_forward(de, sd, x.dout.data(), x.batch, d.oh, d.ow, s.cout, 2, wt.data(), s.cin, nullptr, 4);
     double err[3][2];
-    const ConvAlgo algos[3] = {ConvAlgo::direct, ConvAlgo::winograd2, ConvAlgo::winograd4};
-    for (int a = 0; a < 3; ++a) {
-      ConvWorkspace ws(d, x.batch);
-      std::vector<float> out(y.size()), din(x.in.size());
-      conv3x3_forward(out.data(), x.in.data(), x.w.data(), nullptr, d, x.batch, false, k,
-                      Precision::bf16, algos[a]);
-      conv3x3_backward_input(din.data(), x.dout.data(), x.w.data(), d, x.batch, ws, k,
-                             Precision::bf16, algos[a]);
-      err[a][0] = rel_rms(out, y);
-      err[a][1] = rel_rms(din, de);
-    }
+    fwd_din_errors(k, Precision::bf16, x, err);
     std::printf("%s bf16 relative RMS error vs fp64 (fwd / din): direct %.2e %.2e, F2 %.2e %.2e "
                 "(x%.2f x%.2f), F4 %.2e %.2e (x%.2f x%.2f)\n",
                 name(s).c_str(), err[0][0], err[0][1], err[1][0], err[1][1],
