@@ -1031,6 +1031,10 @@ void check_train_args(const Args& a) {
     throw ArgError("precision", std::string("bf16 needs AVX512-BF16 or AMX; the ") +
                                     kernels::table().name + " kernels this process uses have no bf16 path");
   }
+  // HANDS_CONV / HANDS_CONV_BF16 are read once, on first use: read them now, so a bad value is
+  // refused before the run directory exists.
+  kernels::conv_algo(kernels::Precision::fp32);
+  kernels::conv_algo(kernels::Precision::bf16);
   if (learner == "dagger") {
     if (a.get_string("task") != "cube-grasp") {
       throw ArgError("task", "learner=dagger trains against the cube suite's scripted expert: task=cube-grasp (this run has task=" +
