@@ -14,6 +14,8 @@ option(HANDS_WERROR "Treat warnings in project code as errors" ON)
 option(HANDS_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 option(HANDS_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(HANDS_BUILD_BENCH "Build the Google Benchmark programs" ON)
+# The Python module (python/, `import hands`): on when pybind11 and Python's headers are found.
+option(HANDS_BUILD_PYTHON "Build the Python module when pybind11 is found" ON)
 
 find_package(mujoco 2.2 REQUIRED)
 # Debian's mujoco config lists /usr/include/libqhull_r/, which exists only with libqhull-dev, and
@@ -49,11 +51,35 @@ endif()
 # Where the MJCF assets live: the build tree uses the source copy directly.
 set(HANDS_ASSET_DIR "${CMAKE_CURRENT_SOURCE_DIR}/envs/assets")
 
+# The Python module needs the interpreter Debian's python3-numpy / python3-pybind11 belong to
+# (/usr/bin/python3), not whichever python3 is first on PATH; a -DPython3_EXECUTABLE wins.
+set(HANDS_PYTHON OFF)
+if(HANDS_BUILD_PYTHON)
+  if(NOT DEFINED Python3_EXECUTABLE AND EXISTS /usr/bin/python3)
+    set(Python3_EXECUTABLE /usr/bin/python3 CACHE FILEPATH "The interpreter the Python module is built for")
+  endif()
+  find_package(Python3 COMPONENTS Interpreter Development.Module)
+  if(Python3_FOUND)
+    find_package(pybind11 2.10 CONFIG)
+  endif()
+  if(Python3_FOUND AND pybind11_FOUND)
+    set(HANDS_PYTHON ON)
+  else()
+    message(STATUS "hands: the Python module is not built (needs python3-dev and pybind11-dev)")
+  endif()
+endif()
+
 add_subdirectory(core)
 add_subdirectory(envs)
 add_subdirectory(render)
 add_subdirectory(learn)
 add_subdirectory(tools)
+if(HANDS_PYTHON)
+  # The module is a shared object that links the static libraries: they are compiled as PIC.
+  set_target_properties(hands_core hands_envs hands_render hands_learn hands_tools_lib PROPERTIES
+    POSITION_INDEPENDENT_CODE ON)
+  add_subdirectory(python)
+endif()
 if(HANDS_BUILD_BENCH)
   find_package(benchmark REQUIRED)
   add_subdirectory(bench)

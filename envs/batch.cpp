@@ -123,6 +123,12 @@ void Batch::reset_all() {
   tbb::parallel_for(0, n_, [&](int i) { reset_env(i); });
 }
 
+void Batch::reseed(uint64_t seed) {
+  config_.seed = seed;
+  for (int i = 0; i < n_; ++i) rng_[i].reseed(seed, static_cast<uint64_t>(config_.first_env + i));
+  reset_all();
+}
+
 void Batch::reset_env(int i) {
   const TaskInfo& info = task_->info();
   mjData* d = data_[i];

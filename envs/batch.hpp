@@ -57,6 +57,9 @@ class Batch {
 
   // Resets every env now (the constructor already did once).
   void reset_all();
+  // Restarts every env's layout stream from (seed, env index) and resets every env: the batch is
+  // then the one a fresh Batch with this seed starts as (the Python module's reset(seed=...)).
+  void reseed(uint64_t seed);
   // Advances every env by one agent step. `actions` is (N, A); a NaN or infinite component is an
   // Error naming the env and the component, raised before any env moves.
   void step(const float* actions);  // (N, A)

@@ -408,7 +408,8 @@ void Atlas::draw(mjData* const* datas) {
   ++times_.draws;
 }
 
-void write_grid_png(const std::string& path, const uint8_t* obs, int n, int c, int h, int w) {
+std::vector<uint8_t> grid_image(const uint8_t* obs, int n, int c, int h, int w, int& grid_height,
+                                int& grid_width) {
   constexpr int kSep = 2;
   const int gw = c * w + (c - 1) * kSep;
   const int gh = n * h + (n - 1) * kSep;
@@ -425,6 +426,14 @@ void write_grid_png(const std::string& path, const uint8_t* obs, int n, int c, i
       }
     }
   }
+  grid_height = gh;
+  grid_width = gw;
+  return rgb;
+}
+
+void write_grid_png(const std::string& path, const uint8_t* obs, int n, int c, int h, int w) {
+  int gh = 0, gw = 0;
+  const std::vector<uint8_t> rgb = grid_image(obs, n, c, h, w, gh, gw);
   write_png(path, rgb.data(), gw, gh);
 }
 

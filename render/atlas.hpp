@@ -120,5 +120,8 @@ class Atlas {
 // A PNG grid of every camera of every env: rows = envs, columns = cameras, with a 2-pixel white
 // separator. obs: (n, c, 3, h, w) top row first.
 void write_grid_png(const std::string& path, const uint8_t* obs, int n, int c, int h, int w);
+// The same grid as an image in memory: (grid_height, grid_width, 3) RGB, top row first.
+std::vector<uint8_t> grid_image(const uint8_t* obs, int n, int c, int h, int w, int& grid_height,
+                                int& grid_width);
 
 }  // namespace hands::render

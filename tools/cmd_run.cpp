@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "core/files.hpp"
+#include "core/npy.hpp"
 #include "core/progress.hpp"
 #include "core/rng.hpp"
 #include "core/threads.hpp"
@@ -37,6 +38,17 @@ int run(const Args& args) {
               args.get_string("cameras").c_str(), rc.width, rc.height,
               draw ? "" : " (rendering off)", static_cast<long long>(steps));
 
+  // save_npy=DIR: every step's actions, rewards and done flags, and the last step's observations,
+  // for checking another driver of the same batch (the Python module's test) bit for bit.
+  const std::string npy_dir = args.get_string("save_npy");
+  std::vector<float> all_actions, all_rewards;  // (T, N, A), (T, N)
+  std::vector<uint8_t> all_done;                 // (T, N)
+  if (!npy_dir.empty()) {
+    all_actions.reserve(static_cast<size_t>(steps) * actions.size());
+    all_rewards.reserve(static_cast<size_t>(steps) * n);
+    all_done.reserve(static_cast<size_t>(steps) * n);
+  }
+
   Progress progress;
   int64_t episodes = 0, successes = 0;
   double physics = 0, rendering = 0;
@@ -49,6 +61,11 @@ int run(const Args& args) {
       w.reset();
       atlas->draw(batch.data());
       rendering += w.seconds();
+    }
+    if (!npy_dir.empty()) {
+      all_actions.insert(all_actions.end(), actions.begin(), actions.end());
+      all_rewards.insert(all_rewards.end(), batch.reward(), batch.reward() + n);
+      all_done.insert(all_done.end(), batch.done(), batch.done() + n);
     }
     for (int i = 0; i < n; ++i) {
       if (batch.done()[i]) {
@@ -86,6 +103,21 @@ int run(const Args& args) {
     render::write_grid_png(out, atlas->obs(), n, atlas->num_cameras(), rc.height, rc.width);
     std::printf("wrote %s (last frame of every env and camera)\n", out.c_str());
   }
+  if (!npy_dir.empty()) {
+    namespace fs = std::filesystem;
+    fs::create_directories(npy_dir);
+    const auto at = [&](const char* name) { return (fs::path(npy_dir) / name).string(); };
+    write_npy(at("actions.npy"), all_actions.data(), {steps, n, a_dim});
+    write_npy(at("rewards.npy"), all_rewards.data(), {steps, n});
+    write_npy(at("done.npy"), all_done.data(), {steps, n});
+    write_npy(at("proprio.npy"), batch.proprio(), {n, batch.proprio_dim()});
+    if (atlas) {
+      write_npy(at("pixels.npy"), atlas->obs(),
+                {n, atlas->num_cameras(), 3, rc.height, rc.width});
+    }
+    std::printf("wrote %s/{actions,rewards,done,proprio%s}.npy\n", npy_dir.c_str(),
+                atlas ? ",pixels" : "");
+  }
   return 0;
 }
 
@@ -106,6 +138,10 @@ Command command_run() {
                          ArgSpec::boolean("render", true, "render every agent step"),
                          ArgSpec::integer("contexts", 2, 1, 16, "render contexts (threads)"),
                          ArgSpec::string("out", "runs/run-grid.png", "PNG grid of the last frame"),
+                         ArgSpec::string("save_npy", "",
+                                         "directory for actions.npy (T, N, A), rewards.npy (T, N) and "
+                                         "done.npy (T, N) of every step and the last step's pixels.npy "
+                                         "(N, C, 3, H, W) and proprio.npy (N, P) (empty: none)"),
                          threads_key()});
           },
           run};

@@ -118,6 +118,15 @@ int64_t replay_steps(const Args& a) {
              : 400000;
 }
 
+// The training loop's state (all of it is in the checkpoint, stored raw).
+struct TrainLoop {
+  int64_t agent_steps = 0, updates = 0, episodes = 0, iteration = 0, evals = 0;
+  int64_t next_eval = 0, next_ckpt = 0, update_credit = 0;
+  int64_t last_eval_frame = -1;  // the frame of the latest evaluation (-1: none yet)
+  double elapsed = 0;  // wall seconds of earlier sessions of this run
+  double last_train_success = -1, last_test_success = -1, last_train_eval = -1;
+};
+
 class Trainer {
  public:
   explicit Trainer(const Args& args);
@@ -153,14 +162,7 @@ class Trainer {
   std::unique_ptr<CsvLog> train_csv_, eval_csv_, episodes_csv_;
   std::vector<uint8_t> no_frames_;
 
-  // Loop state (all of it is in the checkpoint).
-  struct Loop {
-    int64_t agent_steps = 0, updates = 0, episodes = 0, iteration = 0, evals = 0;
-    int64_t next_eval = 0, next_ckpt = 0, update_credit = 0;
-    int64_t last_eval_frame = -1;  // the frame of the latest evaluation (-1: none yet)
-    double elapsed = 0;  // wall seconds of earlier sessions of this run
-    double last_train_success = -1, last_test_success = -1, last_train_eval = -1;
-  } loop_;
+  TrainLoop loop_;  // all of it is in the checkpoint
   Rng act_rng_, sample_rng_;
   std::vector<double> ep_reward_;           // (N) running episode return
   std::vector<double> window_reward_, window_success_;  // finished episodes since the last row
@@ -226,6 +228,80 @@ const std::vector<std::pair<std::string, std::vector<std::string>>>& learner_key
 }
 
 }  // namespace
+
+std::unique_ptr<learn::Learner> make_learner(const Args& a, const LearnerShape& shape,
+                                             const learn::Demos* demos) {
+  const std::string learner = a.get_string("learner"), task = a.get_string("task");
+  const std::string agent_name = a.get_string("agent");
+  const int size = static_cast<int>(a.get_int("size"));
+  const uint64_t seed = static_cast<uint64_t>(a.get_int("seed"));
+  const kernels::Precision precision = kernels::parse_precision(a.get_string("precision").c_str());
+  if (learner == "dac") {
+    if (!demos) throw Error("make_learner: learner=dac needs its demonstrations");
+    learn::DacConfig dc = learn::dac_preset(agent_name);
+    dc.height = dc.width = size;
+    dc.frame_stack = shape.frame_stack;
+    dc.action_dim = shape.action_dim;
+    dc.feature_dim = static_cast<int>(a.get_int("feature_dim"));
+    dc.actor_hidden = dc.critic_hidden = static_cast<int>(a.get_int("hidden"));
+    dc.disc_hidden = static_cast<int>(a.get_int("disc_hidden"));
+    dc.encoder_layers = static_cast<int>(a.get_int("encoder_layers"));
+    dc.batch = static_cast<int>(a.get_int("batch"));
+    dc.lr = a.get_float("lr");
+    dc.expl_std = static_cast<float>(a.get_float("expl_std"));
+    dc.target_noise = static_cast<float>(a.get_float("target_noise"));
+    dc.target_clip = static_cast<float>(a.get_float("target_clip"));
+    dc.gp_weight = static_cast<float>(a.get_float("gp_weight"));
+    dc.absorbing = a.get_bool("absorbing");
+    dc.actor_every = static_cast<int>(a.get_int("actor_every"));
+    dc.target_every = static_cast<int>(a.get_int("target_every"));
+    dc.augment = a.get_string("aug") == "shift";
+    dc.precision = precision;
+    dc.max_act_batch = shape.max_act_batch;
+    dc.seed = seed;
+    return std::make_unique<learn::DacAgent>(dc, *demos);
+  }
+  if (learner == "drq") {
+    learn::DrqConfig dc = learn::drq_preset(agent_name);
+    dc.height = dc.width = size;
+    dc.proprio_dim = shape.proprio_dim;
+    dc.action_dim = shape.action_dim;
+    dc.feature_dim = static_cast<int>(a.get_int("feature_dim"));
+    dc.hidden = static_cast<int>(a.get_int("hidden"));
+    dc.encoder_layers = static_cast<int>(a.get_int("encoder_layers"));
+    dc.batch = static_cast<int>(a.get_int("batch"));
+    dc.lr = a.get_float("lr");
+    dc.init_temperature = static_cast<float>(a.get_float("init_temperature"));
+    dc.actor_every = static_cast<int>(a.get_int("actor_every"));
+    dc.target_every = static_cast<int>(a.get_int("target_every"));
+    dc.augment = a.get_string("aug") == "shift";
+    dc.timeout_terminal = a.get_bool("timeout_terminal");
+    dc.episode_steps = shape.episode_steps;
+    dc.precision = precision;
+    dc.max_act_batch = shape.max_act_batch;
+    dc.seed = seed;
+    return std::make_unique<learn::DrqAgent>(dc);
+  }
+  learn::TaskRegularisers reg = learn::task_regularisers(task);
+  // beta3 / beta_h override the task's Table 8 weights (e.g. a reduced study's own tuning).
+  if (a.get_float("beta3") >= 0) reg.beta3 = reg.beta3_alt = static_cast<float>(a.get_float("beta3"));
+  if (a.get_float("beta_h") >= 0) reg.beta_h = static_cast<float>(a.get_float("beta_h"));
+  learn::AgentConfig ac;
+  ac.spec = learn::agent_preset(agent_name, reg);
+  ac.height = ac.width = size;
+  ac.proprio_dim = shape.proprio_dim;
+  ac.action_dim = shape.action_dim;
+  ac.feature_dim = static_cast<int>(a.get_int("feature_dim"));
+  ac.hidden = static_cast<int>(a.get_int("hidden"));
+  ac.encoder_layers = static_cast<int>(a.get_int("encoder_layers"));
+  ac.batch = static_cast<int>(a.get_int("batch"));
+  ac.lr = a.get_float("lr");
+  ac.std_steps = a.get_int("std_steps");
+  ac.precision = precision;
+  ac.max_act_batch = shape.max_act_batch;
+  ac.seed = seed;
+  return std::make_unique<learn::DrqV2Learner>(ac);
+}
 
 std::vector<std::string> split_lines(const std::string& text) {
   std::vector<std::string> out;
@@ -492,10 +568,6 @@ Trainer::Trainer(const Args& given) : args_(given) {
   a_dim_ = batch_->action_dim();
   p_dim_ = batch_->proprio_dim();
 
-  learn::TaskRegularisers reg = learn::task_regularisers(task);
-  // beta3 / beta_h override the task's Table 8 weights (e.g. a reduced study's own tuning).
-  if (a.get_float("beta3") >= 0) reg.beta3 = reg.beta3_alt = static_cast<float>(a.get_float("beta3"));
-  if (a.get_float("beta_h") >= 0) reg.beta_h = static_cast<float>(a.get_float("beta_h"));
   const std::vector<std::string> cam_names = agent_cameras(a);
   std::vector<int> cams;
   for (const auto& c : cam_names) {
@@ -533,69 +605,12 @@ Trainer::Trainer(const Args& given) : args_(given) {
     std::printf("demos: %s, %d episodes (%lld transitions) recorded on %s, training on %s\n", path.c_str(),
                 demos_->episodes(), static_cast<long long>(demos_->transitions()), demos_->shift.c_str(),
                 eval_dists_.front().name.c_str());
-    learn::DacConfig dc = learn::dac_preset(agent_name);
-    dc.height = dc.width = size_;
-    dc.frame_stack = stack_;
-    dc.action_dim = a_dim_;
-    dc.feature_dim = static_cast<int>(a.get_int("feature_dim"));
-    dc.actor_hidden = dc.critic_hidden = static_cast<int>(a.get_int("hidden"));
-    dc.disc_hidden = static_cast<int>(a.get_int("disc_hidden"));
-    dc.encoder_layers = static_cast<int>(a.get_int("encoder_layers"));
-    dc.batch = static_cast<int>(a.get_int("batch"));
-    dc.lr = a.get_float("lr");
-    dc.expl_std = static_cast<float>(a.get_float("expl_std"));
-    dc.target_noise = static_cast<float>(a.get_float("target_noise"));
-    dc.target_clip = static_cast<float>(a.get_float("target_clip"));
-    dc.gp_weight = static_cast<float>(a.get_float("gp_weight"));
-    dc.absorbing = a.get_bool("absorbing");
-    dc.actor_every = static_cast<int>(a.get_int("actor_every"));
-    dc.target_every = static_cast<int>(a.get_int("target_every"));
-    dc.augment = a.get_string("aug") == "shift";
-    dc.precision = kernels::parse_precision(a.get_string("precision").c_str());
-    dc.max_act_batch = std::max(n_, n_eval);
-    dc.seed = seed;
-    agent_ = std::make_unique<learn::DacAgent>(dc, *demos_);
-  } else if (drq) {
-    learn::DrqConfig dc = learn::drq_preset(agent_name);
-    dc.height = dc.width = size_;
-    dc.proprio_dim = p_dim_;
-    dc.action_dim = a_dim_;
-    dc.feature_dim = static_cast<int>(a.get_int("feature_dim"));
-    dc.hidden = static_cast<int>(a.get_int("hidden"));
-    dc.encoder_layers = static_cast<int>(a.get_int("encoder_layers"));
-    dc.batch = static_cast<int>(a.get_int("batch"));
-    dc.lr = a.get_float("lr");
-    dc.init_temperature = static_cast<float>(a.get_float("init_temperature"));
-    dc.actor_every = static_cast<int>(a.get_int("actor_every"));
-    dc.target_every = static_cast<int>(a.get_int("target_every"));
-    dc.augment = a.get_string("aug") == "shift";
-    dc.timeout_terminal = a.get_bool("timeout_terminal");
-    dc.episode_steps = batch_->config().episode_steps;
-    dc.precision = kernels::parse_precision(a.get_string("precision").c_str());
-    dc.max_act_batch = std::max(n_, n_eval);
-    dc.seed = seed;
-    agent_ = std::make_unique<learn::DrqAgent>(dc);
-  } else {
-    learn::AgentConfig ac;
-    ac.spec = learn::agent_preset(agent_name, reg);
-    ac.height = ac.width = size_;
-    ac.proprio_dim = p_dim_;
-    ac.action_dim = a_dim_;
-    ac.feature_dim = static_cast<int>(a.get_int("feature_dim"));
-    ac.hidden = static_cast<int>(a.get_int("hidden"));
-    ac.encoder_layers = static_cast<int>(a.get_int("encoder_layers"));
-    ac.batch = static_cast<int>(a.get_int("batch"));
-    ac.lr = a.get_float("lr");
-    ac.std_steps = a.get_int("std_steps");
-    ac.precision = kernels::parse_precision(a.get_string("precision").c_str());
-    ac.max_act_batch = std::max(n_, n_eval);
-    ac.seed = seed;
-    auto v2 = std::make_unique<learn::DrqV2Learner>(ac);
-    if (!a.get_string("init").empty() && a.get_string("resume").empty()) {
-      import_agent(v2->agent(), a.get_string("init"));
-      std::printf("initialised the agent from %s\n", a.get_string("init").c_str());
-    }
-    agent_ = std::move(v2);
+  }
+  agent_ = make_learner(a, {p_dim_, a_dim_, stack_, std::max(n_, n_eval), batch_->config().episode_steps},
+                        demos_.get());
+  if (!a.get_string("init").empty() && a.get_string("resume").empty()) {
+    import_agent(dynamic_cast<learn::DrqV2Learner&>(*agent_).agent(), a.get_string("init"));
+    std::printf("initialised the agent from %s\n", a.get_string("init").c_str());
   }
 
   // Everything above only reads; from here on the run directory is written. A sweep re-runs what
@@ -724,7 +739,7 @@ bool Trainer::evaluate() {
   for (int t = 0; t < steps; ++t) {
     if (g_signal != 0 || (halt_here && t == steps / 2)) return false;
     agent_->act(actions_.data(), stacks.ptrs.data(), stacks.proprio.data(), ne,
-                loop_.agent_steps, true, (uint64_t{1} << 40) + uint64_t(loop_.evals) * 100000 + t);
+                loop_.agent_steps, true, eval_act_counter(loop_.evals, t));
     for (int k = 0; k < nd; ++k) eval_batches_[k]->step(actions_.data() + static_cast<size_t>(k) * ev * a_dim_);
     observe(false);
     tally.step(eval_batches_, t);
@@ -955,7 +970,7 @@ void Trainer::load_checkpoint() {
   const CheckpointFile ck = CheckpointFile::read(path);
   {
     ByteReader r(ck.get("loop"), path + " [loop]");
-    loop_ = r.get<Loop>();
+    loop_ = r.get<TrainLoop>();
     act_rng_.set_state(r.get<Rng::State>());
     sample_rng_.set_state(r.get<Rng::State>());
     r.get_array(ep_reward_.data(), ep_reward_.size());
@@ -1011,6 +1026,73 @@ int train(const Args& args) {
   std::signal(SIGUSR1, on_signal);
   Trainer trainer(args);
   return trainer.run();
+}
+
+uint64_t eval_act_counter(int64_t eval_index, int t) {
+  return (uint64_t{1} << 40) + uint64_t(eval_index) * 100000 + uint64_t(t);
+}
+
+RunPolicy load_run_policy(const std::string& dir, int max_act_batch) {
+  const fs::path cfg = fs::path(dir) / "config.txt", ckpt = fs::path(dir) / "checkpoint.bin";
+  if (!fs::is_regular_file(cfg)) throw Error("no run directory at " + dir + " (" + cfg.string() + " is missing)");
+  if (!fs::is_regular_file(ckpt)) throw Error(dir + ": no checkpoint.bin (the run has not checkpointed yet)");
+  RunPolicy p;
+  p.config = train_args();
+  p.config.parse(split_lines(read_file(cfg.string())));
+  const Args& a = p.config;
+  const std::string learner = a.get_string("learner");
+  if (learner == "dagger") {
+    throw Error(dir + ": learner=dagger runs keep their ResNet in dagger.bin; only the RL learners "
+                      "(drqv2, drq, dac) load as a policy");
+  }
+  const std::string task = a.get_string("task");
+  const envs::TaskInfo info = envs::make_task(task)->info();
+  p.cameras = agent_cameras(a);
+  p.size = static_cast<int>(a.get_int("size"));
+  p.proprio_dim = info.proprio_dim;
+  p.action_dim = info.action_dim;
+  p.action_repeat = action_repeat_of(a);
+  // As the trainer's batches: the time limit in env steps is the task's episode at repeat 2.
+  p.episode_steps = static_cast<int>(a.get_int("episode_steps"));
+  if (p.episode_steps == 0) {
+    p.episode_steps = p.action_repeat != 2 ? info.episode_steps * 2 / p.action_repeat : info.episode_steps;
+  }
+  if (learner == "dac") {
+    // Acting never reads the demonstrations; the agent wants some to be built: one step of blank
+    // frames of the run's cameras and sizes.
+    p.demos = std::make_unique<learn::Demos>();
+    learn::Demos& d = *p.demos;
+    d.task = task;
+    d.cameras = p.cameras;
+    d.height = d.width = p.size;
+    d.action_dim = p.action_dim;
+    d.action_repeat = p.action_repeat;
+    const std::vector<uint8_t> frames(2 * p.cameras.size() * d.frame_bytes(), 0);
+    const std::vector<float> acts(static_cast<size_t>(p.action_dim), 0.f);
+    d.add_episode(frames.data(), acts.data(), 1, false, false);
+    d.index();
+  }
+  p.learner = make_learner(a, {p.proprio_dim, p.action_dim, p.frame_stack, max_act_batch, p.episode_steps},
+                           p.demos.get());
+  const CheckpointFile ck = CheckpointFile::read(ckpt.string());
+  {
+    ByteReader r(ck.get("loop"), ckpt.string() + " [loop]");
+    const TrainLoop loop = r.get<TrainLoop>();
+    p.agent_steps = loop.agent_steps;
+    p.evals = loop.evals;
+  }
+  {
+    // As Trainer::load_checkpoint: per store its Adam step, parameters and moments.
+    ByteReader r(ck.get("agent"), ckpt.string() + " [agent]");
+    for (learn::ParamStore* ps : p.learner->stores()) {
+      ps->set_step(r.get<int64_t>());
+      r.get_array(ps->params(), ps->size());
+      r.get_array(ps->adam_m(), ps->size());
+      r.get_array(ps->adam_v(), ps->size());
+    }
+    if (!r.done()) throw Error(ckpt.string() + ": agent section has extra data (another agent?)");
+  }
+  return p;
 }
 
 void check_train_args(const Args& a) {

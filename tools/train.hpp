@@ -9,6 +9,8 @@
 #include <vector>
 
 #include "core/args.hpp"
+#include "learn/agents/learner.hpp"
+#include "learn/replay/demos.hpp"
 
 namespace hands::tools {
 
@@ -40,5 +42,35 @@ std::string phase_eta(int64_t frames, int64_t total_frames, int64_t seed_frames,
 // The replay file a run of these keys maps (bytes), for a scheduler's memory request
 // (learner=dagger: its dataset file plus an estimate of the network's memory).
 uint64_t train_memory_bytes(const Args& args);
+
+// What a learner is built for besides the run's keys.
+struct LearnerShape {
+  int proprio_dim = 0, action_dim = 0, frame_stack = 3;
+  int max_act_batch = 64;  // most envs act() is called for at once
+  int episode_steps = 0;   // agent steps per episode (learner=drq reads it)
+};
+
+// The RL learner (drqv2, drq or dac) a run's keys describe, freshly initialised; learner=dac
+// needs its demonstrations. The one factory of the trainer and of load_run_policy.
+std::unique_ptr<learn::Learner> make_learner(const Args& a, const LearnerShape& shape,
+                                             const learn::Demos* demos);
+
+// The noise stream of evaluation `eval_index` (0-based, as counted by the run) at its step t:
+// the VIB agents sample z with it even when acting with the mean.
+uint64_t eval_act_counter(int64_t eval_index, int t);
+
+// A run's policy as its evaluation acts (the Python module's hands.Policy): the learner of its
+// config.txt with the parameters of its checkpoint.bin.
+struct RunPolicy {
+  Args config{"train", "", {}};       // the run's resolved keys
+  std::unique_ptr<learn::Learner> learner;
+  std::unique_ptr<learn::Demos> demos;  // learner=dac: a one-step placeholder (acting never reads it)
+  std::vector<std::string> cameras;     // the agent's cameras, in its order
+  int frame_stack = 3, size = 84, proprio_dim = 0, action_dim = 0;
+  int action_repeat = 2, episode_steps = 0;  // of the run's batches (episode_steps resolved)
+  int64_t agent_steps = 0, evals = 0;        // of the checkpoint: evals = evaluations done
+};
+// Throws hands::Error naming the directory or file when it is not a checkpointed RL run.
+RunPolicy load_run_policy(const std::string& dir, int max_act_batch);
 
 }  // namespace hands::tools
