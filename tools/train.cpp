@@ -27,6 +27,7 @@
 #include "render/atlas.hpp"
 #include "tools/cameras.hpp"
 #include "tools/eval_tally.hpp"
+#include "tools/frame_stacks.hpp"
 #include "tools/common.hpp"
 #include "tools/dagger.hpp"
 #include "tools/interchange.hpp"
@@ -51,39 +52,6 @@ int action_repeat_of(const Args& a) { return a.get_string("learner") == "dac" ? 
 bool resumable_key(const std::string& k) {
   return k == "frames" || k == "threads" || k == "resume" || k == "halt_at" || k == "halt_in_eval";
 }
-
-// The stacked observation of n envs for act(): frame pointers and proprioception stacks, kept
-// by copying (evaluation has no replay to index into).
-struct FrameStacks {
-  int n = 0, c = 0, f = 0, p = 0;
-  size_t frame = 0;
-  std::vector<uint8_t> frames;        // (n, c, f, 3, H, W)
-  std::vector<float> proprio;         // (n, f, p)
-  std::vector<const uint8_t*> ptrs;   // (n, c, f)
-  FrameStacks(int n_, int c_, int f_, int p_, int h, int w)
-      : n(n_), c(c_), f(f_), p(p_), frame(static_cast<size_t>(3) * h * w),
-        frames(static_cast<size_t>(n) * c * f * frame), proprio(static_cast<size_t>(n) * f * p),
-        ptrs(static_cast<size_t>(n) * c * f) {
-    for (size_t i = 0; i < ptrs.size(); ++i) ptrs[i] = frames.data() + i * frame;
-  }
-  // Appends env e's newest observation; at an episode start it fills the whole stack with it.
-  void push(int e, const uint8_t* obs, const float* prop, bool first) {
-    float* pe = &proprio[static_cast<size_t>(e) * f * p];
-    if (!first) {  // drop the oldest entry: slot j takes slot j + 1
-      for (int cam = 0; cam < c; ++cam) {
-        for (int j = 0; j + 1 < f; ++j) std::memcpy(slot(e, cam, j), slot(e, cam, j + 1), frame);
-      }
-      std::memmove(pe, pe + p, sizeof(float) * p * (f - 1));
-    }
-    for (int k = first ? 0 : f - 1; k < f; ++k) {
-      for (int cam = 0; cam < c; ++cam) std::memcpy(slot(e, cam, k), obs + cam * frame, frame);
-      std::memcpy(pe + static_cast<size_t>(k) * p, prop, sizeof(float) * p);
-    }
-  }
-  uint8_t* slot(int e, int cam, int j) {
-    return frames.data() + ((static_cast<size_t>(e) * c + cam) * f + j) * frame;
-  }
-};
 
 // learning_curves.png: train and test success of the evaluations and the training episodes'
 // success, EWMA-smoothed (alpha 0.5, as the paper's DrQ-v2 plots), against frames.
@@ -1072,7 +1040,11 @@ RunPolicy load_run_policy(const std::string& dir, int max_act_batch) {
     d.add_episode(frames.data(), acts.data(), 1, false, false);
     d.index();
   }
-  p.learner = make_learner(a, {p.proprio_dim, p.action_dim, p.frame_stack, max_act_batch, p.episode_steps},
+  p.eval_distributions = static_cast<int>(envs::make_task(task)->eval_distributions(a.get_string("shift")).size());
+  p.max_act_batch = max_act_batch > 0 ? max_act_batch
+                                      : static_cast<int>(std::max(a.get_int("envs"), a.get_int("eval_episodes") *
+                                                                                          p.eval_distributions));
+  p.learner = make_learner(a, {p.proprio_dim, p.action_dim, p.frame_stack, p.max_act_batch, p.episode_steps},
                            p.demos.get());
   const CheckpointFile ck = CheckpointFile::read(ckpt.string());
   {

@@ -68,9 +68,12 @@ struct RunPolicy {
   std::vector<std::string> cameras;     // the agent's cameras, in its order
   int frame_stack = 3, size = 84, proprio_dim = 0, action_dim = 0;
   int action_repeat = 2, episode_steps = 0;  // of the run's batches (episode_steps resolved)
+  int eval_distributions = 2;                // the evaluation's (Meta-World: train, test)
+  int max_act_batch = 0;                     // the most envs the learner acts for at once
   int64_t agent_steps = 0, evals = 0;        // of the checkpoint: evals = evaluations done
 };
-// Throws hands::Error naming the directory or file when it is not a checkpointed RL run.
-RunPolicy load_run_policy(const std::string& dir, int max_act_batch);
+// max_act_batch 0: the trainer's, max(envs, eval_episodes x distributions). Throws hands::Error
+// naming the directory or file when it is not a checkpointed RL run.
+RunPolicy load_run_policy(const std::string& dir, int max_act_batch = 0);
 
 }  // namespace hands::tools
