@@ -76,8 +76,13 @@ add_subdirectory(learn)
 add_subdirectory(tools)
 if(HANDS_PYTHON)
   # The module is a shared object that links the static libraries: they are compiled as PIC.
-  set_target_properties(hands_core hands_envs hands_render hands_learn hands_tools_lib PROPERTIES
-    POSITION_INDEPENDENT_CODE ON)
+  # -fno-semantic-interposition: nothing interposes these libraries' functions, so GCC may inline
+  # them as it does without -fPIC (measured: docs/python.md, "PIC").
+  set(_hands_libs hands_core hands_envs hands_render hands_learn hands_tools_lib)
+  set_target_properties(${_hands_libs} PROPERTIES POSITION_INDEPENDENT_CODE ON)
+  foreach(_lib IN LISTS _hands_libs)
+    target_compile_options(${_lib} PRIVATE -fno-semantic-interposition)
+  endforeach()
   add_subdirectory(python)
 endif()
 if(HANDS_BUILD_BENCH)

@@ -11,6 +11,7 @@
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
+#include <dlfcn.h>
 #include <tbb/task_arena.h>
 
 #include <cmath>
@@ -21,8 +22,10 @@
 #include <vector>
 
 #include "core/error.hpp"
+#include "core/timer.hpp"
 #include "envs/batch.hpp"
 #include "render/atlas.hpp"
+#include "render/context.hpp"
 #include "tools/cameras.hpp"
 #include "tools/common.hpp"
 #include "tools/frame_stacks.hpp"
@@ -68,6 +71,33 @@ std::unique_ptr<tbb::task_arena> make_arena(int threads) {
   // (automatic is read as a value: libtbb does not define the member.)
   const int automatic = tbb::task_arena::automatic;
   return std::make_unique<tbb::task_arena>(threads > 0 ? threads : automatic);
+}
+
+// MuJoCo 2.2 finds its OpenGL functions once per process, through the first of libGLX, libGL,
+// libEGL and libOSMesa that is already loaded. A module imported before hands that loads GLVND's
+// libGL (Debian's torch does, through OpenCV and Qt) would make it pick GLX, which has no context
+// here: mjr_makeContext then fails and exits the process. So at import: refuse, naming the cause,
+// if one of those is loaded already; else make one OSMesa context now, so the loader settles on
+// OSMesa before anything imported later can load libGL.
+void prepare_gl() {
+  for (const char* lib : {"libGLX.so", "libGL.so", "libEGL.so"}) {
+    if (void* h = dlopen(lib, RTLD_LAZY | RTLD_NOLOAD)) {
+      dlclose(h);
+      throw py::import_error(
+          std::string("hands: ") + lib + " is already loaded in this process (a module imported before "
+          "hands, e.g. torch, loaded it); MuJoCo 2.2 would render through it instead of OSMesa and fail. "
+          "Import hands first: `import hands` before `import torch`.");
+    }
+  }
+  const std::unique_ptr<envs::Task> task = envs::make_task("reach-hard");
+  mjModel* m = envs::load_model(*task);
+  try {
+    render::GlContext probe(m, 16, 16, render::Target::kWindow);
+  } catch (...) {
+    mj_deleteModel(m);
+    throw;
+  }
+  mj_deleteModel(m);
 }
 
 }  // namespace
@@ -258,6 +288,38 @@ class Env {
     closed_ = true;
   }
 
+  // For bench/bench_python.py: `steps` agent steps driven from C++ on this very env, the actions
+  // cycling through `pool` (K, N, A) as the Python driver's do; returns the wall seconds of the
+  // loop (physics and rendering, as `hands run`'s).
+  double cpp_loop(const FloatArray& pool, int64_t steps) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    check_open();
+    if (pool.ndim() != 3 || pool.shape(1) != n_ || pool.shape(2) != a_dim_ || pool.shape(0) < 1) {
+      throw py::value_error("pool: expected shape (K, " + std::to_string(n_) + ", " + std::to_string(a_dim_) +
+                            "), got " + shape_of(pool));
+    }
+    const float* p = pool.data();
+    const size_t k = static_cast<size_t>(pool.shape(0)), stride = static_cast<size_t>(n_) * a_dim_;
+    for (size_t i = 0; i < k * stride; ++i) {
+      if (!std::isfinite(p[i])) throw py::value_error("pool: element " + std::to_string(i) + " is not finite");
+    }
+    py::gil_scoped_release nogil;
+    Stopwatch watch;
+    arena_->execute([&] {
+      for (int64_t t = 0; t < steps; ++t) {
+        const float* a = p + (static_cast<size_t>(t) % k) * stride;
+        for (size_t b = 0; b < batches_.size(); ++b) {
+          batches_[b]->step(a + b * static_cast<size_t>(per_) * a_dim_);
+        }
+        if (atlas_) atlas_->draw(datas_.data());
+      }
+    });
+    const double secs = watch.seconds();
+    gather();
+    fresh_ = false;
+    return secs;
+  }
+
   int num_envs() const { return n_; }
   int action_dim() const { return a_dim_; }
   int proprio_dim() const { return p_dim_; }
@@ -441,6 +503,7 @@ PYBIND11_MODULE(_hands, m) {
   using hands::python::EnvOptions;
   using hands::python::Policy;
   m.doc() = "The compiled half of `import hands` (see hands/__init__.py).";
+  hands::python::prepare_gl();
   // Bad input is a ValueError naming the key; any other failure the user can act on a RuntimeError.
   py::register_exception_translator([](std::exception_ptr p) {
     try {
@@ -476,6 +539,7 @@ PYBIND11_MODULE(_hands, m) {
       .def("render", &Env::render)
       .def("views", &Env::views)
       .def("close", &Env::close)
+      .def("_cpp_loop", &Env::cpp_loop, py::arg("pool"), py::arg("steps"))
       .def_property_readonly("num_envs", &Env::num_envs)
       .def_property_readonly("action_dim", &Env::action_dim)
       .def_property_readonly("proprio_dim", &Env::proprio_dim)

@@ -14,6 +14,8 @@ packages=(g++ cmake ninja-build pkg-config libmujoco-dev libosmesa6-dev libeigen
           libplplot-dev plplot-driver-cairo fonts-dejavu-core)
 # Sweep files (TOML), and a real one-node Slurm for the `slurm` ctest case (hands sweep backend=slurm).
 packages+=(libtomlplusplus-dev slurm-wlm munge)
+# The Python module (`import hands`, docs/python.md) and its pytest suite, for /usr/bin/python3.
+packages+=(python3 python3-dev pybind11-dev python3-numpy python3-pytest)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
@@ -29,6 +31,17 @@ fi
 cmake --preset release > build-configure.log 2>&1 || { cat build-configure.log; exit 1; }
 rm -f build-configure.log
 cmake --build --preset release -j "$(nproc)"
+
+# `import hands` for Debian's /usr/bin/python3 (the interpreter whose numpy the module is built
+# for): a .pth file in its site directory naming this checkout's build tree.
+if [ -d build/release/python/hands ] && [ -x /usr/bin/python3 ]; then
+  site="$(/usr/bin/python3 -c 'import site; print(site.getsitepackages()[0])')"
+  if mkdir -p "$site" 2>/dev/null && echo "$PWD/build/release/python" > "$site/hands.pth" 2>/dev/null; then
+    echo "setup: /usr/bin/python3 imports hands from $PWD/build/release/python ($site/hands.pth)"
+  else
+    echo "setup: not root: use PYTHONPATH=$PWD/build/release/python /usr/bin/python3" >&2
+  fi
+fi
 
 what="${1:-run}"
 shift || true
