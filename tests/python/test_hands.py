@@ -10,6 +10,7 @@ import os
 import pathlib
 import re
 import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -305,3 +306,25 @@ def test_policy_reproduces_its_runs_evaluation(tmp_path):
     assert a.shape == (env.num_envs, 4) and a.dtype == np.float32 and np.abs(a).max() <= 1
     with pytest.raises(RuntimeError, match="config.txt"):
         hands.Policy(tmp_path / "nothing")
+
+
+def torch_imports() -> bool:
+    return subprocess.run([sys.executable, "-c", "import torch"], capture_output=True).returncode == 0
+
+
+@pytest.mark.skipif(not torch_imports(), reason="torch is not installed (Debian: python3-torch)")
+def test_the_pytorch_example_trains_a_few_updates():
+    example = pathlib.Path(__file__).resolve().parents[2] / "python" / "examples" / "train_torch.py"
+    out = subprocess.run([sys.executable, str(example), "--updates", "10", "--envs", "4", "--size", "32",
+                          "--steps", "8", "--episode-steps", "6"], check=True, capture_output=True, text=True)
+    assert "update 10:" in out.stdout and out.stdout.strip().endswith("done")
+
+
+@pytest.mark.skipif(not torch_imports(), reason="torch is not installed (Debian: python3-torch)")
+def test_importing_hands_after_torch_is_a_clear_error():
+    # Debian's torch loads GLVND's libGL; MuJoCo 2.2 would then render through GLX and exit.
+    out = subprocess.run([sys.executable, "-c", "import torch, hands"], capture_output=True, text=True)
+    assert out.returncode != 0 and "Import hands first" in out.stderr
+    ok = subprocess.run([sys.executable, "-c", "import hands, torch; e = hands.make('reach-hard', 2, size=32); "
+                         "print(e.reset()[0]['pixels'].std() > 0)"], capture_output=True, text=True)
+    assert ok.returncode == 0 and ok.stdout.strip() == "True", ok.stderr
