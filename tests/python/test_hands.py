@@ -276,22 +276,36 @@ def read_csv(path):
         return list(csv.DictReader(f))
 
 
-def test_policy_reproduces_its_runs_evaluation(tmp_path):
+TINY = ["seed_frames=160", "eval_every=240", "eval_episodes=4", "episode_steps=20", "envs=2", "batch=8",
+        "size=32", "hidden=16", "feature_dim=6", "checkpoint_every=0", "threads=2"]
+RUNS = {
+    # DrQ-v2 with a VIB (its bottleneck samples even in evaluation), DrQ (SAC), DAC from demos.
+    "drqv2": ["task=reach-hard", "agent=h+3+p+vib3", "frames=480", "replay_capacity=800"] + TINY,
+    "drq": ["learner=drq", "task=reach-hard", "agent=h+p", "frames=480", "replay_capacity=800"] + TINY,
+    "dac": ["learner=dac", "task=cube-grasp", "agent=h", "frames=160", "seed_frames=60", "eval_every=80",
+            "eval_episodes=3", "envs=2", "batch=8", "size=32", "hidden=16", "feature_dim=6", "disc_hidden=8",
+            "checkpoint_every=0", "threads=2"],
+}
+
+
+@pytest.mark.parametrize("learner", sorted(RUNS))
+def test_policy_reproduces_its_runs_evaluation(tmp_path, learner):
     run = tmp_path / "run"
-    # A tiny DrQ-v2 run with a VIB (its bottleneck samples even in evaluation).
-    subprocess.run([hands_binary(), "train", "task=reach-hard", "agent=h+3+p+vib3", "frames=480",
-                    "seed_frames=160", "eval_every=240", "eval_episodes=4", "episode_steps=20", "envs=2",
-                    "batch=8", "size=32", "hidden=16", "feature_dim=6", "replay_capacity=800",
-                    "checkpoint_every=0", f"run_dir={run}", "threads=2"],
-                   check=True, capture_output=True)
+    words = list(RUNS[learner])
+    if learner == "dac":
+        demos = tmp_path / "cube.demos"
+        subprocess.run([hands_binary(), "demos", "task=cube-grasp", "episodes=3", "size=32", f"out={demos}",
+                        "seed=4"], check=True, capture_output=True)
+        words.append(f"demos={demos}")
+    subprocess.run([hands_binary(), "train", *words, f"run_dir={run}"], check=True, capture_output=True)
     policy = hands.Policy(run, threads=1)
-    assert policy.cameras == ("h", "3") and policy.size == 32 and policy.eval_index == 2
+    assert policy.learner == learner and policy.size == 32 and policy.eval_index == 2
     result = policy.evaluate(threads=1)
     last = read_csv(run / "eval.csv")[-1]
     assert result["train_success"] == float(last["train_success"])
     assert result["test_success"] == float(last["test_success"])
     episodes = [r for r in read_csv(run / "eval_episodes.csv") if r["frame"] == last["frame"]]
-    assert len(episodes) == len(result["reward"]) == 8
+    assert len(episodes) == len(result["reward"]) and len(episodes) >= 6
     # Each episode's return, as the CSV prints it (%.6g): any different action would show.
     assert ["%.6g" % x for x in result["reward"]] == [r["reward"] for r in episodes]
     assert [bool(int(r["success"])) for r in episodes] == result["success"].tolist()
@@ -299,9 +313,11 @@ def test_policy_reproduces_its_runs_evaluation(tmp_path):
     env = policy.eval_env()
     obs, info = env.reset()
     with pytest.raises(ValueError, match="pixels: expected shape"):
-        policy.act({"pixels": obs["pixels"][:, :1], "proprio": obs["proprio"]}, info["first"])
+        policy.act({"pixels": obs["pixels"][:, :, :, :8], "proprio": obs["proprio"]}, info["first"])
     with pytest.raises(ValueError, match="proprio"):
         policy.act({"pixels": obs["pixels"], "proprio": obs["proprio"][:, :2]}, info["first"])
+    with pytest.raises(ValueError, match="first=True for every env"):
+        policy.act({k: v[:1] for k, v in obs.items()}, False)
     a = policy.act(obs, info["first"])
     assert a.shape == (env.num_envs, 4) and a.dtype == np.float32 and np.abs(a).max() <= 1
     with pytest.raises(RuntimeError, match="config.txt"):
