@@ -204,6 +204,24 @@ def test_reset_with_a_seed_is_a_new_env_of_that_seed():
     assert_same_rollouts(rollout(env, acts), rollout(fresh, acts))
 
 
+def test_fixed_and_evaluation_layouts():
+    # layouts="fixed": hands train's evaluation layouts of the split, whatever the seed;
+    # layouts="eval": every evaluation distribution's, train first, in one env.
+    a = hands.make("button-press", 3, cameras=("3",), size=SIZE, seed=1, layouts="fixed").reset()[0]
+    b = hands.make("button-press", 3, cameras=("3",), size=SIZE, seed=2, layouts="fixed").reset()[0]
+    test = hands.make("button-press", 3, cameras=("3",), size=SIZE, split="test", layouts="fixed").reset()[0]
+    ev = hands.make("button-press", 3, cameras=("3",), size=SIZE, layouts="eval")
+    assert ev.num_envs == 6 and ev.distributions == ("train", "test")
+    e = ev.reset()[0]
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k])
+        np.testing.assert_array_equal(e[k][:3], a[k])
+        np.testing.assert_array_equal(e[k][3:], test[k])
+    assert not np.array_equal(a["pixels"], test["pixels"])
+    with pytest.raises(ValueError, match="layouts"):
+        hands.make("button-press", 2, layouts="random")
+
+
 def test_random_rollout_is_bit_identical_to_hands_run(tmp_path):
     n, steps, seed = 4, 60, 3
     out = tmp_path / "run"
