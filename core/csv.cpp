@@ -51,8 +51,19 @@ void CsvLog::row(const std::vector<double>& values) {
   bytes_ += line.size();
 }
 
+void CsvLog::sync() {
+  if (std::fflush(f_) != 0 || ::fsync(::fileno(f_)) != 0) {
+    throw Error(path_ + ": cannot write to the disk: " + std::strerror(errno));
+  }
+}
+
 void CsvLog::truncate(uint64_t bytes) {
   std::fflush(f_);
+  const uint64_t have = std::filesystem::file_size(path_);
+  if (have < bytes) {
+    throw Error(path_ + ": holds " + std::to_string(have) + " bytes but the checkpoint counts " +
+                std::to_string(bytes) + " (rows lost since it was written); the run cannot resume exactly");
+  }
   if (::ftruncate(::fileno(f_), static_cast<off_t>(bytes)) != 0) {
     throw Error(path_ + ": cannot truncate: " + std::strerror(errno));
   }

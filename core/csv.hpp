@@ -19,7 +19,10 @@ class CsvLog {
   void row(const std::vector<double>& values);  // one value per column
   uint64_t bytes() const { return bytes_; }
   const std::string& path() const { return path_; }
-  // Cuts the file back to `bytes` (from a checkpoint) and continues appending there.
+  // Writes the rows so far to the disk (fsync), before a checkpoint that counts them.
+  void sync();
+  // Cuts the file back to `bytes` (from a checkpoint) and continues appending there; refuses a
+  // file shorter than that (rows the checkpoint counts are missing).
   void truncate(uint64_t bytes);
 
  private:

@@ -106,6 +106,21 @@ void plot_curves(const std::string& dir, const std::string& title) {
   write_line_plot((fs::path(dir) / "learning_curves.png").string(), spec, series);
 }
 
+// The replay's slack (learn/replay/replay.hpp): physical steps per env beyond the logical ring,
+// so the steps written after a checkpoint never overwrite the window it recorded. Every loop
+// iteration adds one step to each env's ring; a checkpoint is due every `ckpt_every` frames, and
+// an iteration brings repeat * n frames less those of the envs that reset in it (each env one
+// iteration in episode_steps + 1 when episodes run to their time limit). Episodes the task ends
+// early (the cube suite's success) reset more often: the loop also checkpoints once `slack`
+// iterations have passed since the last checkpoint. 0 with checkpoint_every=0 (only SIGTERM /
+// USR1 / the end checkpoint): a resume then checks the window instead (Replay::window_intact).
+int64_t replay_slack(int64_t ckpt_every, int repeat, int n, int episode_steps) {
+  if (ckpt_every <= 0) return 0;
+  const int64_t per_iteration = int64_t{repeat} * n;
+  const int64_t steps = (ckpt_every + per_iteration - 1) / per_iteration + 1;
+  return steps + (steps + episode_steps - 1) / std::max(episode_steps, 1) + 1;
+}
+
 int64_t replay_steps(const Args& a) {
   const int64_t given = a.get_int("replay_capacity");
   if (given > 0) return given;
@@ -168,6 +183,7 @@ class Trainer {
   std::vector<float> actions_, pstack_;
   std::vector<const uint8_t*> ptrs_;
   uint64_t csv_bytes_[3] = {0, 0, 0};  // log sizes a resumed run cuts back to
+  int64_t ckpt_iteration_ = 0;         // loop_.iteration of the latest checkpoint
 };
 
 }  // namespace
@@ -318,7 +334,7 @@ Args train_args() {
                        "frames between evaluations (0: only at frame 0 and the end; learner=dagger: "
                        "epochs, default 5)"),
       ArgSpec::integer("eval_episodes", 20, 1, 32, "fixed layouts per split (seeds 0..n-1)"),
-      ArgSpec::integer("checkpoint_every", 50000, 0, int64_t{1} << 40,
+      ArgSpec::integer("checkpoint_every", 10000, 0, int64_t{1} << 40,
                        "frames between checkpoints (0: only at the end and on SIGINT/SIGTERM)"),
       ArgSpec::integer("replay_capacity", 0, 0, int64_t{1} << 32,
                        "replay steps (0: the task's, 100000 or 400000; learner=drq: 100000; "
@@ -612,6 +628,7 @@ Trainer::Trainer(const Args& given) : args_(given) {
     replay_cfg.proprio_dim = p_dim_;
     replay_cfg.action_dim = a_dim_;
     replay_cfg.nstep = static_cast<int>(a.get_int("nstep"));
+    replay_cfg.slack = replay_slack(ckpt_every_, repeat_, n_, batch_->config().episode_steps);
     std::printf("%s\n", learn::replay_budget(replay_cfg, dir_).c_str());
     replay_ = std::make_unique<learn::Replay>(replay_cfg, (fs::path(dir_) / "replay.bin").string(), resuming);
   } catch (...) {
@@ -874,7 +891,9 @@ int Trainer::run() {
     }
     progress.update(progress_line(fps, ups));
     const bool halt = halt_at_ > 0 && frames >= halt_at_;
-    if (frames >= loop_.next_ckpt || g_signal != 0 || halt) {
+    // Due by frames, or because the replay's slack is used up (episodes the task ended early).
+    const bool slack_due = replay_->slack() > 0 && loop_.iteration - ckpt_iteration_ >= replay_->slack();
+    if (frames >= loop_.next_ckpt || slack_due || g_signal != 0 || halt) {
       while (loop_.next_ckpt <= frames) loop_.next_ckpt += ckpt_every_ > 0 ? ckpt_every_ : INT64_MAX / 2;
       if (g_signal != 0 || halt) {
         progress.finish();
@@ -908,7 +927,13 @@ int Trainer::run() {
 }
 
 void Trainer::save_checkpoint() {
+  // Everything the checkpoint points into is on disk first: the replay's pages and the logs'
+  // rows (a crash of the machine, not only of the process, leaves them as long as it counts).
   replay_->flush();
+  train_csv_->sync();
+  eval_csv_->sync();
+  episodes_csv_->sync();
+  ckpt_iteration_ = loop_.iteration;
   CheckpointFile ck;
   ck.set("config", args_.resolved());
   {
@@ -976,7 +1001,13 @@ void Trainer::load_checkpoint() {
     st.written = r.get_vector<int64_t>();
     st.episode_start = r.get_vector<int64_t>();
     replay_->restore(st);
+    std::string why;
+    if (!replay_->window_intact(&why)) {
+      throw Error(path + ": the replay no longer holds the data this checkpoint counts: " + why +
+                  "; the run cannot resume exactly (start it again without resume=)");
+    }
   }
+  ckpt_iteration_ = loop_.iteration;
   {
     ByteReader r(ck.get("agent"), path + " [agent]");
     for (learn::ParamStore* ps : agent_->stores()) {
@@ -1103,6 +1134,9 @@ uint64_t train_memory_bytes(const Args& a) {
   rc.height = rc.width = static_cast<int>(a.get_int("size"));
   rc.proprio_dim = 16;  // upper bounds; the frames dominate
   rc.action_dim = 5;
+  const int episode_steps = static_cast<int>(a.get_int("episode_steps"));
+  rc.slack = replay_slack(a.get_int("checkpoint_every"), action_repeat_of(a), rc.num_envs,
+                          episode_steps > 0 ? episode_steps : 1);
   return learn::Replay::file_bytes(rc);
 }
 

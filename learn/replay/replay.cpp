@@ -9,6 +9,7 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
@@ -22,7 +23,7 @@ namespace hands::learn {
 namespace {
 
 constexpr uint64_t kMagic = 0x59414c5045524448ull;  // "HDREPLAY"
-constexpr uint32_t kVersion = 2;  // 2: a terminal flag per step
+constexpr uint32_t kVersion = 3;  // 2: a terminal flag per step; 3: slack slots, a seq per slot
 constexpr size_t kHeaderBytes = 4096;
 constexpr size_t kAlign = 64;
 
@@ -34,6 +35,7 @@ struct Header {
   uint32_t version, num_envs;
   int64_t ring;
   int32_t cameras, height, width, proprio_dim, action_dim;
+  int64_t slack;
 };
 
 std::string gib(double bytes) {
@@ -45,7 +47,7 @@ std::string gib(double bytes) {
 int64_t ring_of(const ReplayConfig& c) { return (c.capacity + c.num_envs - 1) / c.num_envs; }
 
 size_t meta_bytes(const ReplayConfig& c) {
-  return align_up(16 + sizeof(float) * static_cast<size_t>(c.proprio_dim + c.action_dim));
+  return align_up(24 + sizeof(float) * static_cast<size_t>(c.proprio_dim + c.action_dim));
 }
 
 size_t slot_bytes_of(const ReplayConfig& c) {
@@ -56,16 +58,18 @@ size_t slot_bytes_of(const ReplayConfig& c) {
 
 // The fixed part of a time step; proprio (P) and action (A) floats follow it, then the frames.
 struct Replay::Step {
+  int64_t seq;            // the step this slot holds (written first: see add())
   int64_t episode_first;  // seq of the episode's first step
   float reward;           // reward that followed this step's action
   uint8_t has_action;
   uint8_t terminal;       // this observation ended its episode (the task's termination)
   uint16_t pad;
 };
-static_assert(sizeof(int64_t) + 2 * sizeof(float) == 16);
 
 uint64_t Replay::file_bytes(const ReplayConfig& c) {
-  return kHeaderBytes + static_cast<uint64_t>(c.num_envs) * ring_of(c) * slot_bytes_of(c);
+  static_assert(sizeof(Step) == 24, "meta_bytes() counts 24 bytes before the floats");
+  return kHeaderBytes + static_cast<uint64_t>(c.num_envs) * static_cast<uint64_t>(ring_of(c) + c.slack) *
+                            slot_bytes_of(c);
 }
 
 Replay::Replay(const ReplayConfig& config, const std::string& path, bool reopen)
@@ -74,6 +78,7 @@ Replay::Replay(const ReplayConfig& config, const std::string& path, bool reopen)
   if (config_.num_envs < 1 || config_.frame_stack < 1 || config_.nstep < 1) {
     throw Error("replay: bad configuration");
   }
+  if (config_.slack < 0) throw Error("replay: negative slack");
   ring_ = ring_of(config_);
   if (ring_ < config_.nstep + config_.frame_stack + 1) {
     throw ArgError("replay_capacity", "too small for " + std::to_string(config_.num_envs) +
@@ -81,7 +86,6 @@ Replay::Replay(const ReplayConfig& config, const std::string& path, bool reopen)
   }
   frame_bytes_ = static_cast<size_t>(3) * config_.height * config_.width;
   slot_bytes_ = slot_bytes_of(config_);
-  bytes_ = file_bytes(config_);
   bootstrap_ = std::pow(config_.discount, static_cast<float>(config_.nstep));
   written_.assign(config_.num_envs, 0);
   episode_start_.assign(config_.num_envs, -1);
@@ -90,13 +94,27 @@ Replay::Replay(const ReplayConfig& config, const std::string& path, bool reopen)
   if (reopen && !exists) throw Error(path_ + ": replay file to resume from is missing");
   fd_ = ::open(path_.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
   if (fd_ < 0) throw Error(path_ + ": cannot open replay file: " + std::strerror(errno));
-  Header want{kMagic, kVersion, static_cast<uint32_t>(config_.num_envs), ring_, config_.cameras,
-              config_.height, config_.width, config_.proprio_dim, config_.action_dim};
+  Header want{};  // zeroed, padding included: the header is compared byte for byte
+  want.magic = kMagic;
+  want.version = kVersion;
+  want.num_envs = static_cast<uint32_t>(config_.num_envs);
+  want.ring = ring_;
+  want.cameras = config_.cameras;
+  want.height = config_.height;
+  want.width = config_.width;
+  want.proprio_dim = config_.proprio_dim;
+  want.action_dim = config_.action_dim;
+  want.slack = config_.slack;
   if (reopen) {
     struct stat st {};
     Header have{};
-    if (::fstat(fd_, &st) != 0 || static_cast<uint64_t>(st.st_size) != bytes_ ||
-        ::pread(fd_, &have, sizeof(have), 0) != static_cast<ssize_t>(sizeof(have)) ||
+    const bool read = ::pread(fd_, &have, sizeof(have), 0) == static_cast<ssize_t>(sizeof(have));
+    // The file's slack wins: it is how the file was laid out, and it only adds slots.
+    if (read && have.magic == kMagic && have.version == kVersion && have.slack >= 0) {
+      config_.slack = want.slack = have.slack;
+    }
+    bytes_ = file_bytes(config_);
+    if (!read || ::fstat(fd_, &st) != 0 || static_cast<uint64_t>(st.st_size) != bytes_ ||
         std::memcmp(&have, &want, sizeof(have)) != 0) {
       ::close(fd_);
       throw Error(path_ + ": replay file does not match this run's configuration (truncated, made "
@@ -105,6 +123,7 @@ Replay::Replay(const ReplayConfig& config, const std::string& path, bool reopen)
                   std::to_string(kVersion) + ")");
     }
   } else {
+    bytes_ = file_bytes(config_);
     if (::ftruncate(fd_, 0) != 0) throw Error(path_ + ": cannot truncate: " + std::strerror(errno));
     // Reserve every block now, so a full disk fails here with sizes instead of a SIGBUS later.
     const int rc = ::posix_fallocate(fd_, 0, static_cast<off_t>(bytes_));
@@ -126,6 +145,8 @@ Replay::Replay(const ReplayConfig& config, const std::string& path, bool reopen)
   }
   base_ = static_cast<uint8_t*>(p);
   ::madvise(base_, bytes_, MADV_RANDOM);
+  slack_ = config_.slack;
+  phys_ = ring_ + slack_;
 }
 
 Replay::~Replay() {
@@ -134,7 +155,7 @@ Replay::~Replay() {
 }
 
 uint8_t* Replay::slot(int env, int64_t seq) const {
-  const uint64_t index = static_cast<uint64_t>(env) * ring_ + static_cast<uint64_t>(seq % ring_);
+  const uint64_t index = static_cast<uint64_t>(env) * phys_ + static_cast<uint64_t>(seq % phys_);
   return base_ + kHeaderBytes + index * slot_bytes_;
 }
 
@@ -232,6 +253,11 @@ void Replay::add(const uint8_t* frames, const float* proprio_in, const float* pr
                   sizeof(float) * a_dim);
     }
     Step* s = step(e, seq);
+    // The slot's seq first, then its data: a kill -9 between the two leaves a slot that no longer
+    // claims the step it held, which window_intact() sees. (Stores to the mapped file reach the
+    // page cache in program order once the compiler keeps them in that order.)
+    s->seq = seq;
+    std::atomic_signal_fence(std::memory_order_seq_cst);
     s->episode_first = episode_start_[e];
     s->reward = 0;
     s->has_action = 0;
@@ -278,6 +304,24 @@ void Replay::restore(const State& s) {
   }
   written_ = s.written;
   episode_start_ = s.episode_start;
+}
+
+bool Replay::window_intact(std::string* why) const {
+  for (int e = 0; e < config_.num_envs; ++e) {
+    // Steps are written in order, so the window's oldest step is the first a later write reaches
+    // (seq + ring + slack lands in its slot); the newest may have had its reward and action set
+    // by the step after it, which a resumed run rewrites with the same values.
+    const int64_t oldest = stored_begin(e);
+    if (written_[e] > 0 && step(e, oldest)->seq != oldest) {
+      if (why) {
+        *why = "env " + std::to_string(e) + "'s step " + std::to_string(oldest) + " was overwritten by step " +
+               std::to_string(step(e, oldest)->seq) + " (written after the checkpoint; slack " +
+               std::to_string(slack_) + " steps per env)";
+      }
+      return false;
+    }
+  }
+  return true;
 }
 
 void fill_random(Replay& replay, Rng& rng, int steps, const std::vector<int>& env0_restarts) {

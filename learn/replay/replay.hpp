@@ -12,9 +12,15 @@
 //
 // The file (header + rings) lives in the run directory, so a restarted run finds its data; the
 // cursors (how much each ring holds) are part of the trainer's checkpoint (state()/restore()).
-// Limit: steps written after a checkpoint and before a kill stay in the file; once a ring has
-// wrapped, they may have overwritten the oldest steps the checkpoint's cursors still count, so a
-// resume is exact only while every ring holds less than its capacity.
+//
+// Checkpoints stay valid until the next one. Steps written after a checkpoint (and before a
+// kill -9) stay in the file, so each env's ring has `slack` physical slots beyond its logical
+// size: the logical window [written - ring, written) is what is sampled, but step `seq` lives in
+// slot seq % (ring + slack), so the next `slack` steps after a checkpoint land in slots outside
+// the window the checkpoint recorded. A trainer checkpoints at least every `slack` agent steps
+// (per env) and a resumed run finds exactly the data it had. Every slot records its seq, so a
+// resume whose window was overwritten anyway (a run allowed more steps between checkpoints than
+// its slack) is detected (window_intact()) instead of sampling data from its own future.
 #pragma once
 #include <cstddef>
 #include <cstdint>
@@ -35,6 +41,9 @@ struct ReplayConfig {
   int frame_stack = 3;
   int nstep = 3;
   float discount = 0.99f;
+  // Physical slots per env beyond the logical ring (the steps a trainer may write between two
+  // checkpoints); never changes what is sampled. On reopen the file's own slack is used.
+  int64_t slack = 0;
 };
 
 // Where one sampled transition's data lives. Frame pointers point into the mapped file.
@@ -97,6 +106,9 @@ class Replay {
   };
   State state() const { return {written_, episode_start_}; }
   void restore(const State& s);
+  // After restore(): whether every step the restored cursors count still holds its own data (no
+  // step written after the checkpoint has reached the window). Names the first env that fails.
+  bool window_intact(std::string* why = nullptr) const;
 
   // The newest step of env `env` (the observation the env is about to act on).
   int64_t latest(int env) const { return written_[env] - 1; }
@@ -105,7 +117,8 @@ class Replay {
 
   const ReplayConfig& config() const { return config_; }
   const std::string& path() const { return path_; }
-  int64_t ring() const { return ring_; }
+  int64_t ring() const { return ring_; }    // logical steps per env (what is sampled)
+  int64_t slack() const { return slack_; }  // physical steps per env beyond ring()
 
  private:
   struct Step;  // the fixed-size part of a time step (see replay.cpp)
@@ -121,7 +134,9 @@ class Replay {
   int fd_ = -1;
   uint8_t* base_ = nullptr;
   uint64_t bytes_ = 0;
-  int64_t ring_ = 0;         // steps per env
+  int64_t ring_ = 0;         // logical steps per env
+  int64_t slack_ = 0;        // physical slots per env beyond ring_
+  int64_t phys_ = 0;         // ring_ + slack_: slots per env
   size_t frame_bytes_ = 0;   // 3 * H * W
   size_t slot_bytes_ = 0;    // one time step, aligned
   float bootstrap_ = 0;

@@ -168,6 +168,76 @@ TEST(Replay, RingOverwritesOldestAndReopens) {
   EXPECT_EQ(again.proprio(1, 99)[0], float(99 % 13));
 }
 
+// The slack (issue 24): steps written after a checkpoint land outside the window it recorded, so
+// a run killed before its next checkpoint finds every step it counts, and sampling (logical ring)
+// is the same as without slack.
+TEST(Replay, SlackKeepsTheCheckpointWindowAndSamplesAsWithout) {
+  ReplayConfig c = small();  // 40 steps per env
+  c.slack = 7;
+  ReplayConfig plain = small();
+  Replay with(c, temp_path("hands_replay_slack.bin")), without(plain, temp_path("hands_replay_noslack.bin"));
+  Feed feed(c);
+  auto add = [&](Replay& r, int t) {
+    feed.fill(t, 12);
+    r.add(feed.frames.data(), feed.proprio.data(), feed.actions.data(), feed.rewards.data(), feed.first.data());
+  };
+  for (int t = 0; t < 95; ++t) add(with, t), add(without, t);  // both rings wrapped twice
+  const Replay::State checkpoint = with.state();
+  EXPECT_EQ(with.size(), without.size());
+  Rng r1(3, 1), r2(3, 1);
+  std::vector<ReplaySample> a(300), b(300);
+  with.sample(r1, 300, a.data());
+  without.sample(r2, 300, b.data());
+  for (size_t i = 0; i < a.size(); ++i) {
+    ASSERT_EQ(a[i].env, b[i].env);
+    ASSERT_EQ(a[i].seq, b[i].seq);
+    EXPECT_EQ(with.stack_frame(a[i].env, a[i].seq, 1, 0)[3], without.stack_frame(b[i].env, b[i].seq, 1, 0)[3]);
+    EXPECT_EQ(with.nstep_reward(a[i].env, a[i].seq), without.nstep_reward(b[i].env, b[i].seq));
+  }
+  // Every step the checkpoint counts, as it was then.
+  auto snapshot = [&](const Replay& r) {
+    std::vector<float> v;
+    for (int e = 0; e < c.num_envs; ++e) {
+      for (int64_t q = checkpoint.written[e] - r.ring(); q < checkpoint.written[e] - 1; ++q) {
+        v.push_back(r.proprio(e, q)[0]);
+        v.push_back(r.action(e, q)[0]);
+        v.push_back(float(r.stack_frame(e, q, 0, 2)[0]));
+        v.push_back(float(r.stack_frame(e, q, 1, 2)[7]));
+        v.push_back(float(r.episode_first(e, q)));
+      }
+    }
+    return v;
+  };
+  const std::vector<float> at_checkpoint = snapshot(with);
+  // A run that goes on for `slack` steps and is killed: reopen and restore the checkpoint.
+  for (int t = 95; t < 95 + 7; ++t) add(with, t), add(without, t);
+  {
+    Replay resumed(c, temp_path("hands_replay_slack.bin"), /*reopen=*/true);
+    resumed.restore(checkpoint);
+    EXPECT_TRUE(resumed.window_intact());
+    EXPECT_EQ(snapshot(resumed), at_checkpoint);
+    // Without slack the same 7 steps overwrote the window's 7 oldest steps.
+    Replay resumed_plain(plain, temp_path("hands_replay_noslack.bin"), /*reopen=*/true);
+    resumed_plain.restore(checkpoint);
+    std::string why;
+    EXPECT_FALSE(resumed_plain.window_intact(&why));
+    EXPECT_NE(why.find("overwritten"), std::string::npos) << why;
+  }
+  // One step more than the slack reaches the window, and the check says so.
+  add(with, 102);
+  Replay late(c, temp_path("hands_replay_slack.bin"), /*reopen=*/true);
+  late.restore(checkpoint);
+  EXPECT_FALSE(late.window_intact());
+  // The file's slack is the one used on reopen, whatever the config says.
+  ReplayConfig other = c;
+  other.slack = 0;
+  Replay reopened(other, temp_path("hands_replay_slack.bin"), /*reopen=*/true);
+  EXPECT_EQ(reopened.slack(), 7);
+  // The cost: 7 more slots per env, of the size the 40 logical ones have.
+  const uint64_t slot = (Replay::file_bytes(plain) - 4096) / (2 * 40);
+  EXPECT_EQ(Replay::file_bytes(c) - Replay::file_bytes(plain), 2 * 7 * slot);
+}
+
 TEST(Replay, RefusesMismatchedOrTruncatedFile) {
   const ReplayConfig c = small();
   const std::string path = temp_path("hands_replay_c.bin");
