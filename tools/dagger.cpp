@@ -686,8 +686,12 @@ int Dagger::run() {
 }
 
 void Dagger::save_checkpoint() {
-  // The dataset's rows are synced and counted before the checkpoint that refers to them.
+  // The dataset's rows are synced and counted before the checkpoint that refers to them, and so
+  // are the logs' rows.
   data_->commit(loop_.rows);
+  for (CsvLog* log : {train_csv_.get(), eval_csv_.get(), episodes_csv_.get()}) {
+    if (log) log->sync();
+  }
   CheckpointFile ck;
   ck.set("config", args_.resolved());
   {

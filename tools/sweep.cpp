@@ -416,12 +416,22 @@ void prepare_dir(const Sweep& sw, const fs::path& dir) {
 
 // What a run directory says about its run.
 struct RunState {
-  std::string state = "pending";  // pending, running, stopped, done, failed
+  std::string state = "pending";  // pending, running, interrupted, stopped, done, failed
   int attempts = 0;
   int64_t frames = 0;
   double train = -1, test = -1;   // last evaluation's success
   std::string last_code;          // exit code of the last attempt that ended
 };
+
+// Whether a live process holds the run's lock (sweep-task takes it for the whole attempt; the
+// kernel drops it however the process ends, kill -9 included).
+bool run_lock_held(const fs::path& run_dir) {
+  const int fd = ::open((run_dir / "lock").c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return false;
+  const bool held = ::flock(fd, LOCK_SH | LOCK_NB) != 0 && errno == EWOULDBLOCK;
+  ::close(fd);  // drops the probe's own lock, if it got one
+  return held;
+}
 
 RunState read_run_state(const fs::path& run_dir) {
   RunState s;
@@ -432,7 +442,9 @@ RunState read_run_state(const fs::path& run_dir) {
     if (line.rfind("start ", 0) == 0) s.attempts += 1;
     if (!line.empty()) last = line;
   }
-  if (last.rfind("start ", 0) == 0) s.state = "running";
+  // An attempt that started and never said how it ended: running, or killed (kill -9, a node
+  // crash) if nothing holds its lock — the next launch resumes it from its checkpoint.
+  if (last.rfind("start ", 0) == 0) s.state = run_lock_held(run_dir) ? "running" : "interrupted";
   if (last.rfind("end ", 0) == 0) {
     const size_t at = last.find("code=");
     if (at != std::string::npos) s.last_code = last.substr(at + 5, last.find(' ', at) - at - 5);
@@ -583,7 +595,8 @@ int run_local(const Sweep& sw, const fs::path& dir, const std::vector<int>& queu
       const std::string log = "logs/local_" + std::to_string(i) + ".out";
       // A run killed before it could say so (SIGKILL, a crash) would look running forever.
       const fs::path rd = dir / "runs" / std::to_string(i);
-      if (read_run_state(rd).state == "running") {
+      const std::string was = read_run_state(rd).state;
+      if (was == "running" || was == "interrupted") {
         append_line(rd / "attempts.log", "end attempt=" + std::to_string(read_run_state(rd).attempts) + " time=" +
                                              utc_now() + " code=" + std::to_string(code) + " by=launcher");
       }

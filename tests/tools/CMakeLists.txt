@@ -45,3 +45,8 @@ target_compile_definitions(test_dagger PRIVATE HANDS_BINARY="$<TARGET_FILE:hands
 add_dependencies(test_dagger hands)
 # learner=dac end to end (issue 17): `hands demos`, exact resume, 1 vs 2 threads, refusals.
 hands_test(test_dac_train SOURCES test_dac_train.cpp LIBS hands_tools_lib)
+# kill -9 at an arbitrary instant after the replay ring wrapped, then resume (issue 24): every
+# learner with a replay and a sweep, byte for byte against runs never interrupted (~1-2 minutes).
+hands_test(test_kill SOURCES test_kill.cpp LIBS hands::core)
+target_compile_definitions(test_kill PRIVATE HANDS_BINARY="$<TARGET_FILE:hands>")
+add_dependencies(test_kill hands)
