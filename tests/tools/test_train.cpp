@@ -150,6 +150,41 @@ TEST(Train, RefusesCorruptOrTruncatedCheckpoints) {
   EXPECT_EQ(run({"resume=" + dir}), 0);
 }
 
+// checkpoint_every=0 gives the replay no slack: a checkpoint (here a preemption's) whose window
+// later steps overwrote — what a kill -9 long after it leaves — is refused with one line instead
+// of resuming on data from the run's own future; so is a log shorter than its checkpoint says.
+TEST(Train, RefusesAResumeWhoseReplayWindowWasOverwritten) {
+  const std::string dir = fresh_dir("overwritten");
+  auto words = tiny(dir);
+  words[12] = "replay_capacity=100";  // 50 steps per env, wrapped long before frame 240
+  words.push_back("halt_at=240");
+  ASSERT_EQ(run(words), 143);
+  const fs::path ck = fs::path(dir) / "checkpoint.bin";
+  const std::string at_240 = read_file(ck.string());
+  ASSERT_EQ(run({"resume=" + dir}), 0);  // 60 more steps per env: past the 50-step window
+  write_file_atomic(ck.string(), at_240);  // as if killed at 480 without a checkpoint after 240
+  try {
+    run({"resume=" + dir});
+    FAIL() << "a resume on an overwritten replay window was accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("cannot resume exactly"), std::string::npos) << e.what();
+  }
+  // With the replay intact but eval.csv cut short (rows the checkpoint counts are gone).
+  const std::string dir2 = fresh_dir("short_log");
+  auto w2 = tiny(dir2);
+  w2.push_back("halt_at=240");
+  ASSERT_EQ(run(w2), 143);
+  const fs::path eval = fs::path(dir2) / "eval.csv";
+  const std::string rows = read_file(eval.string());
+  write_file_atomic(eval.string(), rows.substr(0, rows.size() - 10));
+  try {
+    run({"resume=" + dir2});
+    FAIL() << "a log shorter than its checkpoint was accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("eval.csv"), std::string::npos) << e.what();
+  }
+}
+
 // A sweep re-runs what it finds, so a refused run must leave nothing: no run directory, no
 // replay file. (init= used to be checked after both were made, and the replay is GiBs at the
 // paper's sizes.)
