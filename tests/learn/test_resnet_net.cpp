@@ -189,26 +189,41 @@ TEST(ResNetPolicy, FiniteDifferencesOfTheLoss) {
   }
 }
 
-// Two training steps (zero grads, forward in training mode, backward, Adam); returns the
-// parameters, the last gradients, the last mean and the running statistics.
+// One training step (zero grads, forward in training mode, backward, Adam) from the network's
+// initial state or from another step's result; returns the gradients, the state after Adam
+// (parameters, moments, step count, running statistics) and the mean.
 struct StepOut {
-  std::vector<float> params, grads, mu, running;
+  std::vector<float> params, grads, m, v, mu, running;
+  int64_t adam_step = 0;
   std::vector<ResNetPolicy::Tensor> tensors;
 };
 
-StepOut step(const ResNetPolicyConfig& cfg, const Batch& b, int batch, const kn::Table& k) {
+constexpr double kLr = 1e-3, kEps = 1e-8;
+
+StepOut step(const ResNetPolicyConfig& cfg, const Batch& b, int batch, const kn::Table& k,
+             const StepOut* from = nullptr) {
   ResNetPolicy net(cfg);
   net.init(9);
+  if (from) {
+    ParamStore& ps = net.params();
+    std::copy(from->params.begin(), from->params.end(), ps.params());
+    std::copy(from->m.begin(), from->m.end(), ps.adam_m());
+    std::copy(from->v.begin(), from->v.end(), ps.adam_v());
+    ps.set_step(from->adam_step);
+    net.running() = from->running;
+  }
   ResNetPolicy::Acts acts(net, batch);
   StepOut o;
-  for (int it = 0; it < 2; ++it) {
-    net.params().zero_grad();
-    net.forward(acts, b.obs.data(), b.proprio.data(), batch, true, k);
-    net.backward(acts, b.actions.data(), k);
-    o.grads.assign(net.params().grads(), net.params().grads() + net.params().size());
-    net.params().adam_step(kn::AdamConfig{.lr = 1e-3}, k);
-  }
-  o.params.assign(net.params().params(), net.params().params() + net.params().size());
+  net.params().zero_grad();
+  net.forward(acts, b.obs.data(), b.proprio.data(), batch, true, k);
+  net.backward(acts, b.actions.data(), k);
+  o.grads.assign(net.params().grads(), net.params().grads() + net.params().size());
+  net.params().adam_step(kn::AdamConfig{.lr = kLr, .eps = kEps}, k);
+  ParamStore& ps = net.params();
+  o.params.assign(ps.params(), ps.params() + ps.size());
+  o.m.assign(ps.adam_m(), ps.adam_m() + ps.size());
+  o.v.assign(ps.adam_v(), ps.adam_v() + ps.size());
+  o.adam_step = ps.step();
   o.mu = acts.mu;
   o.running = net.running();
   o.tensors = net.tensors();
@@ -225,15 +240,85 @@ TEST(ResNetPolicy, ThreadCountDoesNotChangeATrainingStep) {
   {
     test::Threads limit(1);
     one = step(cfg, b, batch, kn::table());
+    one = step(cfg, b, batch, kn::table(), &one);
   }
   {
     test::Threads limit(2);
     two = step(cfg, b, batch, kn::table());
+    two = step(cfg, b, batch, kn::table(), &two);
   }
   EXPECT_EQ(one.params, two.params);
   EXPECT_EQ(one.grads, two.grads);
   EXPECT_EQ(one.mu, two.mu);
   EXPECT_EQ(one.running, two.running);
+}
+
+// Gradients of one step from the same state on two kernel tables: they differ by summation
+// order only. Each kernel is checked against fp64 with a gamma_n * sum|terms| bound in
+// test_resnet_kernels.cpp; through the whole network the two tables' gradients differ by at most
+// 1.2e-5 of each tensor's largest gradient, at -O3 (release) and -O0 (the debug preset) alike
+// (measured on Zen 5, AVX-512 and AVX2 tables, batch 6 at 36 x 36, first and second step; the
+// test prints it). 1e-4 leaves an 8x margin and is still 10x below what a real defect does (a
+// lost term of a weight-gradient sum over the batch's positions, a wrong index or a missed
+// residual moves a gradient by >= 1e-3 of its tensor's largest).
+// Returns the largest err / gmax over the tensors.
+double expect_same_gradients(const StepOut& ref, const StepOut& got) {
+  double worst = 0.0;
+  for (const auto& t : ref.tensors) {
+    if (t.running) continue;
+    size_t n = 1;
+    for (int64_t s : t.shape) n *= static_cast<size_t>(s);
+    double gmax = 0.0, err = 0.0;
+    for (size_t i = 0; i < n; ++i) {
+      gmax = std::max(gmax, std::fabs(double(ref.grads[t.off + i])));
+      err = std::max(err, std::fabs(double(got.grads[t.off + i]) - ref.grads[t.off + i]));
+    }
+    EXPECT_LE(err, 1e-4 * gmax + 1e-9) << t.name;
+    worst = std::max(worst, err / (gmax + 1e-30));
+  }
+  return worst;
+}
+
+// Adam is ill-conditioned near g = 0, so two tables whose gradients differ by summation order
+// (dg, a few 1e-6 of the largest) can move a parameter apart by far more than its own rounding.
+// From the common state (m0, v0, step t) PyTorch's update is U(g) = a m / (c sqrt(v) + eps) with
+// m = b1 m0 + (1 - b1) g, v = b2 v0 + (1 - b2) g^2, a = lr / (1 - b1^t), c = 1 / sqrt(1 - b2^t).
+// At step 1 U = lr g / (|g| + eps), whose slope is 1 / eps = 1e8 at g = 0; at step 2 m can
+// cancel (g of the other sign than m0) while v does not, and dU / dg ~ a (1 - b1) / (c sqrt(v))
+// reaches ~400 here. So the bound is what exact arithmetic makes of the measured gradient
+// difference, |U(g_got) - U(g_ref)| in double, plus each side's float rounding of the update
+// (about ten operations of relative u each, on the uncancelled terms: 16 u a (b1 |m0| +
+// (1 - b1) |g|) / (c sqrt(v) + eps), both sides) and of p - U (u |p| each). That amplification,
+// not summation order, is why two whole steps of two tables differed by up to 5e-5 of the
+// largest gradient (more than 1e-4 at -O0): comparing the second step's gradients measured how
+// far Adam had moved near-zero-gradient parameters apart. Hence this check of the update and
+// the second step compared from one common state.
+// Returns the largest err / bound.
+double expect_same_adam_update(const StepOut* start, const StepOut& ref, const StepOut& got) {
+  constexpr double u = 0x1p-24, b1 = 0.9, b2 = 0.999;
+  const double t = double(start ? start->adam_step + 1 : 1);
+  const double a = kLr / (1 - std::pow(b1, t)), c = 1 / std::sqrt(1 - std::pow(b2, t));
+  size_t worst = 0;
+  double worst_ratio = 0;
+  for (size_t i = 0; i < ref.params.size(); ++i) {
+    const double m0 = start ? start->m[i] : 0.0, v0 = start ? start->v[i] : 0.0;
+    auto update = [&](double g) {
+      const double m = b1 * m0 + (1 - b1) * g, v = b2 * v0 + (1 - b2) * g * g;
+      return a * m / (c * std::sqrt(v) + kEps);
+    };
+    auto scale = [&](double g) {  // the update without cancellation in m
+      return a * (b1 * std::fabs(m0) + (1 - b1) * std::fabs(g)) / (c * std::sqrt(b2 * v0 + (1 - b2) * g * g) + kEps);
+    };
+    const double gr = ref.grads[i], gg = got.grads[i];
+    const double pmax = std::max(std::fabs(double(ref.params[i])), std::fabs(double(got.params[i])));
+    const double bound = std::fabs(update(gg) - update(gr)) * (1 + 1e-3) +
+                         16 * u * (scale(gr) + scale(gg)) + 2 * u * pmax + 1e-30;
+    const double err = std::fabs(double(got.params[i]) - ref.params[i]);
+    if (err / bound > worst_ratio) worst_ratio = err / bound, worst = i;
+  }
+  EXPECT_LE(worst_ratio, 1.0) << "parameter " << worst << ": " << got.params[worst] << " vs " << ref.params[worst]
+                              << ", gradients " << got.grads[worst] << " vs " << ref.grads[worst];
+  return worst_ratio;
 }
 
 TEST(ResNetPolicy, SimdTablesMatchTheReferenceStep) {
@@ -246,21 +331,21 @@ TEST(ResNetPolicy, SimdTablesMatchTheReferenceStep) {
   for (kn::Isa isa : test::simd_isas()) {
     SCOPED_TRACE(kn::isa_name(isa));
     const StepOut got = step(cfg, b, batch, kn::table_for(isa));
-    // The second step's gradients (after one Adam step from each side's own first gradients):
-    // summation order only, 1e-4 of each tensor's largest gradient (as the golden test).
-    for (const auto& t : ref.tensors) {
-      if (t.running) continue;
-      size_t n = 1;
-      for (int64_t s : t.shape) n *= static_cast<size_t>(s);
-      double gmax = 0.0, err = 0.0;
-      for (size_t i = 0; i < n; ++i) {
-        gmax = std::max(gmax, std::fabs(double(ref.grads[t.off + i])));
-        err = std::max(err, std::fabs(double(got.grads[t.off + i]) - ref.grads[t.off + i]));
-      }
-      EXPECT_LE(err, 1e-4 * gmax + 1e-9) << t.name;
-    }
+    SCOPED_TRACE("first step");
+    const double g1 = expect_same_gradients(ref, got), u1 = expect_same_adam_update(nullptr, ref, got);
     EXPECT_LT(test::max_err(got.mu, ref.mu, 1e-5, 1e-4), 1.0);
     EXPECT_LT(test::max_err(got.running, ref.running, 1e-5, 1e-4), 1.0);
+    // A second step of both tables from the SIMD table's state after the first (its Adam
+    // moments, step count and running statistics): summation order again.
+    const StepOut ref2 = step(cfg, b, batch, kn::table_for(kn::Isa::reference), &got);
+    const StepOut got2 = step(cfg, b, batch, kn::table_for(isa), &got);
+    SCOPED_TRACE("second step");
+    const double g2 = expect_same_gradients(ref2, got2), u2 = expect_same_adam_update(&got, ref2, got2);
+    std::printf("%s vs reference: gradients off by at most %.2g / %.2g of their tensor's largest (steps 1 / 2, "
+                "bound 1e-4), Adam updates at %.4f / %.4f of their bound\n",
+                kn::isa_name(isa), g1, g2, u1, u2);
+    EXPECT_LT(test::max_err(got2.mu, ref2.mu, 1e-5, 1e-4), 1.0);
+    EXPECT_LT(test::max_err(got2.running, ref2.running, 1e-5, 1e-4), 1.0);
   }
 }
 
@@ -283,10 +368,12 @@ TEST(ResNetPolicyBf16, ThreadCountDoesNotChangeATrainingStep) {
   {
     test::Threads limit(1);
     one = step(cfg, b, batch, k);
+    one = step(cfg, b, batch, k, &one);
   }
   {
     test::Threads limit(2);
     two = step(cfg, b, batch, k);
+    two = step(cfg, b, batch, k, &two);
   }
   EXPECT_EQ(one.params, two.params);
   EXPECT_EQ(one.grads, two.grads);
