@@ -128,6 +128,55 @@ void BM_Update(benchmark::State& state) {
   state.counters["direct_bound_updates_per_s"] = peak / (direct * 1e-9);
 }
 
+// The studies' own scale (sweeps/reach-hard-small.toml and the reduced studies of
+// docs/studies): 32 x 32 images, batch 64, hidden 256, feature 50, one thread per run (two runs
+// side by side on the 2 cores), for h+p (preset 0) and h+3+p+vib3 (preset 2), fp32 and bf16,
+// against the FLOP bound of the peak measured in the same run on one thread. runs_per_hour_2cores
+// = the 40 000-frame main-job run's updates (update_every=1: 20 000 minus the 1 000 seed steps),
+// two runs at once, at this rate — the update's share only (acting, physics and rendering add to it).
+void BM_UpdateStudy(benchmark::State& state) {
+  const bool bf16 = state.range(1) != 0;
+  if (bf16 && !hands::kernels::bf16_supported(hands::kernels::table())) {
+    state.SkipWithError("the kernel table has no bf16 entries");
+    return;
+  }
+  hands::ThreadLimit limit(1);
+  AgentConfig cfg;
+  cfg.spec = hands::learn::agent_preset(kPresets[state.range(0)], hands::learn::task_regularisers("reach-hard"));
+  cfg.height = cfg.width = 32;
+  cfg.batch = 64;
+  cfg.hidden = 256;
+  cfg.lr = 3e-4;
+  cfg.precision = bf16 ? hands::kernels::Precision::bf16 : hands::kernels::Precision::fp32;
+  Agent agent(cfg);
+  auto replay = random_replay(cfg);
+  hands::Rng rng(2, 2);
+  const double peak = peak_gflops(1, bf16);
+  int64_t updates = 0;
+  hands::Stopwatch clock;
+  for (auto _ : state) {
+    agent.update(*replay, rng, 100000, updates);
+    ++updates;
+  }
+  const double seconds = clock.seconds();
+  state.SetLabel(std::string(kPresets[state.range(0)]) + " 32x32 batch 64 hidden 256 1 thread " +
+                 hands::kernels::isa_name(hands::kernels::table().isa) + " " +
+                 hands::kernels::precision_name(cfg.precision) + " conv=" +
+                 hands::kernels::conv_algo_name(hands::kernels::conv_algo(cfg.precision)));
+  using benchmark::Counter;
+  const double flops = agent.update_flops_executed(hands::kernels::conv_algo(cfg.precision));
+  const double direct = agent.update_flops();
+  const double rate = double(updates) / std::max(seconds, 1e-9);
+  state.counters["updates_per_s"] = Counter(double(updates), Counter::kIsRate);
+  state.counters["GFLOPS"] = Counter(double(updates) * flops * 1e-9, Counter::kIsRate);
+  state.counters["peak_GFLOPS"] = peak;
+  state.counters["GFLOP_per_update"] = flops * 1e-9;
+  state.counters["direct_GFLOP_per_update"] = direct * 1e-9;
+  state.counters["bound_updates_per_s"] = peak / (flops * 1e-9);
+  state.counters["direct_bound_updates_per_s"] = peak / (direct * 1e-9);
+  state.counters["runs_per_hour_2cores"] = 2.0 * 3600.0 * rate / 19000.0;
+}
+
 // The common end of the DrQ and DAC update benches: `agent.update` in the timing loop, then the
 // label and the updates/s, GFLOP/s and bound counters against the peak measured before the loop.
 template <class AgentT>
@@ -479,6 +528,7 @@ void BM_TrainFrames(benchmark::State& state) {
 }
 
 BENCHMARK(BM_Update)->ArgNames({"preset", "threads", "bf16"})->ArgsProduct({{0, 1, 2}, {2}, {0, 1}})->Unit(benchmark::kMillisecond)->MinTime(5.0)->UseRealTime();
+BENCHMARK(BM_UpdateStudy)->ArgNames({"preset", "bf16"})->ArgsProduct({{0, 2}, {0, 1}})->Unit(benchmark::kMillisecond)->MinTime(3.0)->UseRealTime();
 BENCHMARK(BM_UpdatePrecision)->ArgName("preset")->DenseRange(0, 2)->Iterations(6)->Unit(benchmark::kSecond)->UseRealTime();
 BENCHMARK(BM_UpdateBreakdown)->ArgNames({"preset", "bf16"})->ArgsProduct({{0, 1, 2}, {0, 1}})->Iterations(3)->Unit(benchmark::kSecond)->UseRealTime();
 BENCHMARK(BM_UpdateDrq)->ArgNames({"preset", "threads", "bf16"})->ArgsProduct({{0, 1}, {2}, {0, 1}})->Unit(benchmark::kMillisecond)->MinTime(5.0)->UseRealTime();

@@ -4,6 +4,9 @@
 #                                             (hands sweep, keys such as jobs= dir= go to it), then its report
 #   bash tools/setup.sh test                  the test suite (ctest)
 #   bash tools/setup.sh build                 only install + configure + build
+#   bash tools/setup.sh sanitize              the fast suite (ctest -LE 'learning|slurm|perf') built with
+#                                             AddressSanitizer + UndefinedBehaviorSanitizer (the debug
+#                                             preset, build/debug); ~1 hour on 2 cores, not part of CI
 # "Sets up" = installs the Debian packages below if any is missing, configures and builds the
 # release preset with CMake. Safe to run again: it only installs what is missing.
 set -euo pipefail
@@ -26,12 +29,22 @@ if [ ${#missing[@]} -gt 0 ]; then
   DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
 fi
 
+what="${1:-run}"
+shift || true
+if [ "$what" = sanitize ]; then
+  # The debug preset: -O0 -g with ASan + UBSan (CMakePresets.json); leaks are not checked (the
+  # test binaries' static tables and TBB's workers are reported otherwise).
+  cmake --preset debug > build-configure.log 2>&1 || { cat build-configure.log; exit 1; }
+  rm -f build-configure.log
+  cmake --build --preset debug -j "$(nproc)"
+  export ASAN_OPTIONS=detect_leaks=0:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
+  exec ctest --test-dir build/debug -LE 'learning|slurm|perf' -j "$(nproc)" --output-on-failure "$@"
+fi
+
 cmake --preset release > build-configure.log 2>&1 || { cat build-configure.log; exit 1; }
 rm -f build-configure.log
 cmake --build --preset release -j "$(nproc)"
 
-what="${1:-run}"
-shift || true
 case "$what" in
   run)
     # The main job is a small study that shows the paper's point (README "The main job"): a local
@@ -42,5 +55,5 @@ case "$what" in
     exec ./build/release/hands report dir="$sweep_dir" ;;
   test) exec ctest --preset release -j "$(nproc)" "$@" ;;
   build) ;;
-  *) echo "usage: bash tools/setup.sh run|test|build" >&2; exit 2 ;;
+  *) echo "usage: bash tools/setup.sh run|test|build|sanitize" >&2; exit 2 ;;
 esac
