@@ -54,7 +54,10 @@ set(HANDS_ASSET_DIR "${CMAKE_CURRENT_SOURCE_DIR}/envs/assets")
 # The Python module needs the interpreter Debian's python3-numpy / python3-pybind11 belong to
 # (/usr/bin/python3), not whichever python3 is first on PATH; a -DPython3_EXECUTABLE wins.
 set(HANDS_PYTHON OFF)
-if(HANDS_BUILD_PYTHON)
+if(HANDS_BUILD_PYTHON AND HANDS_SANITIZE)
+  # An ASan-instrumented module cannot load into Debian's uninstrumented interpreter.
+  message(STATUS "hands: the Python module is not built with HANDS_SANITIZE")
+elseif(HANDS_BUILD_PYTHON)
   if(NOT DEFINED Python3_EXECUTABLE AND EXISTS /usr/bin/python3)
     set(Python3_EXECUTABLE /usr/bin/python3 CACHE FILEPATH "The interpreter the Python module is built for")
   endif()
