@@ -27,8 +27,15 @@ set_tests_properties(test_golden_direct PROPERTIES ENVIRONMENT HANDS_CONV=direct
 # The ResNet-18 policy (issue 16): its kernels and layers, and the golden PyTorch step.
 hands_test(test_resnet SOURCES test_resnet_kernels.cpp test_resnet_net.cpp LIBS hands::learn)
 add_test(NAME test_resnet_reference_path COMMAND test_resnet)
+# The whole ResNet suite on the scalar kernels: seconds at -O3, ~15 minutes at the debug preset's
+# -O0 with sanitizers on a shared 2-core machine.
+if(HANDS_SANITIZE)
+  set(resnet_reference_timeout 2400)
+else()
+  set(resnet_reference_timeout 600)
+endif()
 set_tests_properties(test_resnet_reference_path PROPERTIES ENVIRONMENT HANDS_KERNELS=reference
-  TIMEOUT 600)
+  TIMEOUT ${resnet_reference_timeout})
 
 # DAC (issue 17): the demonstrations file, finite differences of the discriminator (with its
 # gradient penalty), actor and critic objectives, absorbing states, determinism; the golden

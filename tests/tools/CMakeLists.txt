@@ -47,6 +47,15 @@ add_dependencies(test_dagger hands)
 hands_test(test_dac_train SOURCES test_dac_train.cpp LIBS hands_tools_lib)
 # kill -9 at an arbitrary instant after the replay ring wrapped, then resume (issue 24): every
 # learner with a replay and a sweep, byte for byte against runs never interrupted (~1-2 minutes).
-hands_test(test_kill SOURCES test_kill.cpp LIBS hands::core)
-target_compile_definitions(test_kill PRIVATE HANDS_BINARY="$<TARGET_FILE:hands>")
+# The debug preset's -O0 + sanitizers makes each case ~30x slower: 30 minutes there.
+add_executable(test_kill test_kill.cpp)
+target_link_libraries(test_kill PRIVATE hands::core GTest::gtest_main hands_options)
+target_compile_definitions(test_kill PRIVATE HANDS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                                             HANDS_BINARY="$<TARGET_FILE:hands>")
+if(HANDS_SANITIZE)
+  set(kill_timeout 1800)
+else()
+  set(kill_timeout 600)
+endif()
+gtest_discover_tests(test_kill DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${kill_timeout})
 add_dependencies(test_kill hands)

@@ -76,10 +76,11 @@ int64_t last_frame(const fs::path& train_csv) {
   return std::atoll(last.c_str());
 }
 
-// Polls `ready` every 2 ms (a few agent steps at these sizes) for up to two minutes.
+// Polls `ready` every 2 ms (a few agent steps at these sizes) for up to eight minutes (the
+// debug preset's -O0 + sanitizers runs ~30x slower than release).
 bool wait_for(const std::function<bool()>& ready) {
   const auto t0 = std::chrono::steady_clock::now();
-  while (std::chrono::steady_clock::now() - t0 < std::chrono::minutes(2)) {
+  while (std::chrono::steady_clock::now() - t0 < std::chrono::minutes(8)) {
     if (ready()) return true;
     std::this_thread::sleep_for(std::chrono::milliseconds(2));
   }
@@ -122,8 +123,8 @@ void expect_same_run(const fs::path& straight, const fs::path& resumed) {
   EXPECT_TRUE(agent_params(straight) == agent_params(resumed)) << "final parameters differ";
 }
 
-// The run's settings: the replay holds `ring` steps per env (2 envs), checkpoints every 400
-// frames; at 2 agent steps of 2 frames per iteration the ring wraps after ~4 * ring frames.
+// The run's settings: the replay holds 100 steps per env (2 envs), checkpoints every 200 frames;
+// at 2 agent steps of 2 frames per iteration the rings wrap after ~4 * 100 frames.
 struct KillCase {
   std::vector<std::string> args;  // without run_dir
   int64_t wrapped_at;             // frames after which every ring has wrapped
@@ -160,16 +161,16 @@ void kill_and_resume(const std::string& name, const KillCase& c) {
   const size_t p = log.find("resumed ");
   ASSERT_NE(p, std::string::npos) << log;
   const int64_t from = std::atoll(log.c_str() + log.find(" at ", p) + 4);
-  EXPECT_GT(from, c.wrapped_at) << log;
-  EXPECT_LT(from, at) << log;
+  EXPECT_GT(from, c.wrapped_at) << log;  // (on a loaded machine the run may pass a checkpoint
+                                          // between the poll and the kill: no upper check)
   expect_same_run(straight, killed);
 }
 
 std::vector<std::string> tiny_rl() {
-  return {"train",          "task=reach-hard",   "seed=1",          "frames=3200",     "envs=2",
-          "batch=8",        "size=32",           "seed_frames=160", "eval_every=800",  "eval_episodes=2",
-          "episode_steps=20", "hidden=16",       "feature_dim=6",   "threads=1",       "replay_capacity=400",
-          "checkpoint_every=400"};
+  return {"train",          "task=reach-hard",   "seed=1",          "frames=1600",     "envs=2",
+          "batch=8",        "size=32",           "seed_frames=160", "eval_every=400",  "eval_episodes=2",
+          "episode_steps=20", "hidden=16",       "feature_dim=6",   "threads=1",       "replay_capacity=200",
+          "checkpoint_every=200"};
 }
 
 // 3 cube demonstrations at 32 x 32 for DAC.
@@ -191,7 +192,7 @@ TEST(KillResume, DrqV2AfterTheRingWrapped) {
   std::vector<std::string> a = tiny_rl();
   a.push_back("agent=h+3+p+vib3");
   a.push_back("update_every=2");
-  kill_and_resume("drqv2", {a, 800, 400});
+  kill_and_resume("drqv2", {a, 400, 200});
 }
 
 TEST(KillResume, DrqAfterTheRingWrapped) {
@@ -199,18 +200,18 @@ TEST(KillResume, DrqAfterTheRingWrapped) {
   a.push_back("learner=drq");
   a.push_back("agent=h+p");
   a.push_back("update_every=2");
-  kill_and_resume("drq", {a, 800, 400});
+  kill_and_resume("drq", {a, 400, 200});
 }
 
 TEST(KillResume, DacAfterTheRingWrapped) {
-  // Action repeat 1: 2 frames per iteration, the 200-step rings wrap after ~400 frames.
+  // Action repeat 1: 2 frames per iteration, the 100-step rings wrap after ~200 frames.
   const std::vector<std::string> a = {
       "train",          "learner=dac",      "task=cube-grasp",  "agent=h",          "seed=1",
-      "frames=1800",    "envs=2",           "batch=8",          "size=32",          "seed_frames=60",
-      "eval_every=600", "eval_episodes=2",  "episode_steps=20", "hidden=16",        "feature_dim=6",
-      "disc_hidden=8",  "threads=1",        "replay_capacity=400", "checkpoint_every=200",
+      "frames=900",     "envs=2",           "batch=8",          "size=32",          "seed_frames=60",
+      "eval_every=300", "eval_episodes=2",  "episode_steps=20", "hidden=16",        "feature_dim=6",
+      "disc_hidden=8",  "threads=1",        "replay_capacity=200", "checkpoint_every=100",
       "demos=" + demos().string()};
-  kill_and_resume("dac", {a, 420, 200});
+  kill_and_resume("dac", {a, 210, 100});
 }
 
 // The same through a sweep: the launcher and both its runs killed with SIGKILL mid-run, the same
@@ -242,8 +243,8 @@ TEST(KillResume, SweepKilledAndRunAgain) {
   auto frame = [&](int i) { return last_frame(killed / "runs" / std::to_string(i) / "train.csv"); };
   const bool hit = wait_for([&] {
     const int64_t f0 = frame(0), f1 = frame(1);
-    const bool wrapped = f0 > 800 + 400 && f1 > 800 + 400;
-    const bool mid = (f0 % 400 >= 160 && f0 % 400 <= 320) || (f1 % 400 >= 160 && f1 % 400 <= 320);
+    const bool wrapped = f0 > 400 + 200 && f1 > 400 + 200;
+    const bool mid = (f0 % 200 >= 80 && f0 % 200 <= 160) || (f1 % 200 >= 80 && f1 % 200 <= 160);
     return wrapped && mid;
   });
   ::kill(-pid, SIGKILL);  // the launcher and every run it started
