@@ -62,7 +62,7 @@ struct RawLoop {
       float a[4];
       for (float& v : a) v = 2.f * rng.uniform() - 1.f;
       for (int s = 0; s < skip; ++s) {
-        batch.task().apply_action(batch.model(), d, batch.robot(), a, s, skip);
+        batch.task().apply_action(batch.model(), d, batch.robot(), a, s, skip, batch.config().drift);
         mj_step(batch.model(), d);
       }
       return skip;

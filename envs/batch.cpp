@@ -51,6 +51,10 @@ Batch::Batch(BatchConfig config) : config_(std::move(config)) {
   if (config_.frame_skip == 0) config_.frame_skip = task_->info().frame_skip;
   if (config_.reset_hold_steps == 0) config_.reset_hold_steps = task_->info().reset_hold_steps;
   if (config_.reset_hold_steps < 0) throw ArgError("reset_hold_steps", "must be >= 0");
+  if (!(config_.drift >= 0 && config_.drift <= 4)) throw ArgError("drift", "must be in [0, 4] (1 = the authors' drift)");
+  if (config_.drift != 1.0 && task_->info().control != Control::EndEffector) {
+    throw ArgError("drift", "only the cube suite's end-effector control drifts (task " + config_.task + ")");
+  }
   // Refuses an unknown shift before anything is built.
   if (!config_.shift.empty()) {
     Rng probe(0, 0);
@@ -119,6 +123,13 @@ bool Batch::unstable(const mjData* d) const {
          d->warning[mjWARN_CNSTRFULL].number > 0 || d->warning[mjWARN_CONTACTFULL].number > 0;
 }
 
+void Batch::set_fixed_layouts(std::vector<Layout> layouts) {
+  if (static_cast<int>(layouts.size()) < n_) {
+    throw ArgError("envs", "more envs than fixed layouts (" + std::to_string(layouts.size()) + ")");
+  }
+  config_.fixed_layouts = std::move(layouts);
+}
+
 void Batch::reset_all() {
   tbb::parallel_for(0, n_, [&](int i) { reset_env(i); });
 }
@@ -174,7 +185,7 @@ void Batch::step_env(int i, const float* action_in) {
     bool success = false;
     for (int r = 0; r < config_.action_repeat && !success; ++r) {
       for (int s = 0; s < config_.frame_skip; ++s) {
-        task_->apply_action(model_, d, robot_, a, s, config_.frame_skip);
+        task_->apply_action(model_, d, robot_, a, s, config_.frame_skip, config_.drift);
         mj_step(model_, d);
       }
       if (unstable(d)) {

@@ -40,6 +40,9 @@ struct BatchConfig {
   // that settled arm), so a reset only needs a few steps to settle the newly placed objects.
   int reset_hold_steps = 0;
   std::vector<Layout> fixed_layouts;  // non-empty: env i always resets to fixed_layouts[i]
+  // Control::EndEffector (the cube suite): scale of the task's idle end-effector drift, the
+  // authors' stale-state IK (CUBE.md section 1): 1 = theirs, 0 = an arm that holds still.
+  double drift = 1.0;
 };
 
 // Accumulated wall time per stage of step(), in seconds.
@@ -57,6 +60,9 @@ class Batch {
 
   // Resets every env now (the constructor already did once).
   void reset_all();
+  // Replaces the fixed layouts (at least size() of them); env i resets to layouts[i] from its
+  // next reset on (an evaluation's fresh episodes: set, then reset_all()).
+  void set_fixed_layouts(std::vector<Layout> layouts);
   // Advances every env by one agent step. `actions` is (N, A); a NaN or infinite component is an
   // Error naming the env and the component, raised before any env moves.
   void step(const float* actions);  // (N, A)

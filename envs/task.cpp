@@ -149,7 +149,7 @@ std::vector<Distribution> Task::eval_distributions(const std::string& shift) con
   if (!shift.empty()) {
     throw ArgError("shift", info_.name + " has no distribution shifts (got '" + shift + "')");
   }
-  return {{"train", Split::Train, ""}, {"test", Split::Test, ""}};
+  return {{"train", Split::Train, "", false}, {"test", Split::Test, "", true}};
 }
 
 void Task::proprio(const mjModel*, const mjData* d, const Robot& robot, float* p) const {
@@ -225,6 +225,28 @@ std::vector<Layout> fixed_layouts(const Task& task, Split split, int count, cons
     out.push_back(task.sample_layout(rng, split, shift));
   }
   return out;
+}
+
+std::vector<Layout> fresh_eval_layouts(const Task& task, Split split, int count, const std::string& shift,
+                                       uint64_t seed, int64_t eval) {
+  // Streams of their own ("EVAL" << 40, then 20 bits of episode under the evaluation index),
+  // apart from every env's stream (its small index) and from the fixed layouts'.
+  constexpr uint64_t kEvalLayoutStream = 0x4556414cull << 40;
+  constexpr int kMaxEpisodes = 1 << 20;
+  if (count < 1 || count > kMaxEpisodes) throw ArgError("eval_episodes", "must be in [1, 1048576]");
+  if (eval < 0 || eval >= (int64_t{1} << 20)) throw Error("evaluation index out of range");
+  std::vector<Layout> out;
+  for (int i = 0; i < count; ++i) {
+    Rng rng(seed, kEvalLayoutStream + (static_cast<uint64_t>(eval) << 20) + static_cast<uint64_t>(i));
+    out.push_back(task.sample_eval_layout(rng, split, shift, eval * count + i));
+  }
+  return out;
+}
+
+std::vector<Layout> eval_layouts(const Task& task, Split split, int count, const std::string& shift, uint64_t seed,
+                                 int64_t eval) {
+  return task.fresh_eval() ? fresh_eval_layouts(task, split, count, shift, seed, eval)
+                           : fixed_layouts(task, split, count, shift);
 }
 
 }  // namespace hands::envs

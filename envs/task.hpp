@@ -82,6 +82,10 @@ struct Distribution {
   std::string name;
   Split split = Split::Train;
   std::string shift;
+  // A test distribution the agent never trained on: counted in test_success and in Table 1's pool.
+  // False for the train distribution and for the cube suite's distractors-mix, which the authors'
+  // DrQ evaluates again as a 7th distractor test although it is the family's training set.
+  bool ood = false;
 };
 
 // Per-episode values a reward or expert keeps (initial distances, expert phase).
@@ -138,6 +142,15 @@ class Task {
   // Draws one layout of a named shift (see shifts()); "" is sample_layout(rng, split). A task
   // without shifts refuses any other name (ArgError on "shift").
   virtual Layout sample_layout(Rng& rng, Split split, const std::string& shift) const;
+  // One layout of an evaluation's fresh episodes (fresh_eval_layouts()): `slot` counts the
+  // distribution's evaluation episodes over the run (evaluation * count + i), so a task can cycle
+  // a discrete choice through every value (the cube suite's table textures). The default draws.
+  virtual Layout sample_eval_layout(Rng& rng, Split split, const std::string& shift, int64_t /*slot*/) const {
+    return sample_layout(rng, split, shift);
+  }
+  // Whether evaluations draw fresh layouts each time (the cube suite, as the authors' envs do) or
+  // reuse fixed_layouts() (Meta-World's 20 fixed test layouts, FACTS.md section 3).
+  virtual bool fresh_eval() const { return false; }
   // The shift names sample_layout accepts besides "" (the cube suite's; none for Meta-World).
   virtual std::vector<std::string> shifts() const { return {}; }
   // The distributions a run trained on (split train, `shift`) is evaluated on, its own first:
@@ -150,9 +163,11 @@ class Task {
   virtual Vec3 hand_start(const Layout&) const { return info_.hand_init; }
   // Control::EndEffector: applies one env step's action (clipped to [-1, 1]) to the state, called
   // before each of the env step's `substeps` physics steps (substep = 0 .. substeps-1), so a target
-  // can move smoothly through the step as the authors' per-substep IK target does.
+  // can move smoothly through the step as the authors' per-substep IK target does. `drift` scales
+  // the task's model of the authors' idle end-effector drift (BatchConfig::drift: 1 = theirs, 0 =
+  // a clean arm that holds still at a = 0).
   virtual void apply_action(const mjModel*, mjData*, const Robot&, const float*, int /*substep*/,
-                            int /*substeps*/) const {}
+                            int /*substeps*/, double /*drift*/) const {}
   // The reward of one env step; a task with a running term (the cube's lift progress) updates it
   // in `memo`. The default is reward().
   virtual float step_reward(const mjModel* m, const mjData* d, const Robot& robot,
@@ -197,5 +212,14 @@ std::string asset_dir();
 // The fixed evaluation layouts: layout i is drawn with seed i (i = 0..count-1).
 std::vector<Layout> fixed_layouts(const Task& task, Split split, int count = 20,
                                   const std::string& shift = "");
+// An evaluation's fresh layouts (Task::fresh_eval): layout i of evaluation `eval` is drawn from
+// its own stream keyed by (seed, eval, i), the same for every distribution (so the distributions
+// of one evaluation share their cube and EE starts), with slot eval * count + i.
+std::vector<Layout> fresh_eval_layouts(const Task& task, Split split, int count, const std::string& shift,
+                                       uint64_t seed, int64_t eval);
+// The layouts evaluation `eval` of a run with `seed` uses: fresh ones if the task draws them, else
+// fixed_layouts().
+std::vector<Layout> eval_layouts(const Task& task, Split split, int count, const std::string& shift, uint64_t seed,
+                                 int64_t eval);
 
 }  // namespace hands::envs

@@ -129,7 +129,7 @@ Command command_demos() {
                         "Records one episode of the scripted expert per layout, executed with Gaussian\n"
                         "action noise, storing the clean actions and every camera's frames, into a\n"
                         "demonstrations file for `hands train learner=dac demos=FILE`.",
-                        {task_key(), split_key(), shift_key(),
+                        {task_key(), split_key(), shift_key(), drift_key(),
                          ArgSpec::integer("episodes", 25, 1, 100000, "episodes (one per layout)"),
                          ArgSpec::string("out", "", "the demonstrations file to write"),
                          ArgSpec::string("cameras", "h,3", "comma-separated cameras to record"),

@@ -71,7 +71,7 @@ Command command_render() {
                         "Renders every camera of every env of a batch at reset (or after some\n"
                         "expert steps) and writes one PNG grid: rows = envs, columns = cameras.",
                         {task_key(), ArgSpec::integer("envs", 8, 1, 256, "number of envs"),
-                         split_key(), shift_key(), ArgSpec::integer("seed", 0, 0, INT64_MAX, "layout seed"),
+                         split_key(), shift_key(), drift_key(), ArgSpec::integer("seed", 0, 0, INT64_MAX, "layout seed"),
                          cameras_key("h,3"),
                          ArgSpec::integer("size", 84, 16, 1024, "image height and width"),
                          ArgSpec::integer("steps", 0, 0, 100000, "expert steps before drawing"),

@@ -100,7 +100,7 @@ Command command_run() {
                         "a PNG grid of the last frame.",
                         {task_key(), ArgSpec::integer("envs", 32, 1, 4096, "number of envs"),
                          ArgSpec::integer("steps", 500, 1, INT64_MAX, "agent steps per env"),
-                         split_key(), shift_key(), ArgSpec::integer("seed", 0, 0, INT64_MAX, "seed"),
+                         split_key(), shift_key(), drift_key(), ArgSpec::integer("seed", 0, 0, INT64_MAX, "seed"),
                          cameras_key("h,3"),
                          ArgSpec::integer("size", 84, 16, 1024, "image height and width"),
                          ArgSpec::boolean("render", true, "render every agent step"),

@@ -16,6 +16,11 @@ ArgSpec shift_key() {
                          "cube-grasp distribution: a family (height, distractors, textures) or one of "
                          "its distributions (`hands tasks`); empty = the split's");
 }
+ArgSpec drift_key() {
+  return ArgSpec::real("drift", 1.0, 0.0, 4.0,
+                       "cube-grasp: scale of the authors' idle end-effector drift (CUBE.md section 1; "
+                       "1 = theirs, 0 = an arm that holds still)");
+}
 ArgSpec threads_key() {
   return ArgSpec::integer("threads", 0, 0, 1024, "worker threads (0 = all cores)");
 }
@@ -33,6 +38,7 @@ envs::BatchConfig batch_config(const Args& args) {
   c.seed = static_cast<uint64_t>(args.get_int("seed"));
   c.split = parse_split(args);
   c.shift = args.get_string("shift");
+  c.drift = args.get_float("drift");
   return c;
 }
 

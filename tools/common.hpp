@@ -14,6 +14,7 @@ ArgSpec task_key();
 ArgSpec split_key();
 // The task's named distribution (the cube suite's shifts: `hands tasks` lists them).
 ArgSpec shift_key();
+ArgSpec drift_key();
 ArgSpec threads_key();
 ArgSpec cameras_key(const std::string& def);
 

@@ -326,6 +326,7 @@ Dagger::Dagger(const Args& given) : args_(given) {
   bc.seed = seed_;
   bc.action_repeat = 1;
   bc.episode_steps = steps_;
+  bc.drift = a.get_float("drift");
   {
     const std::unique_ptr<envs::Task> probe = envs::make_task(task);
     dists_ = probe->eval_distributions(a.get_string("shift"));
@@ -348,7 +349,7 @@ Dagger::Dagger(const Args& given) : args_(given) {
   for (const envs::Distribution& dist : dists_) {
     ec.split = dist.split;
     ec.shift = dist.shift;
-    ec.fixed_layouts = envs::fixed_layouts(batch_env_->task(), dist.split, ev, dist.shift);
+    ec.fixed_layouts = envs::eval_layouts(batch_env_->task(), dist.split, ev, dist.shift, seed_, 0);
     eval_batches_.push_back(std::make_unique<envs::Batch>(ec));
   }
   const int n_eval = ev * int(dists_.size());
@@ -397,7 +398,7 @@ Dagger::Dagger(const Args& given) : args_(given) {
     }
     write_file_atomic((fs::path(dir_) / "config.txt").string(), args_.resolved());
     std::string names;
-    for (const envs::Distribution& dist : dists_) names += dist.name + "\n";
+    for (const envs::Distribution& dist : dists_) names += distribution_line(dist) + "\n";
     write_file_atomic((fs::path(dir_) / "distributions.txt").string(), names);
     start_round();
   }
@@ -567,12 +568,17 @@ bool Dagger::evaluate() {
   const int ev = eval_batches_.front()->size();
   const int nd = int(eval_batches_.size()), ne = nd * ev;
   std::vector<mjData*> datas;
-  for (auto& b : eval_batches_) {
-    b->reset_all();
-    datas.insert(datas.end(), b->data(), b->data() + ev);
+  for (int k = 0; k < nd; ++k) {
+    envs::Batch& b = *eval_batches_[k];
+    // Fresh episodes per evaluation for the cube suite, keyed by (seed, evaluation index).
+    if (b.task().fresh_eval()) {
+      b.set_fixed_layouts(envs::eval_layouts(b.task(), dists_[k].split, ev, dists_[k].shift, seed_, loop_.evals));
+    }
+    b.reset_all();
+    datas.insert(datas.end(), b.data(), b.data() + ev);
   }
   const size_t tile = size_t(3) * size_ * size_;
-  EvalTally tally(nd, ev);
+  EvalTally tally(dists_, ev);
   for (int t = 0; t < steps_; ++t) {
     if (g_signal != 0 || (halt_in_eval_ && t == steps_ / 2)) return false;
     eval_atlas_->draw(datas.data());

@@ -4,6 +4,7 @@
 // the next one its batch starts.
 #pragma once
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "core/csv.hpp"
@@ -11,11 +12,21 @@
 
 namespace hands::tools {
 
+// distributions.txt's line for a distribution: its name, then (for a test distribution that is
+// not out of distribution) a note that it is evaluated but left out of test_success.
+inline std::string distribution_line(const envs::Distribution& d) {
+  return d.split == envs::Split::Test && !d.ood ? d.name + " in-distribution (evaluated, not in test_success)" : d.name;
+}
+
 class EvalTally {
  public:
-  EvalTally(int distributions, int per_batch)
-      : nd_(distributions), ev_(size_t(per_batch)), reward_(size_t(nd_) * ev_, 0.0), first_success_(reward_.size(), -1),
-        over_(reward_.size(), 0), won_(reward_.size(), 0) {}
+  // `dists`: the batches' distributions, train first; the test columns average those marked ood
+  // (the cube suite's distractors-mix, its family's training set, is evaluated but not counted).
+  EvalTally(const std::vector<envs::Distribution>& dists, int per_batch)
+      : nd_(int(dists.size())), ev_(size_t(per_batch)), reward_(size_t(nd_) * ev_, 0.0), first_success_(reward_.size(), -1),
+        over_(reward_.size(), 0), won_(reward_.size(), 0) {
+    for (const envs::Distribution& d : dists) counted_.push_back(d.ood ? 1 : 0);
+  }
 
   // After step t (0-based) of every batch: the rewards and outcomes of the unfinished episodes.
   void step(const std::vector<std::unique_ptr<envs::Batch>>& batches, int t) {
@@ -32,7 +43,7 @@ class EvalTally {
 
   // Writes each episode's row (frame, split, layout, success, reward, first_success_step,
   // distribution) to `episodes` and returns the train success and mean reward, and the test ones
-  // averaged over the test distributions (0 when there is none).
+  // averaged over the out-of-distribution test distributions (0 when there is none).
   struct Rates {
     double train_success, test_success, train_reward, test_reward;
   };
@@ -47,9 +58,12 @@ class EvalTally {
                     double(first_success_[e]), double(k)});
     }
     Rates r{succ[0] / n, 0.0, rew[0] / n, 0.0};
+    int tests = 0;
+    for (int k = 1; k < nd_; ++k) tests += counted_[k];
     for (int k = 1; k < nd_; ++k) {
-      r.test_success += succ[k] / n / (nd_ - 1);
-      r.test_reward += rew[k] / n / (nd_ - 1);
+      if (!counted_[k]) continue;
+      r.test_success += succ[k] / n / tests;
+      r.test_reward += rew[k] / n / tests;
     }
     return r;
   }
@@ -60,6 +74,7 @@ class EvalTally {
   std::vector<double> reward_;
   std::vector<int> first_success_;
   std::vector<uint8_t> over_, won_;
+  std::vector<uint8_t> counted_;  // (D) 1: in the test columns
 };
 
 }  // namespace hands::tools

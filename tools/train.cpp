@@ -396,6 +396,7 @@ Args train_args() {
                        "learner=dagger: checkpoint and stop once the dataset holds this many rows (0: never)"),
       split_key(),
       shift_key(),
+      drift_key(),
       threads_key(),
   };
   return Args("train",
@@ -475,6 +476,7 @@ Trainer::Trainer(const Args& given) : args_(given) {
   bc.split = parse_split(a);
   bc.episode_steps = static_cast<int>(a.get_int("episode_steps"));
   bc.action_repeat = repeat_;
+  bc.drift = a.get_float("drift");
   if (bc.episode_steps == 0 && repeat_ != 2) {
     // The time limit is in env steps: the task's episode at repeat 2, as many env steps here.
     bc.episode_steps = envs::make_task(task)->info().episode_steps * 2 / repeat_;
@@ -514,7 +516,7 @@ Trainer::Trainer(const Args& given) : args_(given) {
   for (const envs::Distribution& dist : eval_dists_) {
     ec.split = dist.split;
     ec.shift = dist.shift;
-    ec.fixed_layouts = envs::fixed_layouts(batch_->task(), dist.split, ev, dist.shift);
+    ec.fixed_layouts = envs::eval_layouts(batch_->task(), dist.split, ev, dist.shift, seed, 0);
     eval_batches_.push_back(std::make_unique<envs::Batch>(ec));
   }
   if (!cams.empty()) eval_atlas_ = std::make_unique<render::Atlas>(batch_->model(), n_eval, cams, rc);
@@ -650,7 +652,7 @@ Trainer::Trainer(const Args& given) : args_(given) {
     for (const char* f : {"train.csv", "eval.csv", "eval_episodes.csv", "checkpoint.bin"}) fs::remove(fs::path(dir_) / f);
     write_file_atomic((fs::path(dir_) / "config.txt").string(), args_.resolved());
     std::string names;
-    for (const envs::Distribution& dist : eval_dists_) names += dist.name + "\n";
+    for (const envs::Distribution& dist : eval_dists_) names += distribution_line(dist) + "\n";
     write_file_atomic((fs::path(dir_) / "distributions.txt").string(), names);
     // The first observations of every env.
     if (atlas_) atlas_->draw(batch_->data());
@@ -702,9 +704,16 @@ bool Trainer::evaluate() {
   const int ev = eval_batches_.front()->size(), c = agent_->num_cameras();
   const int nd = static_cast<int>(eval_batches_.size()), ne = nd * ev;
   std::vector<mjData*> datas;
-  for (auto& b : eval_batches_) {
-    b->reset_all();
-    datas.insert(datas.end(), b->data(), b->data() + ev);
+  for (int k = 0; k < nd; ++k) {
+    envs::Batch& b = *eval_batches_[k];
+    // The cube suite draws each evaluation's episodes afresh, keyed by (seed, evaluation index):
+    // a resumed run redoing an abandoned evaluation draws the same ones (loop_.evals is saved).
+    if (b.task().fresh_eval()) {
+      b.set_fixed_layouts(envs::eval_layouts(b.task(), eval_dists_[k].split, ev, eval_dists_[k].shift,
+                                             uint64_t(args_.get_int("seed")), loop_.evals));
+    }
+    b.reset_all();
+    datas.insert(datas.end(), b.data(), b.data() + ev);
   }
   FrameStacks stacks(ne, c, stack_, p_dim_, size_, size_);
   const size_t obs_env = static_cast<size_t>(c) * 3 * size_ * size_;
@@ -718,7 +727,7 @@ bool Trainer::evaluate() {
     }
   };
   observe(true);
-  EvalTally tally(nd, ev);
+  EvalTally tally(eval_dists_, ev);
   const int steps = eval_batches_.front()->config().episode_steps;
   const bool halt_here = halt_in_eval_ && halt_at_ > 0 && loop_.agent_steps * repeat_ >= halt_at_;
   for (int t = 0; t < steps; ++t) {

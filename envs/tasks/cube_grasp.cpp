@@ -8,7 +8,9 @@
 // Control (section 1): the mocap target of the grasp point moves by kMoveScale a[0:3] per env step
 // (0.1 s = frame_skip 20 x 5 ms), the gripper width by 0.05 a[3]. The authors' nominal step is
 // 0.1 a, but their code moves 0.049 per unit action (stale link state halves it) and drifts by
-// about (0, -1.2, +1.4) cm per idle step; we reproduce the measured gain, not the drift.
+// about (0, -1.2, +1.4) cm per idle step (null-space IK error re-based every substep). We
+// reproduce both (the drift scaled by BatchConfig::drift): the target also moves by
+// kDriftRate * (kDriftTo - grasp point) per env step, whatever the action.
 //
 // State the reward and the success test need lives in mjData (saved with it): userdata[0] is the
 // last gripper command a[3] (holding needs it < 0), [1] the table texture, [2..4] the distractor
@@ -33,6 +35,14 @@ constexpr double kLift = 0.25;         // success: the cube's centre 0.25 m abov
 constexpr double kCubeHalf = 0.025;
 constexpr double kTableTop = 0.025;    // table surface at z_shift 0
 constexpr double kTableBaseZ = -0.6;   // the table body's z at z_shift 0 (table.urdf)
+// The authors' idle drift, modelled as a pull of the target towards a point (per axis, per env
+// step): their IK's null space pulls the arm towards its rest pose, whose grasp point is at
+// (0, -0.175, 0.675), and the pull weakens as the arm comes closer. Calibrated on CUBE.md
+// section 11: at the start boxes' centre (0, -0.1, 0.2) it moves (0, -0.012, +0.014) per step, and
+// 40 idle steps from there end at (0.003, -0.248, 0.473). Unmeasured elsewhere (near the table
+// the model gives ~(0, +0.004, +0.020) per step; theirs is not known there).
+constexpr Vec3 kDriftRate{0.0, 0.078, 0.042};
+constexpr Vec3 kDriftTo{0.0, -0.254, 0.533};
 // The mocap target never leads the grasp point by more than this per axis: a blocked hand (the
 // fingers on the table) is pushed by a bounded weld force, as the authors' IK target is re-based
 // on the current pose every substep.
@@ -212,13 +222,29 @@ class CubeGrasp final : public Task {
       if (!s) throw ArgError("shift", "unknown shift '" + name + "' (known: " + all_shift_names() + ")");
       family = s->family;
     }
-    std::vector<Distribution> out = {{train_of(family).name, Split::Train, train_of(family).name}};
+    std::vector<Distribution> out = {{train_of(family).name, Split::Train, train_of(family).name, false}};
     for (const Shift& s : kShifts) {
-      if (s.family == family && !s.train) out.push_back({s.name, Split::Test, s.name});
+      if (s.family == family && !s.train) out.push_back({s.name, Split::Test, s.name, true});
     }
-    // The authors' DrQ evaluates the mixed set as a 7th distractor test (CUBE.md section 2).
-    if (family == Family::Distractors) out.push_back({"distractors-mix", Split::Test, "distractors-mix"});
+    // The authors' DrQ evaluates the mixed set as a 7th distractor test (CUBE.md section 2); it is
+    // the training set, so it is evaluated and logged but not out of distribution (their DAgger
+    // never evaluates it, and Table 1 is out-of-distribution success).
+    if (family == Family::Distractors) out.push_back({"distractors-mix", Split::Test, "distractors-mix", false});
     return out;
+  }
+
+  // CUBE.md section 6: the authors draw new random episodes at every evaluation; the table
+  // textures cycle through the distribution's list by slot, so every held-out texture is seen.
+  bool fresh_eval() const override { return true; }
+
+  Layout sample_eval_layout(Rng& rng, Split split, const std::string& name, int64_t slot) const override {
+    Layout l = draw(rng, resolve(split, name));
+    if (l.texture >= 1 + kNumTrainTextures) {
+      l.texture = 1 + kNumTrainTextures + static_cast<int>(slot % (kNumTableTextures - kNumTrainTextures));
+    } else if (l.texture >= 1) {
+      l.texture = 1 + static_cast<int>(slot % kNumTrainTextures);
+    }
+    return l;
   }
 
   bool in_narrow(const Layout&) const override { return true; }
@@ -248,11 +274,12 @@ class CubeGrasp final : public Task {
   // jump of the whole step at once would shake the cube out of the fingers). The finger target is
   // set once per env step from the current width, as the authors' grip = width + delta.
   void apply_action(const mjModel*, mjData* d, const Robot& robot, const float* a, int substep,
-                    int substeps) const override {
+                    int substeps, double drift) const override {
     const Vec3 ee = robot.hand(d);
     mjtNum* mocap = d->mocap_pos + 3 * robot.mocap;
     for (int k = 0; k < 3; ++k) {
-      double t = mocap[k] + kMoveScale * a[k] / substeps;
+      const double pull = drift * kDriftRate[k] * (kDriftTo[k] - ee[k]);
+      double t = mocap[k] + (kMoveScale * a[k] + pull) / substeps;
       t = std::clamp(t, ee[k] - kMaxLead, ee[k] + kMaxLead);
       mocap[k] = std::clamp(t, kTargetLo[k], kTargetHi[k]);
     }
@@ -310,14 +337,12 @@ class CubeGrasp final : public Task {
       action[3] = -1;
       return;
     }
-    // Full speed towards the cube's centre less 1 cm, as the authors' expert, but never more
-    // than half the remaining distance per env step: at action repeat 2 the last agent step then
-    // lands on the target instead of overshooting it by up to 2 x 4.9 cm (the authors' env, which
-    // their expert drove one env step at a time, drifts and re-bases its target instead).
+    // Full speed (a unit vector) towards the cube's centre less 1 cm, as the authors' expert:
+    // against the drift only full speed gets down to the cube (a slower approach stalls where its
+    // pull equals the drift's, ~2 cm above the table).
     const Vec3 to = {c[0] - ee[0], c[1] - ee[1], c[2] - 0.01 - ee[2]};
     const double n = std::sqrt(to[0] * to[0] + to[1] * to[1] + to[2] * to[2]);
-    const double speed = std::min(1.0, 0.5 * n / kMoveScale);
-    for (int k = 0; k < 3; ++k) action[k] = n > 0 ? static_cast<float>(speed * to[k] / n) : 0.f;
+    for (int k = 0; k < 3; ++k) action[k] = n > 0 ? static_cast<float>(to[k] / n) : 0.f;
     action[3] = width(d) < 0.075 ? 1.f : 0.f;
   }
 

@@ -65,16 +65,71 @@ int successes(const std::vector<int>& first) {
   return n;
 }
 
+// Mean one-step displacement of the grasp point in steady motion over n starts of the train
+// distribution (the authors' protocol, CUBE.md section 11: 15 random starts, one env step each),
+// at action `a` on every env. Our weld lags on the first step from rest (it moves ~17 % less), so
+// each env starts one step earlier, at start - (its first step), and the step measured is its
+// second, which begins where the authors' first did.
+Vec3 mean_step(double drift, const std::array<float, 4>& a, int n = 15) {
+  BatchConfig c = cube_config(n, "", 1);
+  c.drift = drift;
+  c.fixed_layouts = fixed_layouts(*make_task("cube-grasp"), Split::Train, n);
+  std::vector<float> act(static_cast<size_t>(n) * 4);
+  for (int i = 0; i < n; ++i) std::copy(a.begin(), a.end(), act.begin() + 4 * i);
+  auto step_from = [&](const std::vector<Layout>& layouts, int warm) {
+    BatchConfig cc = c;
+    cc.fixed_layouts = layouts;
+    Batch b(cc);
+    for (int s = 0; s < warm; ++s) b.step(act.data());
+    std::vector<Vec3> start(n), out(n);
+    for (int i = 0; i < n; ++i) start[i] = b.robot().hand(b.data()[i]);
+    b.step(act.data());
+    for (int i = 0; i < n; ++i) {
+      const Vec3 end = b.robot().hand(b.data()[i]);
+      for (int k = 0; k < 3; ++k) out[i][k] = end[k] - start[i][k];
+    }
+    return out;
+  };
+  const std::vector<Vec3> first = step_from(c.fixed_layouts, 0);
+  std::vector<Layout> earlier = c.fixed_layouts;
+  for (int i = 0; i < n; ++i) {
+    for (int k = 0; k < 3; ++k) earlier[i].pos[4][k] -= first[i][k];
+  }
+  const std::vector<Vec3> second = step_from(earlier, 1);
+  Vec3 mean{0, 0, 0};
+  for (int i = 0; i < n; ++i) {
+    for (int k = 0; k < 3; ++k) mean[k] += second[i][k] / n;
+  }
+  return mean;
+}
+
+// The grasp point after `steps` idle env steps from the authors' fixed EE init (0, -0.1, 0.2).
+Vec3 idle_from_fixed_init(double drift, int steps) {
+  BatchConfig c = cube_config(1, "", 1);
+  c.drift = drift;
+  c.episode_steps = steps + 1;
+  Layout l;
+  l.pos[0] = {0.0, -0.3, 0.05};
+  l.pos[4] = {0.0, -0.1, 0.2};
+  c.fixed_layouts = {l};
+  Batch b(c);
+  std::vector<float> zero(4, 0.f);
+  for (int s = 0; s < steps; ++s) b.step(zero.data());
+  return b.robot().hand(b.data()[0]);
+}
+
 }  // namespace
 
-// CUBE.md section 11: the authors' env moves the grasp point 0.049 m per unit action per env step
-// on every axis (half the nominal 0.1), and drifts by ~(0, -1.2, +1.4) cm per idle step. We
-// reproduce the gain and not the drift.
-TEST(Cube, ActionGainIs49MillimetresPerUnitAndIdleDoesNotDrift) {
+// CUBE.md sections 1 and 11: the authors' env moves the grasp point 0.049 m per unit action per
+// env step on every axis (half the nominal 0.1). With drift=0 (a clean arm) that is all, and an
+// idle arm holds still.
+TEST(Cube, ActionGainIs49MillimetresPerUnitAndTheCleanArmDoesNotDrift) {
   const int n = 15;
   for (int axis = 0; axis < 3; ++axis) {
     for (float sign : {1.f, -1.f}) {
-      Batch b(cube_config(n, "", 1));
+      BatchConfig c = cube_config(n, "", 1);
+      c.drift = 0;
+      Batch b(c);
       std::vector<float> a(n * 4, 0.f);
       for (int i = 0; i < n; ++i) a[i * 4 + axis] = 0.5f * sign;  // half speed: stays in reach
       b.step(a.data());  // the first step from rest includes the weld's lag
@@ -91,7 +146,9 @@ TEST(Cube, ActionGainIs49MillimetresPerUnitAndIdleDoesNotDrift) {
       }
     }
   }
-  Batch b(cube_config(n, "", 1));
+  BatchConfig c = cube_config(n, "", 1);
+  c.drift = 0;
+  Batch b(c);
   std::vector<float> zero(n * 4, 0.f);
   std::vector<Vec3> start(n);
   for (int i = 0; i < n; ++i) start[i] = b.robot().hand(b.data()[i]);
@@ -99,6 +156,32 @@ TEST(Cube, ActionGainIs49MillimetresPerUnitAndIdleDoesNotDrift) {
   for (int i = 0; i < n; ++i) {
     EXPECT_LT(distance(b.robot().hand(b.data()[i]), start[i]), 0.001) << "idle drift, env " << i;
   }
+  EXPECT_LT(distance(idle_from_fixed_init(0, 40), {0.0, -0.1, 0.2}), 0.003);
+}
+
+// The default (drift=1) is the authors' env (CUBE.md sections 1, 10 item 1 and 11): 40 idle steps
+// from (0, -0.1, 0.2) end at their (0.003, -0.248, 0.473); one step moves (0, -0.012, +0.014) at
+// a = 0, -0.035 down at a[2] = -1 and +0.063 up at +1 (theirs -0.033 / +0.063 from 15 random
+// starts), so the arm is slower down than up and an idle or random policy rises off the table.
+TEST(Cube, DefaultDriftIsTheAuthorsMeasuredDrift) {
+  const Vec3 end = idle_from_fixed_init(1, 40);
+  EXPECT_LT(distance(end, {0.003, -0.248, 0.473}), 0.01) << end[0] << " " << end[1] << " " << end[2];
+  const Vec3 idle = mean_step(1, {0, 0, 0, 0});
+  EXPECT_NEAR(idle[0], 0.0, 0.003);
+  EXPECT_NEAR(idle[1], -0.012, 0.003);
+  EXPECT_NEAR(idle[2], 0.014, 0.003);
+  const Vec3 down = mean_step(1, {0, 0, -1, 0}), up = mean_step(1, {0, 0, 1, 0});
+  EXPECT_NEAR(down[2], -0.035, 0.003);
+  EXPECT_NEAR(up[2], 0.063, 0.003);
+  // Sideways: the gain plus the drift (theirs +y (0, +0.036, +0.015), -x (-0.049, -0.013, +0.015)).
+  const Vec3 plus_y = mean_step(1, {0, 1, 0, 0}), minus_x = mean_step(1, {-1, 0, 0, 0});
+  EXPECT_NEAR(plus_y[1], 0.036, 0.004);
+  EXPECT_NEAR(minus_x[0], -0.049, 0.003);
+  EXPECT_NEAR(minus_x[2], 0.015, 0.004);
+  // Without drift the same steps are the bare gain.
+  const Vec3 clean_up = mean_step(0, {0, 0, 1, 0});
+  EXPECT_NEAR(clean_up[2], 0.049, 0.002);
+  EXPECT_NEAR(clean_up[1], 0.0, 0.001);
 }
 
 // Section 1: width += 0.05 a[3] per env step, from 0.08 open: -1 gives 0.03, then 0 (the stop).
@@ -249,7 +332,11 @@ TEST(Cube, EpisodeEndsAtSuccessOrAtTheTimeLimit) {
   }
   for (int i = 0; i < n; ++i) EXPECT_TRUE(ended[i]) << i;
 
-  Batch idle(cube_config(n));
+  // An idle arm without drift (drift=0) sits still, so both env steps of an agent step score the
+  // same and the agent step's reward is 1.99 times one of them.
+  BatchConfig still = cube_config(n);
+  still.drift = 0;
+  Batch idle(still);
   std::vector<float> zero(n * 4, 0.f);
   for (int t = 1; t <= 20; ++t) {
     idle.step(zero.data());
@@ -264,22 +351,26 @@ TEST(Cube, EpisodeEndsAtSuccessOrAtTheTimeLimit) {
   for (int i = 0; i < n; ++i) EXPECT_EQ(idle.first()[i], 1);
 }
 
+// The authors' expert drives their env one env step at a time (DAgger labels, DAC demos): at
+// action repeat 1 it succeeds on >= 98 of 100 train layouts; at repeat 2 too on train.
 TEST(Cube, ExpertSucceedsOnOneHundredFixedTrainLayouts) {
-  BatchConfig c = cube_config(100);
-  c.fixed_layouts = fixed_layouts(*make_task("cube-grasp"), Split::Train, 100);
-  Batch b(c);
-  const std::vector<int> first = expert_episodes(b);
-  EXPECT_GE(successes(first), 98);
-  EXPECT_EQ(b.instabilities(), 0);
+  for (int repeat : {1, 2}) {
+    BatchConfig c = cube_config(100, "", repeat);
+    c.fixed_layouts = fixed_layouts(*make_task("cube-grasp"), Split::Train, 100);
+    Batch b(c);
+    const std::vector<int> first = expert_episodes(b);
+    EXPECT_GE(successes(first), 98) << "action repeat " << repeat;
+    EXPECT_EQ(b.instabilities(), 0);
+  }
 }
 
-// Every test distribution and the variants' train distributions (25 layouts each here; `hands
-// expert task=cube-grasp shift=all episodes=100` gives the README's rates).
+// Every test distribution and the variants' train distributions at action repeat 1 (25 layouts
+// each here; `hands expert task=cube-grasp shift=all episodes=100` gives the README's rates).
 TEST(Cube, ExpertSucceedsOnEveryShift) {
   const auto task = make_task("cube-grasp");
   for (const std::string& shift : task->shifts()) {
     if (shift == "height" || shift == "distractors" || shift == "textures") continue;
-    BatchConfig c = cube_config(25, shift);
+    BatchConfig c = cube_config(25, shift, 1);
     Batch b(c);
     const std::vector<int> first = expert_episodes(b);
     EXPECT_GE(successes(first), 24) << shift;
@@ -304,18 +395,21 @@ TEST(Cube, HeightShiftMovesTableCubeAndGoalOnly) {
       const Vec3& s = b.layout(i).pos[4];
       EXPECT_TRUE(s[2] >= 0.15 && s[2] <= 0.25) << "EE start box is not shifted";
     }
-    // The lift goal: success first holds with the cube's centre 0.25 above its shifted start.
+    // The lift goal: success first holds with the cube's centre 0.25 above its shifted start
+    // (the expert at action repeat 1, as the authors drive it).
+    BatchConfig one = cube_config(8, name, 1);
+    Batch b1(one);
     std::vector<float> a(8 * 4);
     std::vector<uint8_t> over(8, 0);
     int seen = 0;
-    for (int t = 0; t < 20; ++t) {
-      b.expert_actions(a.data());
-      b.step(a.data());
+    for (int t = 0; t < 40; ++t) {
+      b1.expert_actions(a.data());
+      b1.step(a.data());
       for (int i = 0; i < 8; ++i) {
-        if (over[i] || !b.success()[i]) continue;
+        if (over[i] || !b1.success()[i]) continue;
         over[i] = 1;
         ++seen;
-        const double cz = pos_of(b, i, "cube")[2];
+        const double cz = pos_of(b1, i, "cube")[2];
         EXPECT_GE(cz, 0.30 + z - 1e-9) << name;
         EXPECT_LT(cz, 0.30 + z + 0.1) << name;
       }
