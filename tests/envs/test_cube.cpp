@@ -528,3 +528,95 @@ TEST(Cube, SameSeedGivesTheSameEpisodesWithOneOrTwoThreads) {
 }
 
 }  // namespace hands::envs
+
+namespace hands::envs {
+
+namespace {
+bool same_layout(const Layout& a, const Layout& b) {
+  return a.pos == b.pos && a.flip == b.flip && a.texture == b.texture && a.z_shift == b.z_shift &&
+         a.distractor_colour == b.distractor_colour;
+}
+}  // namespace
+
+// CUBE.md section 6: the authors draw new episodes at every evaluation. Ours come from a stream
+// keyed by (run seed, evaluation index, episode): the same call gives the same layouts, another
+// evaluation or seed new ones; the distributions of one evaluation share their cube and EE
+// starts; the table textures cycle, so every held-out texture is seen. Meta-World keeps its 20
+// fixed test layouts.
+TEST(Cube, EvaluationLayoutsAreFreshPerEvaluationAndDeterministic) {
+  const auto task = make_task("cube-grasp");
+  ASSERT_TRUE(task->fresh_eval());
+  const auto l0 = eval_layouts(*task, Split::Test, 20, "height-0.10", 3, 0);
+  const auto again = eval_layouts(*task, Split::Test, 20, "height-0.10", 3, 0);
+  const auto l1 = eval_layouts(*task, Split::Test, 20, "height-0.10", 3, 1);
+  const auto other_seed = eval_layouts(*task, Split::Test, 20, "height-0.10", 4, 0);
+  ASSERT_EQ(l0.size(), 20u);
+  for (int i = 0; i < 20; ++i) {
+    EXPECT_TRUE(same_layout(l0[i], again[i])) << i;
+    EXPECT_NE(l0[i].pos[0], l1[i].pos[0]) << "evaluation 1 draws new cubes, episode " << i;
+    EXPECT_NE(l0[i].pos[0], other_seed[i].pos[0]) << "another seed draws new cubes, episode " << i;
+    EXPECT_NEAR(l0[i].pos[0][2], 0.05 - 0.10, 1e-12);
+  }
+  // Paired across the distributions of one evaluation: the same cube xy and EE start.
+  const auto tex = eval_layouts(*task, Split::Test, 20, "textures-test", 3, 0);
+  const auto red = eval_layouts(*task, Split::Test, 20, "distractors-red", 3, 0);
+  for (int i = 0; i < 20; ++i) {
+    EXPECT_EQ(tex[i].pos[4], l0[i].pos[4]);
+    EXPECT_EQ(red[i].pos[4], l0[i].pos[4]);
+    EXPECT_EQ(tex[i].pos[0][0], l0[i].pos[0][0]);
+    EXPECT_EQ(tex[i].pos[0][1], l0[i].pos[0][1]);
+  }
+  // 20 episodes see the 20 held-out textures once each; 10 episodes see them over 2 evaluations.
+  std::set<int> seen;
+  for (const Layout& l : tex) seen.insert(l.texture);
+  EXPECT_EQ(seen.size(), 20u);
+  EXPECT_EQ(*seen.begin(), 6);
+  EXPECT_EQ(*seen.rbegin(), 25);
+  std::set<int> first, both;
+  for (int e = 0; e < 2; ++e) {
+    for (const Layout& l : eval_layouts(*task, Split::Test, 10, "textures-test", 3, e)) {
+      (e == 0 ? first : both).insert(l.texture);
+      both.insert(l.texture);
+    }
+  }
+  EXPECT_EQ(first.size(), 10u);
+  EXPECT_EQ(both.size(), 20u);
+  std::set<int> train_tex;
+  for (const Layout& l : eval_layouts(*task, Split::Train, 5, "textures-train", 3, 7)) train_tex.insert(l.texture);
+  EXPECT_EQ(train_tex, (std::set<int>{1, 2, 3, 4, 5}));
+  // Meta-World's evaluation layouts are its fixed ones, whatever the evaluation.
+  const auto mw = make_task("button-press");
+  EXPECT_FALSE(mw->fresh_eval());
+  const auto fixed = fixed_layouts(*mw, Split::Test, 20);
+  const auto mw5 = eval_layouts(*mw, Split::Test, 20, "", 3, 5);
+  for (int i = 0; i < 20; ++i) EXPECT_TRUE(same_layout(fixed[i], mw5[i])) << i;
+  // A batch given new layouts resets to them.
+  BatchConfig c = cube_config(4, "height-0.10");
+  c.split = Split::Test;
+  c.fixed_layouts = std::vector<Layout>(l0.begin(), l0.begin() + 4);
+  Batch b(c);
+  b.set_fixed_layouts(std::vector<Layout>(l1.begin(), l1.begin() + 4));
+  b.reset_all();
+  for (int i = 0; i < 4; ++i) EXPECT_TRUE(same_layout(b.layout(i), l1[i])) << i;
+  EXPECT_THROW(b.set_fixed_layouts(std::vector<Layout>(l1.begin(), l1.begin() + 3)), ArgError);
+}
+
+// Out of distribution means out of distribution: the distractor family evaluates its training
+// set (distractors-mix) again as the authors' DrQ did, but marks it in-distribution, so it is left
+// out of test_success and of Table 1's pool.
+TEST(Cube, TheMixedDistractorSetIsEvaluatedButNotOutOfDistribution) {
+  const auto task = make_task("cube-grasp");
+  const auto d = task->eval_distributions("distractors");
+  ASSERT_EQ(d.size(), 8u);
+  EXPECT_FALSE(d.front().ood);
+  for (size_t k = 1; k + 1 < d.size(); ++k) EXPECT_TRUE(d[k].ood) << d[k].name;
+  EXPECT_EQ(d.back().name, "distractors-mix");
+  EXPECT_EQ(d.back().split, Split::Test);
+  EXPECT_FALSE(d.back().ood);
+  for (const char* f : {"", "height", "textures"}) {
+    const auto e = task->eval_distributions(f);
+    for (size_t k = 1; k < e.size(); ++k) EXPECT_TRUE(e[k].ood) << e[k].name;
+  }
+}
+
+}  // namespace hands::envs

@@ -371,3 +371,60 @@ TEST(TrainDrq, RefusesKeysOfTheOtherLearner) {
 }
 
 }  // namespace hands::tools
+
+namespace hands::tools {
+
+// The cube suite's evaluations (CUBE.md section 6): fresh episodes at every evaluation, the same
+// for 1 and 2 threads; the distractor family's distractors-mix (its training set, evaluated again
+// as the authors' DrQ did) is marked in distributions.txt and left out of test_success and
+// test_reward. The agent never updates here (seed_frames = frames), so two evaluations differ
+// only by their layouts.
+TEST(Train, CubeEvaluationsDrawFreshEpisodesAndLeaveTheMixOut) {
+  auto words = [](const std::string& dir, int threads) {
+    return std::vector<std::string>{"learner=drq",  "task=cube-grasp",  "shift=distractors", "agent=h+p",
+                                    "frames=80",    "seed_frames=80",   "eval_every=40",     "eval_episodes=3",
+                                    "envs=2",       "batch=8",          "size=32",           "hidden=16",
+                                    "feature_dim=6", "replay_capacity=800", "checkpoint_every=0",
+                                    "threads=" + std::to_string(threads), "run_dir=" + dir};
+  };
+  const std::string one = fresh_dir("cube_eval_one"), two = fresh_dir("cube_eval_two");
+  ASSERT_EQ(run(words(one, 1)), 0);
+  ASSERT_EQ(run(words(two, 2)), 0);
+  for (const char* f : {"eval.csv", "eval_episodes.csv", "distributions.txt"}) {
+    EXPECT_EQ(read_file((fs::path(one) / f).string()), read_file((fs::path(two) / f).string())) << f;
+  }
+  const std::string names = read_file((fs::path(one) / "distributions.txt").string());
+  EXPECT_EQ(names.substr(0, names.find('\n')), "distractors-mix");
+  EXPECT_NE(names.find("\ndistractors-mix in-distribution"), std::string::npos) << names;
+  const auto ev = read_csv_columns((fs::path(one) / "eval.csv").string());
+  const auto ep = read_csv_columns((fs::path(one) / "eval_episodes.csv").string());
+  ASSERT_EQ(ev.at("frame"), (std::vector<double>{0, 40, 80}));
+  // Per evaluation: test_reward = the mean over distributions 1..6 (not 7, the mix).
+  for (size_t e = 0; e < ev.at("frame").size(); ++e) {
+    std::vector<double> sum(8, 0), count(8, 0);
+    for (size_t r = 0; r < ep.at("frame").size(); ++r) {
+      if (ep.at("frame")[r] != ev.at("frame")[e]) continue;
+      const size_t k = size_t(ep.at("distribution")[r]);
+      sum[k] += ep.at("reward")[r];
+      count[k] += 1;
+    }
+    double ood = 0, all = 0;
+    for (size_t k = 1; k < 8; ++k) {
+      ASSERT_EQ(count[k], 3) << k;
+      if (k < 7) ood += sum[k] / 3 / 6;
+      all += sum[k] / 3 / 7;
+    }
+    EXPECT_NEAR(ev.at("test_reward")[e], ood, 1e-3);
+    EXPECT_GT(std::abs(ood - all), 1e-3) << "the mix's rewards differ from the others'";
+  }
+  // Fresh layouts: the unchanged agent scores differently on each evaluation's train episodes.
+  std::vector<double> first, second;
+  for (size_t r = 0; r < ep.at("frame").size(); ++r) {
+    if (ep.at("distribution")[r] != 0) continue;
+    (ep.at("frame")[r] == 0 ? first : ep.at("frame")[r] == 40 ? second : first).push_back(ep.at("reward")[r]);
+  }
+  ASSERT_EQ(second.size(), 3u);
+  EXPECT_NE(std::vector<double>(first.begin(), first.begin() + 3), second);
+}
+
+}  // namespace hands::tools
