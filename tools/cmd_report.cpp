@@ -1,8 +1,10 @@
 // `hands report dir=SWEEP_DIR | runs=DIR,DIR,...`: a study's runs as the paper's table and
 // figures (FACTS.md §6, rliable's statistics, shared/docs/STUDIES.md §2):
 //   - per run, the `top` (3) highest test success rates over its evaluations, and the same for
-//     train success; a run with a shift family (the cube suite) contributes the top 3 of each test
-//     distribution, pooled (Table 1's protocol), and its task:family is its stratum;
+//     train success; a run with a shift family (the cube suite) has one value per evaluation, the
+//     mean over its family's out-of-distribution test distributions, and contributes the mean of
+//     its top 3 (pool=mean, Table 1's protocol), or the top 3 of each test distribution, pooled
+//     (pool=each); its task:family is its stratum;
 //   - per agent, those values pooled over tasks and seeds: mean, median, IQM and a percentile
 //     stratified-bootstrap interval of the IQM (tasks are the strata);
 //   - report.md (Table 2's layout), report.csv (one row per agent and split), runs.csv (one row
@@ -142,9 +144,15 @@ struct Run {
   bool used = false;
   // A run with more than one test distribution (the cube suite's shift families): each test
   // distribution's success rate per evaluation (dist_names[k], dist_test[k][i] at evals.frame[i]),
-  // from eval_episodes.csv; empty for Meta-World's single test split.
+  // from eval_episodes.csv; empty for Meta-World's single test split. dist_ood[k] = 0 for a test
+  // distribution that is the family's training set evaluated again (distractors-mix): it is
+  // shown, never pooled. dist_train is distribution 0's (train) rate per evaluation.
   std::vector<std::string> dist_names;
   std::vector<std::vector<double>> dist_test;
+  std::vector<uint8_t> dist_ood;
+  std::vector<double> dist_train;
+  // Per evaluation: the mean over the out-of-distribution test distributions (Table 1's value).
+  std::vector<double> ood_mean;
 };
 
 // A `hands train` run outside a sweep has no DONE marker: it finished if it wrote summary.txt
@@ -167,9 +175,15 @@ std::string num(double v);
 bool read_distributions(const fs::path& d, Run& r, bool shifted) {
   const fs::path names_path = d / "distributions.txt", episodes_path = d / "eval_episodes.csv";
   if (!fs::exists(names_path)) return false;
+  // A line is a distribution's name, then optionally a note after a space (`hands train` writes
+  // "distractors-mix in-distribution (...)" for a test distribution that is the training set).
   std::vector<std::string> names;
-  for (const std::string& n : split(read_file(names_path.string()), '\n')) {
-    if (!n.empty()) names.push_back(n);
+  std::vector<uint8_t> in_dist;
+  for (const std::string& line : split(read_file(names_path.string()), '\n')) {
+    if (line.empty()) continue;
+    const size_t sp = line.find(' ');
+    names.push_back(line.substr(0, sp));
+    in_dist.push_back(sp != std::string::npos && line.find(" in-distribution", sp) == sp);
   }
   if (names.size() < 2 || (names.size() == 2 && !shifted)) return false;
   if (!fs::exists(episodes_path)) bad_file(episodes_path.string(), "missing (distributions.txt names " +
@@ -210,6 +224,16 @@ bool read_distributions(const fs::path& d, Run& r, bool shifted) {
   }
   r.dist_names.assign(names.begin() + 1, names.end());
   r.dist_test.assign(names.size() - 1, {});
+  // Runs written before distributions.txt carried the note: a test distribution named as the
+  // train one (distractors-mix) is that training set again.
+  for (size_t k = 1; k < names.size(); ++k) r.dist_ood.push_back(!in_dist[k] && names[k] != names[0]);
+  for (const double frame : r.evals.frame) {
+    const auto it = cells.find({frame, int64_t(0)});
+    if (it == cells.end()) {
+      bad_file(episodes_path.string(), "no episodes of '" + names[0] + "' at frame " + num(frame) + " (eval.csv has it)");
+    }
+    r.dist_train.push_back(it->second.first / it->second.second);
+  }
   for (size_t k = 1; k < names.size(); ++k) {
     for (const double frame : r.evals.frame) {
       const auto it = cells.find({frame, int64_t(k)});
@@ -218,6 +242,14 @@ bool read_distributions(const fs::path& d, Run& r, bool shifted) {
       }
       r.dist_test[k - 1].push_back(it->second.first / it->second.second);
     }
+  }
+  size_t n_ood = 0;
+  for (uint8_t o : r.dist_ood) n_ood += o;
+  if (n_ood == 0) bad_file(names_path.string(), "names no out-of-distribution test distribution");
+  r.ood_mean.assign(r.evals.frame.size(), 0.0);
+  for (size_t k = 0; k < r.dist_test.size(); ++k) {
+    if (!r.dist_ood[k]) continue;
+    for (size_t i = 0; i < r.ood_mean.size(); ++i) r.ood_mean[i] += r.dist_test[k][i] / double(n_ood);
   }
   return true;
 }
@@ -318,10 +350,12 @@ struct Curve {
   std::vector<double> x, y, lo, hi;
   size_t seeds = 0;
 };
-Curve mean_curve(const std::vector<const Run*>& runs, bool test, double alpha) {
+// `values(run)` is the curve of one run (one value per evaluation).
+template <typename Values>
+Curve mean_curve(const std::vector<const Run*>& runs, Values values, double alpha) {
   std::map<double, std::vector<double>> at;
   for (const Run* r : runs) {
-    const std::vector<double> s = ewma(test ? r->evals.test : r->evals.train, alpha);
+    const std::vector<double> s = ewma(values(*r), alpha);
     for (size_t i = 0; i < s.size(); ++i) at[r->evals.frame[i]].push_back(s[i]);
   }
   Curve c;
@@ -340,6 +374,96 @@ std::string file_safe(const std::string& s) {
   std::string o;
   for (char c : s) o += (std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_' || c == '.') ? c : '_';
   return o;
+}
+
+// The paper's Figure 5 (and its DrQ/DAgger cube figure) for one task:family: success vs frames of
+// the train distribution and of each test distribution (one colour each), every agent in the same
+// panel (a hand-camera agent solid, the others dashed, as the paper draws h and 3), mean +-
+// standard error over seeds of the EWMA-smoothed curves.
+void write_distribution_figure(const std::string& out, const std::vector<std::string>& exts, const std::string& task,
+                               const std::vector<const Run*>& in_task, const std::vector<std::string>& groups,
+                               double alpha) {
+  const Run& first = *in_task.front();
+  std::vector<std::string> dists = {"train"};
+  std::vector<uint8_t> ood = {0};
+  for (size_t k = 0; k < first.dist_names.size(); ++k) {
+    dists.push_back(first.dist_names[k]);
+    ood.push_back(first.dist_ood[k]);
+  }
+  PlotPanel p;
+  p.title = "train and each test distribution";
+  p.x_label = "frames";
+  p.y_label = "success";
+  p.y_percent = true;
+  size_t min_seeds = SIZE_MAX, max_seeds = 0;
+  for (const std::string& g : groups) {
+    std::vector<const Run*> rs;
+    for (const Run* r : in_task) {
+      if (r->group == g && r->dist_names == first.dist_names) rs.push_back(r);
+    }
+    if (rs.empty()) continue;
+    const bool hand = g.rfind("h", 0) == 0;
+    for (size_t k = 0; k < dists.size(); ++k) {
+      const Curve c = mean_curve(
+          rs, [k](const Run& r) -> const std::vector<double>& { return k == 0 ? r.dist_train : r.dist_test[k - 1]; },
+          alpha);
+      min_seeds = std::min(min_seeds, c.seeds);
+      max_seeds = std::max(max_seeds, c.seeds);
+      const std::string label = dists[k] + (k > 0 && !ood[k] ? " (train set)" : "");
+      PlotSeries s(g + ": " + label, c.x, c.y, palette_colour(k));
+      s.dashed = !hand;
+      s.markers = false;
+      if (c.seeds > 1) {
+        s.band_lo = c.lo;
+        s.band_hi = c.hi;
+      }
+      p.series.push_back(std::move(s));
+    }
+  }
+  Figure fig;
+  fig.width = 1150;
+  fig.height = 560;
+  char alpha_text[32];
+  std::snprintf(alpha_text, sizeof(alpha_text), "%g", alpha);
+  const std::string seeds = min_seeds == max_seeds ? std::to_string(min_seeds) : std::to_string(min_seeds) + "-" + std::to_string(max_seeds);
+  fig.title = task + ": mean " + (max_seeds > 1 ? "\u00b1 standard error " : "") + "over " + seeds + " seed" +
+              (max_seeds > 1 ? "s" : "") + ", EWMA \u03b1 = " + alpha_text + " (hand camera solid, others dashed)";
+  fig.panels.push_back(std::move(p));
+  for (const std::string& ext : exts) write_figure((fs::path(out) / ("distributions_" + file_safe(task) + ext)).string(), fig);
+}
+
+// Table 1's values of one cube run (a shift family with several test distributions), see the
+// header comment: pool=mean (each_distribution false) gives one value per run, the mean of the
+// top `top` per-evaluation means over the out-of-distribution test distributions (the paper's
+// DAgger median 61.1 % is such a value: 220 successes of 3 x 6 x 20 episodes); pool=each gives the
+// top `top` of every out-of-distribution test distribution, all pooled. Train success follows the
+// same way: one value per run (the mean of its top `top`) or its top `top`.
+void pool_shifted_run(std::vector<double>& top_test, std::vector<double>& top_train,
+                      const std::vector<std::vector<double>>& dist_test, const std::vector<uint8_t>& dist_ood,
+                      const std::vector<double>& train, size_t top, bool each_distribution) {
+  top_test.clear();
+  if (each_distribution) {
+    for (size_t k = 0; k < dist_test.size(); ++k) {
+      if (!dist_ood[k]) continue;
+      const std::vector<double> t = stats::top_k(dist_test[k], top);
+      top_test.insert(top_test.end(), t.begin(), t.end());
+    }
+    top_train = stats::top_k(train, top);
+    return;
+  }
+  size_t n_ood = 0;
+  for (uint8_t o : dist_ood) n_ood += o;
+  std::vector<double> per_eval(train.size(), 0.0);
+  for (size_t k = 0; k < dist_test.size(); ++k) {
+    if (!dist_ood[k]) continue;
+    for (size_t i = 0; i < per_eval.size(); ++i) per_eval[i] += dist_test[k][i] / double(n_ood);
+  }
+  top_test = {stats::mean(stats::top_k(per_eval, top))};
+  top_train = {stats::mean(stats::top_k(train, top))};
+}
+
+void pool_shifted_run(Run& r, size_t top, bool each_distribution) {
+  pool_shifted_run(r.top_test, r.top_train, r.dist_test, r.dist_ood, r.evals.train, top, each_distribution);
 }
 
 int run(const Args& a) {
@@ -377,9 +501,20 @@ int run(const Args& a) {
   if (out.empty()) out = dir.empty() ? "report" : (fs::path(dir) / "report").string();
   const size_t top = static_cast<size_t>(a.get_int("top"));
   const int64_t reps = a.get_int("reps");
-  const double level = a.get_float("level"), alpha = a.get_float("smooth");
+  const double level = a.get_float("level"), smooth = a.get_float("smooth");
+  // EWMA alpha per figure: smooth= if given, else the paper's for the figure's learner (0.6 for
+  // DrQ's cube curves, 0.3 for DAC's, FACTS.md's 0.5 for DrQ-v2 and the rest).
+  auto figure_alpha = [smooth](const std::vector<const Run*>& rs) {
+    if (smooth > 0) return smooth;
+    std::set<std::string> learners;
+    for (const Run* r : rs) learners.insert(r->config.count("learner") ? r->config.at("learner") : "drqv2");
+    if (learners.size() == 1 && *learners.begin() == "drq") return 0.6;
+    if (learners.size() == 1 && *learners.begin() == "dac") return 0.3;
+    return 0.5;
+  };
   const uint64_t boot_seed = static_cast<uint64_t>(a.get_int("seed"));
   const bool by_value = a.get_string("unit") == "value";
+  const bool pool_each = a.get_string("pool") == "each";
   const bool include_incomplete = a.get_bool("include_incomplete");
   const std::string format = a.get_string("format");
   std::vector<std::string> exts;
@@ -408,13 +543,7 @@ int run(const Args& a) {
     for (const std::string& k : varying) r.group += " " + k + "=" + (r.config.count(k) ? r.config.at(k) : "?");
     r.used = r.state == State::Done || (include_incomplete && r.state == State::Incomplete && !r.evals.frame.empty());
     if (r.used && !r.dist_test.empty()) {
-      // Table 1's way: the top-k of every test distribution on its own, all of them pooled.
-      r.top_test.clear();
-      for (const std::vector<double>& v : r.dist_test) {
-        const std::vector<double> t = stats::top_k(v, top);
-        r.top_test.insert(r.top_test.end(), t.begin(), t.end());
-      }
-      r.top_train = stats::top_k(r.evals.train, top);
+      pool_shifted_run(r, top, pool_each);
     } else if (r.used) {
       r.top_test = stats::top_k(r.evals.test, top);
       r.top_train = stats::top_k(r.evals.train, top);
@@ -499,8 +628,8 @@ int run(const Args& a) {
     }
   }
   for (const Run& r : runs) {
-    if (r.used && (r.top_test.size() < top)) {
-      notes.push_back("`" + r.dir + "` has " + std::to_string(r.top_test.size()) + " evaluations, fewer than top=" +
+    if (r.used && (r.evals.frame.size() < top)) {
+      notes.push_back("`" + r.dir + "` has " + std::to_string(r.evals.frame.size()) + " evaluations, fewer than top=" +
                       std::to_string(top) + ": all of them are used.");
     }
   }
@@ -509,6 +638,11 @@ int run(const Args& a) {
   fs::create_directories(out);
   std::vector<std::string> figures;
   for (const std::string& t : tasks) {
+    std::vector<const Run*> in_task;
+    for (const Run& r : runs) {
+      if (r.used && r.task == t) in_task.push_back(&r);
+    }
+    const double alpha_t = figure_alpha(in_task);
     Figure fig;
     fig.width = 1100;
     fig.height = 440;
@@ -525,7 +659,14 @@ int run(const Args& a) {
           if (r.used && r.group == groups[gi] && r.task == t) rs.push_back(&r);
         }
         if (rs.empty()) continue;
-        const Curve c = mean_curve(rs, test, alpha);
+        // A cube run's test curve is Table 1's value per evaluation (the mean over the
+        // out-of-distribution tests; eval.csv's test_success of older runs also averaged the mix).
+        const Curve c = mean_curve(
+            rs,
+            [test](const Run& r) -> const std::vector<double>& {
+              return !test ? r.evals.train : r.ood_mean.empty() ? r.evals.test : r.ood_mean;
+            },
+            alpha_t);
         min_seeds = std::min(min_seeds, c.seeds);
         max_seeds = std::max(max_seeds, c.seeds);
         PlotSeries s(groups[gi], c.x, c.y, palette_colour(gi));
@@ -538,12 +679,16 @@ int run(const Args& a) {
       fig.panels.push_back(std::move(p));
     }
     char alpha_text[32];
-    std::snprintf(alpha_text, sizeof(alpha_text), "%g", alpha);
+    std::snprintf(alpha_text, sizeof(alpha_text), "%g", alpha_t);
     const std::string seeds = min_seeds == max_seeds ? std::to_string(min_seeds) : std::to_string(min_seeds) + "-" + std::to_string(max_seeds);
     fig.title = t + ": mean " + (max_seeds > 1 ? "\u00b1 standard error " : "") + "over " + seeds + " seed" +
                 (max_seeds > 1 ? "s" : "") + ", EWMA \u03b1 = " + alpha_text;
     for (const std::string& ext : exts) write_figure((fs::path(out) / ("curves_" + file_safe(t) + ext)).string(), fig);
     figures.push_back("curves_" + file_safe(t));
+    if (!in_task.front()->dist_test.empty()) {
+      write_distribution_figure(out, exts, t, in_task, groups, alpha_t);
+      figures.push_back("distributions_" + file_safe(t));
+    }
   }
   {
     IntervalFigure fig;
@@ -622,9 +767,14 @@ int run(const Args& a) {
         std::to_string(n_not_started) + " not started; **" + std::to_string(n_used) + " used** below" +
         (include_incomplete ? " (include_incomplete=1: unfinished runs with evaluations count)" : "") + ".\n\n";
   md += "Protocol (FACTS.md §6, rliable): per run the " + std::to_string(top) +
-        " highest success rates over its evaluations (a run with a shift family: of each test distribution on its own, "
-        "all of them pooled, as the paper's Table 1; the task and family are one stratum); per agent these values are "
-        "pooled over tasks and seeds, "
+        " highest success rates over its evaluations (a run with a shift family, the cube suite: " +
+        (pool_each ? "pool=each: the top " + std::to_string(top) +
+                         " of each out-of-distribution test distribution on its own, all of them pooled"
+                   : "pool=mean, the paper's Table 1: one value per evaluation, the mean over the family's "
+                     "out-of-distribution test distributions, and per run the mean of its top " + std::to_string(top) +
+                     " (one value per run)") +
+        "; a test distribution that is the family's training set, distractors-mix, is shown but never pooled; "
+        "the task and family are one stratum); per agent these values are pooled over tasks and seeds, "
         "and the mean, median and IQM of the pooled values are given in %. IQM = scipy.stats.trim_mean(x, 0.25): "
         "int(n/4) values cut from each end, the rest averaged with equal weights. "
         "The interval is the " + std::string(level_text) + "% percentile stratified bootstrap of the IQM: " +
@@ -644,7 +794,7 @@ int run(const Args& a) {
   md += "## Test success (%), the layout of the paper's Table 2\n\n" + table(true) + "\n";
   md += "## Train success (%)\n\n" + table(false) + "\n";
   // Per task: the mean over runs of their top-k test values.
-  md += "## Test success per task (%, mean of the runs' top-" + std::to_string(top) + " values; runs in brackets)\n\n| agent |";
+  md += "## Test success per task (%, mean of the runs' pooled top-" + std::to_string(top) + " values; runs in brackets)\n\n| agent |";
   for (const std::string& t : tasks) md += " " + t + " |";
   md += "\n|---|";
   for (size_t i = 0; i < tasks.size(); ++i) md += "---|";
@@ -674,7 +824,14 @@ int run(const Args& a) {
     if (!cols.empty()) {
       md += "## Test success per distribution (%, mean of the runs' top-" + std::to_string(top) +
             " values of that distribution; runs in brackets)\n\n| agent |";
-      for (const auto& c : cols) md += " " + c.first + " " + c.second + " |";
+      for (const auto& c : cols) {
+        bool in_dist = false;
+        for (const Run& r : runs) {
+          if (!r.used || r.task != c.first) continue;
+          for (size_t k = 0; k < r.dist_names.size(); ++k) in_dist = in_dist || (r.dist_names[k] == c.second && !r.dist_ood[k]);
+        }
+        md += " " + c.first + " " + c.second + (in_dist ? " (train set, not pooled)" : "") + " |";
+      }
       md += "\n|---|";
       for (size_t i = 0; i < cols.size(); ++i) md += "---|";
       md += "\n";
@@ -751,12 +908,18 @@ Command command_report() {
                          ArgSpec::integer("reps", 50000, 1, 10000000, "bootstrap resamples"),
                          ArgSpec::real("level", 0.95, 0.5, 0.999, "interval coverage"),
                          ArgSpec::integer("seed", 0, 0, INT64_MAX, "bootstrap seed"),
+                         ArgSpec::choice("pool", "mean", {"mean", "each"},
+                                         "cube runs (a shift family): mean = one value per evaluation, the mean over "
+                                         "the family's out-of-distribution tests, and per run the mean of its top "
+                                         "values (Table 1); each = the top values of every test distribution, pooled"),
                          ArgSpec::choice("unit", "run", {"run", "value"},
                                          "bootstrap unit within a task: run (its top values travel together) "
                                          "or value (each top value on its own)"),
                          ArgSpec::boolean("include_incomplete", false,
                                           "also use unfinished runs that have evaluations"),
-                         ArgSpec::real("smooth", 0.5, 0.01, 1.0, "EWMA alpha of the learning curves (1: raw)"),
+                         ArgSpec::real("smooth", 0, 0, 1.0,
+                                       "EWMA alpha of the learning curves (1: raw; 0: per figure, the paper's for "
+                                       "its learner: drq 0.6, dac 0.3, others 0.5)"),
                          ArgSpec::choice("format", "png", {"png", "svg", "both"}, "figure format")});
           },
           run};

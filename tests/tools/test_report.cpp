@@ -294,11 +294,13 @@ TEST(Report, MissingPlotDriverIsAClearErrorNotACrash) {
 
 namespace {
 
-// A cube-grasp run of the height family: distributions.txt (train + 4 tests), eval_episodes.csv
-// with two episodes per distribution per evaluation (successes per distribution = 2 * rate),
-// and eval.csv's test_success the mean over the tests, as `hands train` writes them.
+// A cube-grasp run of a shift family: distributions.txt (train + one line per test distribution:
+// `names`, or test0, test1, ...), eval_episodes.csv with `episodes` episodes per distribution per
+// evaluation (successes per distribution = episodes * rate), and eval.csv's test_success the mean
+// over the tests, as `hands train` writes them.
 void write_cube_run(const fs::path& dir, const std::string& agent, int seed, const std::string& shift,
-                    const std::vector<std::vector<double>>& dist_rates) {
+                    const std::vector<std::vector<double>>& dist_rates, int episodes = 2,
+                    const std::vector<std::string>& names = {}) {
   const size_t nd = dist_rates.size(), ne = dist_rates[0].size();
   std::vector<double> test(ne, 0), train(ne, 1);
   for (size_t i = 0; i < ne; ++i) {
@@ -306,16 +308,16 @@ void write_cube_run(const fs::path& dir, const std::string& agent, int seed, con
   }
   write_run(dir, "cube-grasp", agent, seed, test, train, true);
   hands::write_file_atomic((dir / "config.txt").string(), hands::read_file((dir / "config.txt").string()) + "shift=" + shift + "\n");
-  std::string names = "train\n";
-  for (size_t k = 0; k < nd; ++k) names += "test" + std::to_string(k) + "\n";
-  hands::write_file_atomic((dir / "distributions.txt").string(), names);
+  std::string lines = "train\n";
+  for (size_t k = 0; k < nd; ++k) lines += (names.empty() ? "test" + std::to_string(k) : names[k]) + "\n";
+  hands::write_file_atomic((dir / "distributions.txt").string(), lines);
   std::string ep = "frame,split,layout,success,reward,first_success_step,distribution\n";
   for (size_t i = 0; i < ne; ++i) {
     const std::string f = std::to_string((i + 1) * 1000);
-    for (int l = 0; l < 2; ++l) ep += f + ",0," + std::to_string(l) + ",1,5,3,0\n";
+    for (int l = 0; l < episodes; ++l) ep += f + ",0," + std::to_string(l) + ",1,5,3,0\n";
     for (size_t k = 0; k < nd; ++k) {
-      const int wins = int(dist_rates[k][i] * 2 + 0.5);
-      for (int l = 0; l < 2; ++l) {
+      const int wins = int(dist_rates[k][i] * episodes + 0.5);
+      for (int l = 0; l < episodes; ++l) {
         ep += f + ",1," + std::to_string(l) + "," + (l < wins ? "1" : "0") + ",5,-1," + std::to_string(k + 1) + "\n";
       }
     }
@@ -323,24 +325,37 @@ void write_cube_run(const fs::path& dir, const std::string& agent, int seed, con
   hands::write_file_atomic((dir / "eval_episodes.csv").string(), ep);
 }
 
+std::map<std::string, std::string> test_row(const fs::path& sweep) {
+  const auto rows = read_rows((sweep / "report" / "report.csv").string());
+  for (const auto& r : rows) {
+    if (r.at("split") == "test") return r;
+  }
+  return {};
+}
+
 }  // namespace
 
-// Table 1's protocol: with several test distributions a run contributes the top-3 of each one
-// (not of their mean), pooled; the shift family is its own stratum, not another agent.
+// pool=each: with several test distributions a run contributes the top-3 of each one (not of
+// their mean), pooled; the shift family is its own stratum, not another agent; a test
+// distribution that is the family's training set (named as the train one, as older runs wrote
+// distractors-mix, or marked in-distribution) is shown but never pooled.
 TEST(Report, CubeRunsPoolTheTopThreeOfEveryTestDistribution) {
   const fs::path sweep = fs::temp_directory_path() / "hands_report_cube";
   fs::remove_all(sweep);
   // Per distribution top-3: {1 1 .5}, {1 0 0}, {.5 .5 .5}, {0 0 0}: 12 values summing to 5 ->
-  // mean 5/12; the top-3 of the mean curve (.375 .25 .375 .375) would give 37.5 % instead.
-  const std::vector<std::vector<double>> rates = {{0, 0.5, 1, 1}, {1, 0, 0, 0}, {0.5, 0.5, 0.5, 0.5}, {0, 0, 0, 0}};
-  write_cube_run(sweep / "runs" / "0", "h+p", 1, "height", rates);
-  // A second family of the same agent: one test distribution always 1 -> top-3 {1 1 1}.
-  write_cube_run(sweep / "runs" / "1", "h+p", 1, "distractors", {{1, 1, 1, 1}});
-  const Result r = run("report dir=" + sweep.string() + " reps=2000");
+  // mean 5/12; the top-3 of the mean curve (.375 .25 .375 .375) would give 37.5 % instead. The
+  // fifth test distribution is the train set again (always 1): not pooled.
+  const std::vector<std::vector<double>> rates = {{0, 0.5, 1, 1}, {1, 0, 0, 0}, {0.5, 0.5, 0.5, 0.5}, {0, 0, 0, 0}, {1, 1, 1, 1}};
+  write_cube_run(sweep / "runs" / "0", "h+p", 1, "height", rates, 2, {"test0", "test1", "test2", "test3", "train"});
+  // A second family of the same agent: one test distribution always 1 -> top-3 {1 1 1}, and its
+  // training set marked in-distribution (always 0): not pooled.
+  write_cube_run(sweep / "runs" / "1", "h+p", 1, "distractors", {{1, 1, 1, 1}, {0, 0, 0, 0}}, 2,
+                 {"test0", "mix in-distribution (evaluated, not in test_success)"});
+  const Result r = run("report dir=" + sweep.string() + " reps=2000 pool=each");
   ASSERT_EQ(r.code, 0) << r.output;
   const auto rows = read_rows((sweep / "report" / "report.csv").string());
   ASSERT_EQ(rows.size(), 2u);  // one agent (h+p), train and test: the shift does not split it
-  const auto& t = rows[0].at("split") == "test" ? rows[0] : rows[1];
+  const auto t = test_row(sweep);
   EXPECT_EQ(t.at("agent"), "h+p");
   EXPECT_EQ(t.at("values"), "15");
   EXPECT_EQ(t.at("tasks"), "2");
@@ -351,7 +366,24 @@ TEST(Report, CubeRunsPoolTheTopThreeOfEveryTestDistribution) {
   EXPECT_EQ(runs[0].at("task"), "cube-grasp:height");
   const std::string md = hands::read_file((sweep / "report" / "report.md").string());
   EXPECT_TRUE(has(md, "## Test success per distribution")) << md;
-  EXPECT_TRUE(has(md, "| h+p | 83.3 (1) | 33.3 (1) | 50.0 (1) | 0.0 (1) | 100.0 (1) |")) << md;
+  EXPECT_TRUE(has(md, "| h+p | 83.3 (1) | 33.3 (1) | 50.0 (1) | 0.0 (1) | 100.0 (1) | 100.0 (1) | 0.0 (1) |")) << md;
+  EXPECT_TRUE(has(md, "cube-grasp:height train (train set, not pooled)")) << md;
+  EXPECT_TRUE(has(md, "cube-grasp:distractors mix (train set, not pooled)")) << md;
+  EXPECT_TRUE(fs::exists(sweep / "report" / "distributions_cube-grasp_height.png"));
+
+  // pool=mean (the default, Table 1's): one value per evaluation, the mean over the
+  // out-of-distribution tests (.375 .25 .375 .375), and per run the mean of its top 3: .375;
+  // the second run gives 1. Pooled {.375, 1}: mean = median = .6875 (pool=each: 8/15).
+  const Result m = run("report dir=" + sweep.string() + " reps=2000");
+  ASSERT_EQ(m.code, 0) << m.output;
+  const auto tm = test_row(sweep);
+  EXPECT_EQ(tm.at("values"), "2");
+  EXPECT_NEAR(std::stod(tm.at("mean")), 0.6875, 1e-9);
+  EXPECT_NEAR(std::stod(tm.at("median")), 0.6875, 1e-9);
+  const auto runs_m = read_rows((sweep / "report" / "runs.csv").string());
+  EXPECT_EQ(runs_m[0].at("top_test"), "0.375");
+  EXPECT_EQ(runs_m[1].at("top_test"), "1");
+  EXPECT_EQ(runs_m[0].at("top_train"), "1");
 
   // An evaluation of eval.csv that eval_episodes.csv lacks is a bad file, named.
   const fs::path ep = sweep / "runs" / "0" / "eval_episodes.csv";
@@ -362,5 +394,37 @@ TEST(Report, CubeRunsPoolTheTopThreeOfEveryTestDistribution) {
   EXPECT_EQ(bad.code, 2) << bad.output;
   EXPECT_TRUE(has(bad.output, "eval_episodes.csv")) << bad.output;
   EXPECT_TRUE(has(bad.output, "at frame 4000")) << bad.output;
+  fs::remove_all(sweep);
+}
+
+// The paper's DAgger median 61.1 % (Table 1) is 220/360: a distractor run's three best
+// evaluations with 80, 70 and 70 successes of 6 distributions x 20 episodes. pool=mean gives
+// exactly that value per run (the in-distribution distractors-mix, always 1, is not counted), and
+// it is the median of the agent's three families; no top-3 of single distributions can give it
+// (their values are multiples of 5 %, medians of 2.5 %).
+TEST(Report, TableOnesMedianIsTheMeanOfARunsTopThreeFamilyMeans) {
+  const fs::path sweep = fs::temp_directory_path() / "hands_report_table1";
+  fs::remove_all(sweep);
+  // Evaluations (columns) with 80, 70, 70 and 50 of 120 successes.
+  const std::vector<std::vector<double>> distractors = {
+      {1, 1, 1, 0.5}, {1, 1, 0.5, 0.5}, {1, 0.5, 1, 0.5}, {0.5, 0.5, 0.5, 0.5}, {0.5, 0.5, 0.5, 0.5}, {0, 0, 0, 0},
+      {1, 1, 1, 1}};
+  write_cube_run(sweep / "runs" / "0", "3+p", 1, "distractors", distractors, 20,
+                 {"red", "green", "blue", "brown", "white", "black", "distractors-mix in-distribution (evaluated)"});
+  write_cube_run(sweep / "runs" / "1", "3+p", 1, "height", {{1, 1, 1, 1}, {1, 1, 1, 1}, {1, 1, 1, 1}, {1, 1, 1, 1}}, 20);
+  write_cube_run(sweep / "runs" / "2", "3+p", 1, "textures", {{0.2, 0.2, 0.2, 0.2}}, 20);
+  const Result r = run("report dir=" + sweep.string() + " reps=2000");
+  ASSERT_EQ(r.code, 0) << r.output;
+  const auto t = test_row(sweep);
+  EXPECT_EQ(t.at("values"), "3");
+  EXPECT_NEAR(std::stod(t.at("median")), 220.0 / 360.0, 1e-9);
+  EXPECT_NEAR(std::stod(t.at("mean")), (220.0 / 360.0 + 1 + 0.2) / 3, 1e-9);
+  EXPECT_TRUE(has(hands::read_file((sweep / "report" / "report.md").string()), "| 3+p | 3 | 3 | 60.4 | 61.1 |"));
+  // pool=each on the same runs: 18 + 12 + 3 values, median a multiple of 2.5 %.
+  const Result e = run("report dir=" + sweep.string() + " reps=2000 pool=each");
+  ASSERT_EQ(e.code, 0) << e.output;
+  const auto te = test_row(sweep);
+  EXPECT_EQ(te.at("values"), "33");
+  EXPECT_NEAR(std::stod(te.at("median")), 1.0, 1e-9);
   fs::remove_all(sweep);
 }
