@@ -377,9 +377,10 @@ std::string file_safe(const std::string& s) {
 }
 
 // The paper's Figure 5 (and its DrQ/DAgger cube figure) for one task:family: success vs frames of
-// the train distribution and of each test distribution (one colour each), every agent in the same
-// panel (a hand-camera agent solid, the others dashed, as the paper draws h and 3), mean +-
-// standard error over seeds of the EWMA-smoothed curves.
+// the train distribution and of each test distribution (one colour each, the same in every
+// panel), one panel per agent side by side (the paper overlays h solid and 3 dashed in one panel;
+// with up to 8 distributions and their bands that is unreadable), mean +- standard error over
+// seeds of the EWMA-smoothed curves.
 void write_distribution_figure(const std::string& out, const std::vector<std::string>& exts, const std::string& task,
                                const std::vector<const Run*>& in_task, const std::vector<std::string>& groups,
                                double alpha) {
@@ -390,11 +391,7 @@ void write_distribution_figure(const std::string& out, const std::vector<std::st
     dists.push_back(first.dist_names[k]);
     ood.push_back(first.dist_ood[k]);
   }
-  PlotPanel p;
-  p.title = "train and each test distribution";
-  p.x_label = "frames";
-  p.y_label = "success";
-  p.y_percent = true;
+  Figure fig;
   size_t min_seeds = SIZE_MAX, max_seeds = 0;
   for (const std::string& g : groups) {
     std::vector<const Run*> rs;
@@ -402,7 +399,11 @@ void write_distribution_figure(const std::string& out, const std::vector<std::st
       if (r->group == g && r->dist_names == first.dist_names) rs.push_back(r);
     }
     if (rs.empty()) continue;
-    const bool hand = g.rfind("h", 0) == 0;
+    PlotPanel p;
+    p.title = g;
+    p.x_label = rs.front()->config.count("learner") && rs.front()->config.at("learner") == "dagger" ? "epochs" : "frames";
+    p.y_label = "success";
+    p.y_percent = true;
     for (size_t k = 0; k < dists.size(); ++k) {
       const Curve c = mean_curve(
           rs, [k](const Run& r) -> const std::vector<double>& { return k == 0 ? r.dist_train : r.dist_test[k - 1]; },
@@ -410,8 +411,8 @@ void write_distribution_figure(const std::string& out, const std::vector<std::st
       min_seeds = std::min(min_seeds, c.seeds);
       max_seeds = std::max(max_seeds, c.seeds);
       const std::string label = dists[k] + (k > 0 && !ood[k] ? " (train set)" : "");
-      PlotSeries s(g + ": " + label, c.x, c.y, palette_colour(k));
-      s.dashed = !hand;
+      PlotSeries s(label, c.x, c.y, palette_colour(k));
+      s.dashed = k > 0 && !ood[k];
       s.markers = false;
       if (c.seeds > 1) {
         s.band_lo = c.lo;
@@ -419,16 +420,15 @@ void write_distribution_figure(const std::string& out, const std::vector<std::st
       }
       p.series.push_back(std::move(s));
     }
+    fig.panels.push_back(std::move(p));
   }
-  Figure fig;
-  fig.width = 1150;
-  fig.height = 560;
+  fig.width = 280 + 480 * int(fig.panels.size());
+  fig.height = 480;
   char alpha_text[32];
   std::snprintf(alpha_text, sizeof(alpha_text), "%g", alpha);
   const std::string seeds = min_seeds == max_seeds ? std::to_string(min_seeds) : std::to_string(min_seeds) + "-" + std::to_string(max_seeds);
   fig.title = task + ": mean " + (max_seeds > 1 ? "\u00b1 standard error " : "") + "over " + seeds + " seed" +
-              (max_seeds > 1 ? "s" : "") + ", EWMA \u03b1 = " + alpha_text + " (hand camera solid, others dashed)";
-  fig.panels.push_back(std::move(p));
+              (max_seeds > 1 ? "s" : "") + ", EWMA \u03b1 = " + alpha_text;
   for (const std::string& ext : exts) write_figure((fs::path(out) / ("distributions_" + file_safe(task) + ext)).string(), fig);
 }
 
