@@ -319,7 +319,11 @@ class CubeGrasp final : public Task {
     const Vec3 ee = robot.hand(d);
     for (int k = 0; k < 3; ++k) p[k] = static_cast<float>(ee[k] - kBase[k]);
     p[3] = static_cast<float>((width(d) - 0.04) / 0.04);
-    for (int f = 0; f < 2; ++f) p[4 + f] = touches(m, d, finger_body_[f], -1) ? 1.f : -1.f;
+    // Contact with any body but the other finger: the authors' PyBullet robot does not collide
+    // with itself, so fingers closed on nothing read -1 there.
+    for (int f = 0; f < 2; ++f) {
+      p[4 + f] = touches(m, d, finger_body_[f], -1, finger_body_[1 - f]) ? 1.f : -1.f;
+    }
   }
 
   // CUBE.md section 6, on privileged state.
@@ -427,13 +431,14 @@ class CubeGrasp final : public Task {
   double z_scaled(const mjData* d) const {
     return (cube(d)[2] - (2 * kCubeHalf + z_shift(d))) / kLift;
   }
-  // Whether any geom of `body` is in contact with geom `other` (-1: with anything).
-  static bool touches(const mjModel* m, const mjData* d, int body, int other) {
+  // Whether any geom of `body` is in contact with geom `other` (-1: with anything but a geom of
+  // body `ignore`).
+  static bool touches(const mjModel* m, const mjData* d, int body, int other, int ignore = -1) {
     for (int c = 0; c < d->ncon; ++c) {
       const mjContact& con = d->contact[c];
       const int b1 = m->geom_bodyid[con.geom1], b2 = m->geom_bodyid[con.geom2];
-      if (b1 == body && (other < 0 || con.geom2 == other)) return true;
-      if (b2 == body && (other < 0 || con.geom1 == other)) return true;
+      if (b1 == body && b2 != ignore && (other < 0 || con.geom2 == other)) return true;
+      if (b2 == body && b1 != ignore && (other < 0 || con.geom1 == other)) return true;
     }
     return false;
   }

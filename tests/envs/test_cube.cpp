@@ -620,3 +620,23 @@ TEST(Cube, TheMixedDistractorSetIsEvaluatedButNotOutOfDistribution) {
 }
 
 }  // namespace hands::envs
+
+namespace hands::envs {
+
+// CUBE.md section 1: a finger's contact flag is +1 when it touches any body, -1 otherwise; with
+// the fingers closed on nothing the authors read -1 (PyBullet does not collide a body with
+// itself), so the fingers touching each other must not count.
+TEST(Cube, FingersClosedOnNothingReadNoContact) {
+  const int n = 4;
+  Batch b(cube_config(n, "", 1));
+  std::vector<float> close(n * 4, 0.f);
+  for (int i = 0; i < n; ++i) close[i * 4 + 3] = -1;
+  for (int s = 0; s < 4; ++s) b.step(close.data());
+  for (int i = 0; i < n; ++i) {
+    EXPECT_LT(width(b, i), 0.002) << "closed, env " << i;
+    EXPECT_EQ(b.proprio()[6 * i + 4], -1.f) << "env " << i;
+    EXPECT_EQ(b.proprio()[6 * i + 5], -1.f) << "env " << i;
+  }
+}
+
+}  // namespace hands::envs
