@@ -126,6 +126,12 @@ TEST(Sweep, ShippedSweepsLoad) {
   EXPECT_EQ(*dagger.runs[17].find("shift"), "textures");
   EXPECT_EQ(load_sweep(root + "table1-dagger-small.toml").runs.size(), 6u);  // 2 agents x 3 families
   EXPECT_EQ(load_sweep(root + "table1-drq.toml").runs.size(), 36u);  // 2 agents x 2 aug x 3 families x 3 seeds
+  // The DrQ sweeps take the authors' code's TD target whole: 1-step, time limits terminal.
+  for (const char* f : {"table1-drq.toml", "table1-drq-small.toml"}) {
+    const Args drq = sweep_run_args(load_sweep(root + f).runs[0], "");
+    EXPECT_EQ(drq.get_int("nstep"), 1) << f;
+    EXPECT_TRUE(drq.get_bool("timeout_terminal")) << f;
+  }
   // DAC (issue 17): 3 demo sets x 2 agents x 5 seeds; distractors: 2 x 2 x 5.
   const Sweep dac = load_sweep(root + "dac.toml");
   EXPECT_EQ(dac.runs.size(), 30u);
