@@ -2,8 +2,9 @@
 // vertical motion (hand box z fixed at 0.05). A coin flip picks the side per episode; at reset the
 // goal lies outside the hand camera's view and inside the third-person camera's.
 // Layout: pos[0] = goal. Train: left (-0.2, 0.85) or right (-0.2, 0.35); test: x in [-0.5, 0.1]
-// at y 0.9 (left) or 0.3 (right); z 0.05. Success: |tcp - goal| <= 0.06. Reward (the fork's):
-// tolerance(|tcp - goal|, (0, 0.06), margin = the initial distance) in [0, 1], 10 at success.
+// at y 0.9 (left) or 0.3 (right); z 0.05. Success: |tcp - goal| <= 0.0575 (the fork's 0.06 at its
+// lower hand; below). Reward (the fork's): tolerance(|tcp - goal|, (0, radius), margin = the
+// initial distance) in [0, 1], 10 at success.
 #include <cmath>
 
 #include "envs/reward.hpp"
@@ -14,7 +15,13 @@ namespace hands::envs {
 
 namespace {
 
-constexpr double kSuccessRadius = 0.06;
+// The authors' radius is 0.06 around the goal (z 0.05), with their hand resting at z ~ 0.0463
+// (their weld sags under the Sawyer arm) and the tcp 4.5 cm lower: 4.9 cm below the goal, which
+// leaves 3.5 cm in xy (AUDIT-TASKS.md, corrections). Ours rests at 0.0494 and cannot go lower (the
+// fingertips would press on the table), so the radius is the one that leaves the same 3.5 cm at our
+// tcp's 4.56 cm below the goal: sqrt(0.035^2 + 0.0456^2) = 0.0575 (0.06 gave 4.0 cm, 1.3 x the
+// area). The reward's top band uses it too, so it stays the success region.
+constexpr double kSuccessRadius = 0.0575;
 
 // Per side (0 = left, 1 = right): the goal's train point and test segment.
 const Box3 kNarrow[2] = {{{-0.2, 0.85, 0.05}, {-0.2, 0.85, 0.05}},

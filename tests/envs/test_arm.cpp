@@ -300,8 +300,9 @@ TEST(Arm, WristCameraTurnsWithTheGripperOnlyInTheRotationVariants) {
 
 namespace hands::envs {
 
-// reach-hard's reward is the fork's: tolerance(|tcp - goal|, (0, 0.06), margin = initial
+// reach-hard's reward is the fork's: tolerance(|tcp - goal|, (0, radius), margin = initial
 // distance) in [0, 1], and 10 at success (the old one was 10 * tolerance, up to 9.5 unsuccessful).
+// The radius is 0.0575, the fork's 0.06 at its lower resting hand (reach_hard.cpp).
 TEST(ReachHard, RewardIsTheForksBareToleranceAndTenAtSuccess) {
   BatchConfig c = one_env("reach-hard");
   Layout l;
@@ -320,11 +321,11 @@ TEST(ReachHard, RewardIsTheForksBareToleranceAndTenAtSuccess) {
     batch.step(a.data());
     const double dist = distance(batch.robot().tcp(d), l.pos[0]);
     const float r = batch.reward()[0];
-    if (dist <= 0.06) {
+    if (dist <= 0.0575) {
       EXPECT_EQ(r, 10.f) << "step " << t;
       saw_success = true;
     } else {
-      EXPECT_NEAR(r, tolerance(dist, 0, 0.06, margin), 1e-6) << "step " << t;
+      EXPECT_NEAR(r, tolerance(dist, 0, 0.0575, margin), 1e-6) << "step " << t;
       EXPECT_LE(r, 1.f);
       max_unsuccessful = std::max(max_unsuccessful, static_cast<double>(r));
     }

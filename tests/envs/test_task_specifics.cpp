@@ -65,6 +65,40 @@ TEST(ReachHard, HandCannotMoveVertically) {
   }
 }
 
+// AUDIT-TASKS.md (corrections): in the authors' reach-hard the hand rests at z ~ 0.0463 (their
+// weld sags under the arm), the tcp 4.5 cm lower, so with the goal at z 0.05 the 0.06 success
+// radius leaves 3.5 cm in xy. Ours rests at 0.0494 (the fingertips stop it going lower), so the
+// radius is chosen to leave the same 3.5 cm: a goal 3.4 cm beside the resting tcp (in xy) is a
+// success, one 3.6 cm beside it is not, at reset and after moving.
+TEST(ReachHard, SuccessRadiusLeavesTheAuthors35MillimetresInXy) {
+  for (const bool moved : {false, true}) {
+    for (const double dxy : {0.034, 0.036}) {
+      BatchConfig probe;
+      probe.task = "reach-hard";
+      probe.num_envs = 1;
+      probe.action_repeat = 1;
+      Batch first(probe);
+      std::vector<float> a = {0.5f, 0.f, 0.f, -1.f};
+      if (moved) {
+        for (int t = 0; t < 10; ++t) first.step(a.data());
+        a[0] = 0;
+        for (int t = 0; t < 10; ++t) first.step(a.data());
+      }
+      const double hand_z = first.robot().hand(first.data()[0])[2];
+      EXPECT_NEAR(hand_z, 0.0494, 0.0007) << "moved " << moved;
+      const Vec3 tcp = first.robot().tcp(first.data()[0]);
+      // The goal at its height, z 0.05, dxy beside the tcp in x; the success test on that state.
+      mjData* d = first.data()[0];
+      const int goal = first.model()->body_mocapid[mj_name2id(first.model(), mjOBJ_BODY, "goal")];
+      d->mocap_pos[3 * goal + 0] = tcp[0] + dxy;
+      d->mocap_pos[3 * goal + 1] = tcp[1];
+      d->mocap_pos[3 * goal + 2] = 0.05;
+      EXPECT_EQ(first.task().success(first.model(), d, first.robot()), dxy < 0.035)
+          << "dxy " << dxy << ", moved " << moved << ", tcp z " << tcp[2];
+    }
+  }
+}
+
 // At reset the goal lies outside the hand camera's view (every layout) and inside the third-person
 // camera's (train layouts; a test goal on the right side far towards -x leaves view 3's frame, with
 // the authors' camera pose as with ours).
