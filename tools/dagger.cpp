@@ -561,9 +561,10 @@ bool Dagger::train_epochs() {
   return true;
 }
 
-// eval_episodes fixed layouts per distribution, one episode each, stochastic actions. A stop
-// signal (or halt_in_eval) abandons it before anything is written; it is redone at resume with
-// the same results (it depends only on the parameters and the epoch).
+// eval_episodes fresh layouts per distribution (keyed by seed and evaluation count), one episode
+// each, stochastic actions. A stop signal (or halt_in_eval) abandons it before anything is
+// written; it is redone at resume with the same results (it depends only on the parameters, the
+// epoch and the evaluation count).
 bool Dagger::evaluate() {
   const int ev = eval_batches_.front()->size();
   const int nd = int(eval_batches_.size()), ne = nd * ev;

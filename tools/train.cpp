@@ -143,8 +143,9 @@ class Trainer {
   bool halt_in_eval_ = false;
   std::unique_ptr<ThreadLimit> threads_;
   std::unique_ptr<envs::Batch> batch_;
-  // One batch of fixed layouts per evaluation distribution: Meta-World's train and test; the cube
-  // suite's train and each test distribution of the run's shift family.
+  // One batch per evaluation distribution: Meta-World's train and test (fixed layouts); the cube
+  // suite's train and each test distribution of the run's shift family (fresh layouts per
+  // evaluation, set before each one).
   std::vector<envs::Distribution> eval_dists_;
   std::vector<std::unique_ptr<envs::Batch>> eval_batches_;
   std::unique_ptr<render::Atlas> atlas_, eval_atlas_;
@@ -317,7 +318,9 @@ Args train_args() {
       ArgSpec::integer("eval_every", 10000, 0, int64_t{1} << 40,
                        "frames between evaluations (0: only at frame 0 and the end; learner=dagger: "
                        "epochs, default 5)"),
-      ArgSpec::integer("eval_episodes", 20, 1, 32, "fixed layouts per split (seeds 0..n-1)"),
+      ArgSpec::integer("eval_episodes", 20, 1, 32,
+                       "episodes per evaluation distribution (Meta-World: fixed layouts, seeds 0..n-1; "
+                       "cube-grasp: fresh ones each evaluation)"),
       ArgSpec::integer("checkpoint_every", 50000, 0, int64_t{1} << 40,
                        "frames between checkpoints (0: only at the end and on SIGINT/SIGTERM)"),
       ArgSpec::integer("replay_capacity", 0, 0, int64_t{1} << 32,
@@ -402,7 +405,8 @@ Args train_args() {
   return Args("train",
               "Trains a DrQ-v2 agent (optionally with the paper's VIB) or, with learner=drq, a DrQ\n"
               "(SAC) agent on one task and evaluates it on 20 fixed train and 20 fixed test layouts\n"
-              "at frame 0 and every eval_every frames. learner=drq changes the defaults of batch,\n"
+              "(cube-grasp: 20 fresh episodes of every distribution of the shift family, drawn anew\n"
+              "each evaluation) at frame 0 and every eval_every frames. learner=drq changes the defaults of batch,\n"
               "lr, seed_frames, update_every and replay_capacity to DrQ's (given keys win).\n"
               "learner=dagger (task=cube-grasp, agent h+p or 3+p) runs DAgger with a ResNet-18\n"
               "instead: rounds of expert/policy rollouts into a memory-mapped dataset, epochs of\n"
@@ -508,7 +512,8 @@ Trainer::Trainer(const Args& given) : args_(given) {
   decorate_for(rc, *batch_);
   if (!cams.empty()) atlas_ = std::make_unique<render::Atlas>(batch_->model(), n_, cams, rc);
 
-  // Evaluation: the fixed layouts of every distribution in one atlas.
+  // Evaluation: every distribution's batch in one atlas (the cube suite's layouts are replaced
+  // before each evaluation; these are evaluation 0's).
   const int ev = static_cast<int>(a.get_int("eval_episodes"));
   const int n_eval = ev * static_cast<int>(eval_dists_.size());
   envs::BatchConfig ec = bc;
@@ -695,7 +700,8 @@ void Trainer::act(float* actions) {
               static_cast<uint64_t>(loop_.iteration));
 }
 
-// 20 fixed train and 20 fixed test layouts, one episode each, acting with the mean. A stop
+// 20 fixed train and 20 fixed test layouts (the cube suite: fresh ones of each distribution, keyed
+// by the evaluation count), one episode each, acting with the mean. A stop
 // signal (or halt_in_eval) abandons it before anything is written and returns false: the run
 // checkpoints at once (a Slurm KillWait is 30 s; an evaluation at the paper's sizes takes longer
 // on a busy node) and redoes the whole evaluation when it resumes, with the same results, since
