@@ -158,13 +158,18 @@ TEST(CubeViews, MixedShiftTileEqualsTheEnvRenderedAlone) {
       for (int k = 0; k < 2; ++k) {
         alone.render(img.data(), b.data()[e], cams[k]);
         const uint8_t* tile = atlas.obs() + (size_t(e) * 2 + k) * img.size();
-        int count = 0, worst = 0;
+        // Values off by more than llvmpipe's rounding of 1: at most one pixel (3 values), a
+        // silhouette pixel whose centre lies on an edge, which the window buffer and the single
+        // render can round either way (seen once: a finger edge in camera 3 of the height-0.10
+        // env after one step with the drift; the same with culling, level of detail and the
+        // static layer off). A culled or mis-composited geom changes more than one pixel.
+        int count = 0, off = 0;
         for (size_t p = 0; p < img.size(); ++p) {
           const int d = std::abs(int(tile[p]) - int(img[p]));
           count += d != 0;
-          worst = std::max(worst, d);
+          off += d > 1;
         }
-        EXPECT_LE(worst, 1) << "env " << e << " camera " << k << " step " << step;
+        EXPECT_LE(off, 3) << "env " << e << " camera " << k << " step " << step;
         EXPECT_LE(count, int(img.size() / 200)) << "env " << e << " camera " << k << " step " << step;
       }
     }
