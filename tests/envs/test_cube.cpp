@@ -494,6 +494,14 @@ TEST(Cube, UnknownShiftsAndUnnamedTestLayoutsAreRefused) {
   mw.num_envs = 1;
   mw.shift = "height-0.10";
   EXPECT_THROW(Batch{mw}, ArgError);
+  // drift scales the cube suite's drift: in [0, 4], and only for its end-effector control.
+  BatchConfig undrifted;
+  undrifted.num_envs = 1;
+  undrifted.drift = 0;
+  EXPECT_THROW(Batch{undrifted}, ArgError);
+  BatchConfig negative = cube_config(1);
+  negative.drift = -0.5;
+  EXPECT_THROW(Batch{negative}, ArgError);
   const auto task = make_task("cube-grasp");
   const auto d = task->eval_distributions("distractors");
   ASSERT_EQ(d.size(), 8u);
