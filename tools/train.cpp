@@ -135,8 +135,9 @@ class Trainer {
   bool halt_in_eval_ = false;
   std::unique_ptr<ThreadLimit> threads_;
   std::unique_ptr<envs::Batch> batch_;
-  // One batch of fixed layouts per evaluation distribution: Meta-World's train and test; the cube
-  // suite's train and each test distribution of the run's shift family.
+  // One batch per evaluation distribution: Meta-World's train and test (fixed layouts); the cube
+  // suite's train and each test distribution of the run's shift family (fresh layouts per
+  // evaluation, set before each one).
   std::vector<envs::Distribution> eval_dists_;
   std::vector<std::unique_ptr<envs::Batch>> eval_batches_;
   std::unique_ptr<render::Atlas> atlas_, eval_atlas_;
@@ -377,7 +378,9 @@ Args train_args() {
       ArgSpec::integer("eval_every", 10000, 0, int64_t{1} << 40,
                        "frames between evaluations (0: only at frame 0 and the end; learner=dagger: "
                        "epochs, default 5)"),
-      ArgSpec::integer("eval_episodes", 20, 1, 32, "fixed layouts per split (seeds 0..n-1)"),
+      ArgSpec::integer("eval_episodes", 20, 1, 32,
+                       "episodes per evaluation distribution (Meta-World: fixed layouts, seeds 0..n-1; "
+                       "cube-grasp: fresh ones each evaluation)"),
       ArgSpec::integer("checkpoint_every", 10000, 0, int64_t{1} << 40,
                        "frames between checkpoints (0: only at the end and on SIGINT/SIGTERM)"),
       ArgSpec::integer("replay_capacity", 0, 0, int64_t{1} << 32,
@@ -456,13 +459,16 @@ Args train_args() {
                        "learner=dagger: checkpoint and stop once the dataset holds this many rows (0: never)"),
       split_key(),
       shift_key(),
+      drift_key(),
       threads_key(),
   };
   return Args("train",
               "Trains a DrQ-v2 agent (optionally with the paper's VIB) or, with learner=drq, a DrQ\n"
               "(SAC) agent on one task and evaluates it on 20 fixed train and 20 fixed test layouts\n"
-              "at frame 0 and every eval_every frames. learner=drq changes the defaults of batch,\n"
-              "lr, seed_frames, update_every and replay_capacity to DrQ's (given keys win).\n"
+              "(cube-grasp: 20 fresh episodes of every distribution of the shift family, drawn anew\n"
+              "each evaluation) at frame 0 and every eval_every frames. learner=drq changes the\n"
+              "defaults of batch, lr, seed_frames, update_every and replay_capacity to DrQ's (given\n"
+              "keys win).\n"
               "learner=dagger (task=cube-grasp, agent h+p or 3+p) runs DAgger with a ResNet-18\n"
               "instead: rounds of expert/policy rollouts into a memory-mapped dataset, epochs of\n"
               "behaviour cloning, evaluation every eval_every epochs (frames counts epochs).\n"
@@ -535,6 +541,7 @@ Trainer::Trainer(const Args& given) : args_(given) {
   bc.split = parse_split(a);
   bc.episode_steps = static_cast<int>(a.get_int("episode_steps"));
   bc.action_repeat = repeat_;
+  bc.drift = a.get_float("drift");
   if (bc.episode_steps == 0 && repeat_ != 2) {
     // The time limit is in env steps: the task's episode at repeat 2, as many env steps here.
     bc.episode_steps = envs::make_task(task)->info().episode_steps * 2 / repeat_;
@@ -562,7 +569,8 @@ Trainer::Trainer(const Args& given) : args_(given) {
   decorate_for(rc, *batch_);
   if (!cams.empty()) atlas_ = std::make_unique<render::Atlas>(batch_->model(), n_, cams, rc);
 
-  // Evaluation: the fixed layouts of every distribution in one atlas.
+  // Evaluation: every distribution's batch in one atlas (the cube suite's layouts are replaced
+  // before each evaluation; these are evaluation 0's).
   const int ev = static_cast<int>(a.get_int("eval_episodes"));
   const int n_eval = ev * static_cast<int>(eval_dists_.size());
   envs::BatchConfig ec = bc;
@@ -570,7 +578,7 @@ Trainer::Trainer(const Args& given) : args_(given) {
   for (const envs::Distribution& dist : eval_dists_) {
     ec.split = dist.split;
     ec.shift = dist.shift;
-    ec.fixed_layouts = envs::fixed_layouts(batch_->task(), dist.split, ev, dist.shift);
+    ec.fixed_layouts = envs::eval_layouts(batch_->task(), dist.split, ev, dist.shift, seed, 0);
     eval_batches_.push_back(std::make_unique<envs::Batch>(ec));
   }
   if (!cams.empty()) eval_atlas_ = std::make_unique<render::Atlas>(batch_->model(), n_eval, cams, rc);
@@ -650,7 +658,7 @@ Trainer::Trainer(const Args& given) : args_(given) {
     for (const char* f : {"train.csv", "eval.csv", "eval_episodes.csv", "checkpoint.bin"}) fs::remove(fs::path(dir_) / f);
     write_file_atomic((fs::path(dir_) / "config.txt").string(), args_.resolved());
     std::string names;
-    for (const envs::Distribution& dist : eval_dists_) names += dist.name + "\n";
+    for (const envs::Distribution& dist : eval_dists_) names += distribution_line(dist) + "\n";
     write_file_atomic((fs::path(dir_) / "distributions.txt").string(), names);
     // The first observations of every env.
     if (atlas_) atlas_->draw(batch_->data());
@@ -693,7 +701,8 @@ void Trainer::act(float* actions) {
               static_cast<uint64_t>(loop_.iteration));
 }
 
-// 20 fixed train and 20 fixed test layouts, one episode each, acting with the mean. A stop
+// 20 fixed train and 20 fixed test layouts (the cube suite: fresh ones of each distribution, keyed
+// by the evaluation count), one episode each, acting with the mean. A stop
 // signal (or halt_in_eval) abandons it before anything is written and returns false: the run
 // checkpoints at once (a Slurm KillWait is 30 s; an evaluation at the paper's sizes takes longer
 // on a busy node) and redoes the whole evaluation when it resumes, with the same results, since
@@ -702,9 +711,16 @@ bool Trainer::evaluate() {
   const int ev = eval_batches_.front()->size(), c = agent_->num_cameras();
   const int nd = static_cast<int>(eval_batches_.size()), ne = nd * ev;
   std::vector<mjData*> datas;
-  for (auto& b : eval_batches_) {
-    b->reset_all();
-    datas.insert(datas.end(), b->data(), b->data() + ev);
+  for (int k = 0; k < nd; ++k) {
+    envs::Batch& b = *eval_batches_[k];
+    // The cube suite draws each evaluation's episodes afresh, keyed by (seed, evaluation index):
+    // a resumed run redoing an abandoned evaluation draws the same ones (loop_.evals is saved).
+    if (b.task().fresh_eval()) {
+      b.set_fixed_layouts(envs::eval_layouts(b.task(), eval_dists_[k].split, ev, eval_dists_[k].shift,
+                                             uint64_t(args_.get_int("seed")), loop_.evals));
+    }
+    b.reset_all();
+    datas.insert(datas.end(), b.data(), b.data() + ev);
   }
   FrameStacks stacks(ne, c, stack_, p_dim_, size_, size_);
   const size_t obs_env = static_cast<size_t>(c) * 3 * size_ * size_;
@@ -718,7 +734,7 @@ bool Trainer::evaluate() {
     }
   };
   observe(true);
-  EvalTally tally(nd, ev);
+  EvalTally tally(eval_dists_, ev);
   const int steps = eval_batches_.front()->config().episode_steps;
   const bool halt_here = halt_in_eval_ && halt_at_ > 0 && loop_.agent_steps * repeat_ >= halt_at_;
   for (int t = 0; t < steps; ++t) {
