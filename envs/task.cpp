@@ -216,12 +216,13 @@ mjModel* load_model(const Task& task) {
   return m;
 }
 
-std::vector<Layout> fixed_layouts(const Task& task, Split split, int count, const std::string& shift) {
+std::vector<Layout> fixed_layouts(const Task& task, Split split, int count, const std::string& shift,
+                                  uint64_t first) {
   // A stream id of its own keeps these apart from every env's stream.
   constexpr uint64_t kFixedLayoutStream = 0x4c41594f5554ull;  // "LAYOUT"
   std::vector<Layout> out;
   for (int i = 0; i < count; ++i) {
-    Rng rng(static_cast<uint64_t>(i), kFixedLayoutStream);
+    Rng rng(first + static_cast<uint64_t>(i), kFixedLayoutStream);
     out.push_back(task.sample_layout(rng, split, shift));
   }
   return out;
@@ -244,9 +245,15 @@ std::vector<Layout> fresh_eval_layouts(const Task& task, Split split, int count,
 }
 
 std::vector<Layout> eval_layouts(const Task& task, Split split, int count, const std::string& shift, uint64_t seed,
-                                 int64_t eval) {
+                                 int64_t eval, uint64_t first_fixed) {
   return task.fresh_eval() ? fresh_eval_layouts(task, split, count, shift, seed, eval)
-                           : fixed_layouts(task, split, count, shift);
+                           : fixed_layouts(task, split, count, shift, first_fixed);
+}
+
+Distribution validation_distribution() {
+  Distribution d{"validation", Split::Test, "", false};
+  d.first_layout = kValidationFirstLayout;
+  return d;
 }
 
 }  // namespace hands::envs

@@ -86,7 +86,16 @@ struct Distribution {
   // False for the train distribution and for the cube suite's distractors-mix, which the authors'
   // DrQ evaluates again as a 7th distractor test although it is the family's training set.
   bool ood = false;
+  // The seed of the first fixed layout (fixed_layouts: seeds first_layout .. + count - 1): 0 for
+  // train and test; kValidationFirstLayout for a validation sample of the test distribution.
+  uint64_t first_layout = 0;
 };
+
+// Meta-World's validation layouts (`hands train validation=1`): the test distribution drawn from
+// seeds 1000 .. 1000 + n - 1, disjoint from the 20 test layouts (seeds 0 .. 19), for tuning on "a
+// validation sample from the test distribution" as the paper tuned beta_3 and alpha_3.
+constexpr uint64_t kValidationFirstLayout = 1000;
+Distribution validation_distribution();
 
 // Per-episode values a reward or expert keeps (initial distances, expert phase).
 struct EpisodeMemo {
@@ -209,9 +218,9 @@ mjModel* load_model(const TaskInfo& info);
 mjModel* load_model(const Task& task);
 std::string asset_dir();
 
-// The fixed evaluation layouts: layout i is drawn with seed i (i = 0..count-1).
+// The fixed evaluation layouts: layout i is drawn with seed first + i (i = 0..count-1).
 std::vector<Layout> fixed_layouts(const Task& task, Split split, int count = 20,
-                                  const std::string& shift = "");
+                                  const std::string& shift = "", uint64_t first = 0);
 // An evaluation's fresh layouts (Task::fresh_eval): layout i of evaluation `eval` is drawn from
 // its own stream keyed by (seed, eval, i), the same for every distribution (so the distributions
 // of one evaluation share their cube and EE starts), with slot eval * count + i.
@@ -220,6 +229,6 @@ std::vector<Layout> fresh_eval_layouts(const Task& task, Split split, int count,
 // The layouts evaluation `eval` of a run with `seed` uses: fresh ones if the task draws them, else
 // fixed_layouts().
 std::vector<Layout> eval_layouts(const Task& task, Split split, int count, const std::string& shift, uint64_t seed,
-                                 int64_t eval);
+                                 int64_t eval, uint64_t first_fixed = 0);
 
 }  // namespace hands::envs

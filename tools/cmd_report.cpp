@@ -183,7 +183,9 @@ bool read_distributions(const fs::path& d, Run& r, bool shifted) {
     if (line.empty()) continue;
     const size_t sp = line.find(' ');
     names.push_back(line.substr(0, sp));
-    in_dist.push_back(sp != std::string::npos && line.find(" in-distribution", sp) == sp);
+    // Not pooled into test success: the training set evaluated again, or a validation sample.
+    in_dist.push_back(sp != std::string::npos &&
+                      (line.find(" in-distribution", sp) == sp || line.find(" validation", sp) == sp));
   }
   if (names.size() < 2 || (names.size() == 2 && !shifted)) return false;
   if (!fs::exists(episodes_path)) bad_file(episodes_path.string(), "missing (distributions.txt names " +
@@ -515,6 +517,9 @@ int run(const Args& a) {
   const uint64_t boot_seed = static_cast<uint64_t>(a.get_int("seed"));
   const bool by_value = a.get_string("unit") == "value";
   const bool pool_each = a.get_string("pool") == "each";
+  // metric=validation: every value the report pools is the validation distribution's (a run
+  // trained with validation=1), in place of the test distribution's: a tuning report.
+  const bool validation = a.get_string("metric") == "validation";
   const bool include_incomplete = a.get_bool("include_incomplete");
   const std::string format = a.get_string("format");
   std::vector<std::string> exts;
@@ -523,6 +528,20 @@ int run(const Args& a) {
 
   std::vector<Run> runs;
   for (const std::string& d : dirs) runs.push_back(read_run(d));
+  if (validation) {
+    for (Run& r : runs) {
+      if (r.config.empty() || r.evals.frame.empty()) continue;
+      size_t k = r.dist_names.size();
+      for (size_t i = 0; i < r.dist_names.size(); ++i) {
+        if (r.dist_names[i] == "validation") k = i;
+      }
+      if (k == r.dist_names.size()) {
+        throw ArgError("metric", r.dir + " has no validation evaluations (train it with validation=1)");
+      }
+      r.evals.test = r.dist_test[k];
+      r.dist_names.clear(), r.dist_test.clear(), r.dist_ood.clear(), r.dist_train.clear(), r.ood_mean.clear();
+    }
+  }
 
   // Groups: the agent, plus every other train key that differs between runs (e.g. lr in a sweep
   // over it), so that different configurations are never pooled as one agent.
@@ -791,7 +810,8 @@ int run(const Args& a) {
     }
     return s;
   };
-  md += "## Test success (%), the layout of the paper's Table 2\n\n" + table(true) + "\n";
+  md += validation ? "## Validation success (%) (metric=validation: the validation layouts in place of the test layouts)\n\n" + table(true) + "\n"
+                    : "## Test success (%), the layout of the paper's Table 2\n\n" + table(true) + "\n";
   md += "## Train success (%)\n\n" + table(false) + "\n";
   // Per task: the mean over runs of their top-k test values.
   md += "## Test success per task (%, mean of the runs' pooled top-" + std::to_string(top) + " values; runs in brackets)\n\n| agent |";
@@ -912,6 +932,9 @@ Command command_report() {
                                          "cube runs (a shift family): mean = one value per evaluation, the mean over "
                                          "the family's out-of-distribution tests, and per run the mean of its top "
                                          "values (Table 1); each = the top values of every test distribution, pooled"),
+                         ArgSpec::choice("metric", "test", {"test", "validation"},
+                                         "what the test columns pool: the test layouts, or the validation ones of "
+                                         "runs trained with validation=1 (tuning, as the paper tuned beta_3)"),
                          ArgSpec::choice("unit", "run", {"run", "value"},
                                          "bootstrap unit within a task: run (its top values travel together) "
                                          "or value (each top value on its own)"),

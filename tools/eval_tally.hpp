@@ -15,6 +15,10 @@ namespace hands::tools {
 // distributions.txt's line for a distribution: its name, then (for a test distribution that is
 // not out of distribution) a note that it is evaluated but left out of test_success.
 inline std::string distribution_line(const envs::Distribution& d) {
+  if (d.first_layout == envs::kValidationFirstLayout) {
+    return d.name + " validation (the test distribution's layouts from seed " + std::to_string(d.first_layout) +
+           ", not in test_success; hands report metric=validation)";
+  }
   return d.split == envs::Split::Test && !d.ood ? d.name + " in-distribution (evaluated, not in test_success)" : d.name;
 }
 

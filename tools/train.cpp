@@ -140,7 +140,10 @@ class Trainer {
   // evaluation, set before each one).
   std::vector<envs::Distribution> eval_dists_;
   std::vector<std::unique_ptr<envs::Batch>> eval_batches_;
-  std::unique_ptr<render::Atlas> atlas_, eval_atlas_;
+  // The evaluation's atlas, and the validation sample's own (validation=1): where an env's tile
+  // sits in the framebuffer can move a silhouette pixel, and the train and test envs must see
+  // exactly what they see in a run without validation.
+  std::unique_ptr<render::Atlas> atlas_, eval_atlas_, val_atlas_;
   std::unique_ptr<learn::Replay> replay_;
   std::unique_ptr<learn::Learner> agent_;
   std::unique_ptr<CsvLog> train_csv_, eval_csv_, episodes_csv_;
@@ -208,7 +211,8 @@ const std::vector<std::pair<std::string, std::vector<std::string>>>& learner_key
       {"halt_at_rows", {"dagger"}},
       {"seed_frames", rl},            {"checkpoint_every", rl},
       {"replay_capacity", rl},        {"update_every", rl},
-      {"nstep", rl},                  {"encoder_layers", rl}};
+      {"nstep", rl},                  {"encoder_layers", rl},
+      {"validation", rl}};
   return k;
 }
 
@@ -446,6 +450,10 @@ Args train_args() {
       ArgSpec::integer("halt_at", 0, 0, int64_t{1} << 40,
                        "checkpoint and stop at this frame, as a preempted job would (0: never; "
                        "learner=dagger: after this many updates)"),
+      ArgSpec::boolean("validation", false,
+                       "also evaluate eval_episodes fixed validation layouts of the test distribution (seeds "
+                       "1000.., apart from the test layouts 0..): for tuning as the paper tuned beta_3 (hands "
+                       "report metric=validation); not in test_success; Meta-World only"),
       ArgSpec::boolean("halt_in_eval", false,
                        "with halt_at: stop halfway through the evaluation due at that frame instead "
                        "(learner=dagger: on its own, halfway through the next evaluation)"),
@@ -549,6 +557,13 @@ Trainer::Trainer(const Args& given) : args_(given) {
   {
     const std::unique_ptr<envs::Task> probe = envs::make_task(task);
     eval_dists_ = probe->eval_distributions(a.get_string("shift"));
+    if (a.get_bool("validation")) {
+      if (probe->fresh_eval()) {
+        throw ArgError("validation", task + " draws fresh evaluation layouts every time: it has no fixed test set to hold a "
+                                            "validation sample apart from");
+      }
+      eval_dists_.push_back(envs::validation_distribution());
+    }
     // The cube suite trains on its family's train distribution (the split key does not apply).
     if (!probe->shifts().empty()) {
       bc.split = eval_dists_.front().split;
@@ -578,10 +593,12 @@ Trainer::Trainer(const Args& given) : args_(given) {
   for (const envs::Distribution& dist : eval_dists_) {
     ec.split = dist.split;
     ec.shift = dist.shift;
-    ec.fixed_layouts = envs::eval_layouts(batch_->task(), dist.split, ev, dist.shift, seed, 0);
+    ec.fixed_layouts = envs::eval_layouts(batch_->task(), dist.split, ev, dist.shift, seed, 0, dist.first_layout);
     eval_batches_.push_back(std::make_unique<envs::Batch>(ec));
   }
-  if (!cams.empty()) eval_atlas_ = std::make_unique<render::Atlas>(batch_->model(), n_eval, cams, rc);
+  const int n_val = eval_dists_.back().first_layout == envs::kValidationFirstLayout ? ev : 0;
+  if (!cams.empty()) eval_atlas_ = std::make_unique<render::Atlas>(batch_->model(), n_eval - n_val, cams, rc);
+  if (!cams.empty() && n_val > 0) val_atlas_ = std::make_unique<render::Atlas>(batch_->model(), n_val, cams, rc);
 
   if (dac) {
     const std::string path = a.get_string("demos");
@@ -726,10 +743,13 @@ bool Trainer::evaluate() {
   const size_t obs_env = static_cast<size_t>(c) * 3 * size_ * size_;
   auto observe = [&](bool first) {
     if (eval_atlas_) eval_atlas_->draw(datas.data());
+    if (val_atlas_) val_atlas_->draw(datas.data() + (ne - ev));
     for (int e = 0; e < ne; ++e) {
       const envs::Batch& b = *eval_batches_[e / ev];
       const int i = e % ev;
-      const uint8_t* obs = eval_atlas_ ? eval_atlas_->obs() + e * obs_env : no_frames_.data();
+      const uint8_t* obs = !eval_atlas_ ? no_frames_.data()
+                           : val_atlas_ && e >= ne - ev ? val_atlas_->obs() + (e - (ne - ev)) * obs_env
+                                                        : eval_atlas_->obs() + e * obs_env;
       stacks.push(e, obs, b.proprio() + static_cast<size_t>(i) * p_dim_, first);
     }
   };
@@ -739,8 +759,18 @@ bool Trainer::evaluate() {
   const bool halt_here = halt_in_eval_ && halt_at_ > 0 && loop_.agent_steps * repeat_ >= halt_at_;
   for (int t = 0; t < steps; ++t) {
     if (g_signal != 0 || (halt_here && t == steps / 2)) return false;
-    agent_->act(actions_.data(), stacks.ptrs.data(), stacks.proprio.data(), ne,
+    // The validation sample (validation=1, last) acts in a call of its own, with noise of its own:
+    // the kernels' results for an env can depend on how many envs a call holds (blocking of the
+    // remainder rows), and the train and test envs must act exactly as in a run without it.
+    const int nv = eval_dists_.back().first_layout == envs::kValidationFirstLayout ? ev : 0;
+    agent_->act(actions_.data(), stacks.ptrs.data(), stacks.proprio.data(), ne - nv,
                 loop_.agent_steps, true, eval_act_counter(loop_.evals, t));
+    if (nv > 0) {
+      const size_t e0 = static_cast<size_t>(ne - nv);
+      agent_->act(actions_.data() + e0 * a_dim_, stacks.ptrs.data() + e0 * c * stack_,
+                  stacks.proprio.data() + e0 * stack_ * p_dim_, nv, loop_.agent_steps, true,
+                  eval_act_counter(loop_.evals, t) + (uint64_t{1} << 41));
+    }
     for (int k = 0; k < nd; ++k) eval_batches_[k]->step(actions_.data() + static_cast<size_t>(k) * ev * a_dim_);
     observe(false);
     tally.step(eval_batches_, t);

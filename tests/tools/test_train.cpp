@@ -11,6 +11,7 @@
 #include "core/csv.hpp"
 #include "core/error.hpp"
 #include "core/files.hpp"
+#include "envs/task.hpp"
 #include "tools/commands.hpp"
 #include "tools/train.hpp"
 
@@ -182,6 +183,42 @@ TEST(Train, RefusesAResumeWhoseReplayWindowWasOverwritten) {
     FAIL() << "a log shorter than its checkpoint was accepted";
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("eval.csv"), std::string::npos) << e.what();
+  }
+}
+
+// validation=1 (issue 26): a third distribution, 2 fixed layouts of the test distribution from
+// seed 1000, evaluated in its own atlas and act call, so train and test are exactly those of a
+// run without it; it is not in test_success. Refused where evaluations are fresh (the cube suite).
+TEST(Train, ValidationLayoutsLeaveTrainAndTestUnchanged) {
+  const std::string plain = fresh_dir("val_plain"), with = fresh_dir("val_with");
+  ASSERT_EQ(run(tiny(plain)), 0);
+  auto words = tiny(with);
+  words.push_back("validation=true");
+  ASSERT_EQ(run(words), 0);
+  EXPECT_EQ(read_file((fs::path(plain) / "eval.csv").string()), read_file((fs::path(with) / "eval.csv").string()));
+  const std::string dists = read_file((fs::path(with) / "distributions.txt").string());
+  EXPECT_EQ(dists.rfind("train\ntest\nvalidation validation (", 0), 0u) << dists;
+  const auto p = read_csv_columns((fs::path(plain) / "eval_episodes.csv").string());
+  const auto w = read_csv_columns((fs::path(with) / "eval_episodes.csv").string());
+  std::vector<double> kept_reward, val_layouts;
+  for (size_t i = 0; i < w.at("frame").size(); ++i) {
+    if (w.at("distribution")[i] != 2) kept_reward.push_back(w.at("reward")[i]);
+  }
+  EXPECT_EQ(kept_reward, p.at("reward"));
+  EXPECT_EQ(w.at("frame").size(), p.at("frame").size() * 3 / 2);
+  // The validation layouts are not the test layouts.
+  const auto val = envs::fixed_layouts(*envs::make_task("reach-hard"), envs::Split::Test, 2, "", envs::kValidationFirstLayout);
+  const auto test = envs::fixed_layouts(*envs::make_task("reach-hard"), envs::Split::Test, 2);
+  EXPECT_NE(val[0].pos[0], test[0].pos[0]);
+  EXPECT_NE(val[1].pos[0], test[1].pos[0]);
+  // The cube suite has no fixed test set to hold a sample apart from.
+  std::vector<std::string> cube = {"task=cube-grasp", "learner=drq", "agent=h+p", "validation=true",
+                                   "run_dir=" + fresh_dir("val_cube")};
+  try {
+    run(cube);
+    FAIL() << "validation=1 on the cube suite was accepted";
+  } catch (const ArgError& e) {
+    EXPECT_EQ(e.key(), "validation");
   }
 }
 
