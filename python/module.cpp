@@ -116,6 +116,9 @@ struct EnvOptions {
   // evaluation's fixed layout i of the split; "eval": hands train's evaluation, num_envs fixed
   // layouts of each of the task's evaluation distributions (one batch each, one atlas).
   std::string layouts = "sampled";
+  // For "fixed" and "eval" on a task that draws fresh evaluation layouts (the cube suite): which
+  // evaluation of a run with `seed` to reproduce (hands train's loop_.evals at that evaluation).
+  int64_t eval_index = 0;
 };
 
 class Env {
@@ -143,14 +146,14 @@ class Env {
       batches_.push_back(std::make_unique<envs::Batch>(bc));
     } else if (o.layouts == "fixed") {
       dist_names_ = {o.split + (o.shift.empty() ? "" : ":" + o.shift)};
-      bc.fixed_layouts = envs::fixed_layouts(*task, bc.split, o.num_envs, o.shift);
+      bc.fixed_layouts = envs::eval_layouts(*task, bc.split, o.num_envs, o.shift, o.seed, o.eval_index);
       batches_.push_back(std::make_unique<envs::Batch>(bc));
     } else if (o.layouts == "eval") {
       // As Trainer: one batch of fixed layouts per distribution (train first), one atlas.
       for (const envs::Distribution& d : task->eval_distributions(o.shift)) {
         bc.split = d.split;
         bc.shift = d.shift;
-        bc.fixed_layouts = envs::fixed_layouts(*task, d.split, o.num_envs, d.shift);
+        bc.fixed_layouts = envs::eval_layouts(*task, d.split, o.num_envs, d.shift, o.seed, o.eval_index);
         dist_names_.push_back(d.name);
         batches_.push_back(std::make_unique<envs::Batch>(bc));
       }
@@ -529,7 +532,8 @@ PYBIND11_MODULE(_hands, m) {
       .def_readwrite("contexts", &EnvOptions::contexts)
       .def_readwrite("episode_steps", &EnvOptions::episode_steps)
       .def_readwrite("action_repeat", &EnvOptions::action_repeat)
-      .def_readwrite("layouts", &EnvOptions::layouts);
+      .def_readwrite("layouts", &EnvOptions::layouts)
+      .def_readwrite("eval_index", &EnvOptions::eval_index);
 
   py::class_<Env>(m, "Env")
       .def(py::init<const EnvOptions&>())

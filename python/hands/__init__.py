@@ -254,7 +254,7 @@ def _cameras(cameras) -> list[str]:
 def make(task: str, num_envs: int, cameras=("h", "3"), size: int = 84, split: str = "train",
          shift: str = "", seed: int = 0, threads: int = 0, *, copy: bool = True,
          layouts: str = "sampled", episode_steps: int = 0, action_repeat: int = 2,
-         contexts: int = 2) -> VectorEnv:
+         contexts: int = 2, eval_index: int = 0) -> VectorEnv:
     """A ``VectorEnv`` of ``num_envs`` envs of ``task`` (``hands.task_names()``).
 
     cameras: names among "h" (wrist), "3", "3'" (third person), in observation order, or ();
@@ -266,11 +266,13 @@ def make(task: str, num_envs: int, cameras=("h", "3"), size: int = 84, split: st
     the split) or "eval" (``hands train``'s whole evaluation: ``num_envs`` fixed layouts of each
     of the task's evaluation distributions, train first: ``num_envs x len(distributions)`` envs);
     episode_steps: agent steps per episode (0 = the task's); action_repeat: env steps per agent
-    step; contexts: render threads (images never depend on it).
+    step; contexts: render threads (images never depend on it); eval_index: with layouts "fixed"
+    or "eval" on a task whose evaluations draw fresh layouts (cube-grasp), the evaluation of a run
+    with this seed whose layouts to use (0 = the first).
     """
     for name, value in (("num_envs", num_envs), ("size", size), ("seed", seed), ("threads", threads),
                         ("episode_steps", episode_steps), ("action_repeat", action_repeat),
-                        ("contexts", contexts)):
+                        ("contexts", contexts), ("eval_index", eval_index)):
         if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
             raise ValueError(f"{name}: expected an int, got {value!r}")
     if seed < 0:
@@ -288,6 +290,7 @@ def make(task: str, num_envs: int, cameras=("h", "3"), size: int = 84, split: st
     o.episode_steps = int(episode_steps)
     o.action_repeat = int(action_repeat)
     o.layouts = str(layouts)
+    o.eval_index = int(eval_index)
     return VectorEnv(_hands.Env(o), copy=copy)
 
 
@@ -340,7 +343,8 @@ class Policy:
         c = self.config
         return make(self.task, int(c["eval_episodes"]), cameras=self.cameras or (), size=self.size,
                     shift=c["shift"], seed=int(c["seed"]), threads=threads, copy=copy, layouts="eval",
-                    episode_steps=self._core.episode_steps, action_repeat=self._core.action_repeat)
+                    episode_steps=self._core.episode_steps, action_repeat=self._core.action_repeat,
+                    eval_index=self.eval_index)
 
     def evaluate(self, threads: int = 0) -> dict:
         """One episode per evaluation layout, as ``hands train``'s evaluation: returns
