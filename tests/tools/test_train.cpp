@@ -211,6 +211,25 @@ TEST(Train, ValidationLayoutsLeaveTrainAndTestUnchanged) {
   const auto test = envs::fixed_layouts(*envs::make_task("reach-hard"), envs::Split::Test, 2);
   EXPECT_NE(val[0].pos[0], test[0].pos[0]);
   EXPECT_NE(val[1].pos[0], test[1].pos[0]);
+  // hands report metric=validation pools the validation layouts; a run without them is refused.
+  auto report = [](const std::vector<std::string>& report_words) {
+    for (const Command& c : commands()) {
+      if (c.name != "report") continue;
+      Args a = c.make_args();
+      a.parse(report_words);
+      return c.run(a);
+    }
+    throw Error("no report command");
+  };
+  const std::string out = fresh_dir("val_report");
+  ASSERT_EQ(report({"runs=" + with, "metric=validation", "out=" + out}), 0);
+  EXPECT_NE(read_file((fs::path(out) / "report.md").string()).find("## Validation success (%)"), std::string::npos);
+  try {
+    report({"runs=" + plain, "metric=validation", "out=" + fresh_dir("val_report2")});
+    FAIL() << "metric=validation on a run without validation layouts was accepted";
+  } catch (const ArgError& e) {
+    EXPECT_EQ(e.key(), "metric");
+  }
   // The cube suite has no fixed test set to hold a sample apart from.
   std::vector<std::string> cube = {"task=cube-grasp", "learner=drq", "agent=h+p", "validation=true",
                                    "run_dir=" + fresh_dir("val_cube")};
