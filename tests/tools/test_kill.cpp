@@ -6,6 +6,7 @@
 // Real processes of the hands binary and a real SIGKILL, nothing simulated.
 #include <gtest/gtest.h>
 #include <signal.h>
+#include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -28,8 +29,10 @@ namespace {
 
 namespace fs = std::filesystem;
 
+// Per test process: the runs of an earlier test process that timed out (their sessions are their
+// own, so a test harness's kill does not reach them) never write into this one's directories.
 fs::path fresh(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() / ("hands_kill_" + name);
+  const fs::path p = fs::temp_directory_path() / ("hands_kill_" + name + "_" + std::to_string(::getpid()));
   fs::remove_all(p);
   fs::create_directories(p);
   return p;
@@ -41,6 +44,7 @@ pid_t start(const std::vector<std::string>& args, const fs::path& log) {
   const pid_t pid = ::fork();
   if (pid == 0) {
     ::setsid();
+    ::prctl(PR_SET_PDEATHSIG, SIGKILL);  // dies with the test (a timeout's kill, a crash)
     std::FILE* out = std::freopen(log.c_str(), "w", stdout);
     std::FILE* err = std::freopen(log.c_str(), "a", stderr);
     if (!out || !err) ::_exit(126);
@@ -164,6 +168,7 @@ void kill_and_resume(const std::string& name, const KillCase& c) {
   EXPECT_GT(from, c.wrapped_at) << log;  // (on a loaded machine the run may pass a checkpoint
                                           // between the poll and the kill: no upper check)
   expect_same_run(straight, killed);
+  if (!::testing::Test::HasFailure()) fs::remove_all(root);
 }
 
 std::vector<std::string> tiny_rl() {
@@ -262,6 +267,7 @@ TEST(KillResume, SweepKilledAndRunAgain) {
     SCOPED_TRACE("run " + std::to_string(i));
     expect_same_run(root / "straight" / "runs" / std::to_string(i), killed / "runs" / std::to_string(i));
   }
+  if (!::testing::Test::HasFailure()) fs::remove_all(root);
 }
 
 // DAgger has no ring: its dataset only grows, and a checkpoint counts the rows it holds; rows
@@ -304,4 +310,5 @@ TEST(KillResume, DaggerMidRound) {
   EXPECT_TRUE(ts == tk) << "train.csv differs: " << first_difference(ts, tk);
   EXPECT_TRUE(hands::CheckpointFile::read((straight / "checkpoint.bin").string()).get("policy") ==
               hands::CheckpointFile::read((killed / "checkpoint.bin").string()).get("policy"));
+  if (!::testing::Test::HasFailure()) fs::remove_all(root);
 }
